@@ -1,0 +1,83 @@
+"""The ``shotcrete`` command.
+
+Subcommands:
+    verify [NAME ...] [--json]   run the physics verification cases (closed forms, invariants)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+def _add_runtime(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"],
+                   help="Taichi backend (default cpu)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--precision", default="f64", choices=["f32", "f64"], help="real type (default f64)")
+
+
+def _init(args) -> None:
+    from . import runtime
+
+    runtime.init(arch=args.arch, precision=args.precision, threads=args.threads)
+
+
+def cmd_verify(args) -> int:
+    from .verification import CASES, run_cases
+
+    names = args.names or list(CASES)
+    from .errors import SettingError
+    from .materials import did_you_mean
+
+    for n in names:
+        if n not in CASES:
+            raise SettingError("verify case", n, f"one of {', '.join(CASES)}", did_you_mean(n, CASES))
+    _init(args)
+    results = []
+    if not args.json:
+        print(f"{'case':18s} {'measured':>14s} {'expected':>14s} {'rel_error':>10s} {'tolerance':>10s}  result")
+    for n in names:
+        t0 = time.perf_counter()
+        r = run_cases([n])[0]
+        results.append(r)
+        if not args.json:
+            print(f"{r.name:18s} {r.measured:14.7g} {r.expected:14.7g} {r.rel_error:10.3g} "
+                  f"{r.tolerance:10.3g}  {'pass' if r.passed else 'FAIL'}   ({time.perf_counter() - t0:.1f} s)",
+                  flush=True)
+    if args.json:
+        keys = ("name", "measured", "expected", "rel_error", "tolerance", "passed")
+        print(json.dumps([{k: r.as_dict()[k] for k in keys} | {"description": r.description}
+                          for r in results], indent=1))
+    else:
+        failed = [r.name for r in results if not r.passed]
+        print(f"{len(results) - len(failed)} passed, {len(failed)} failed")
+    return 0 if all(r.passed for r in results) else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="shotcrete", description="DEM simulator of wet-mix shotcrete spraying")
+    sub = p.add_subparsers(dest="command", required=True)
+    v = sub.add_parser("verify", help="run the physics verification cases")
+    v.add_argument("names", nargs="*", help="case names (default: all)")
+    v.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    _add_runtime(v)
+    v.set_defaults(func=cmd_verify)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .errors import SettingError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except SettingError as e:
+        print(f"shotcrete: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

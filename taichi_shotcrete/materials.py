@@ -1,0 +1,155 @@
+"""Materials and per-pair contact parameters (host side, plain Python).
+
+A :class:`MaterialTable` maps material names (``aggregate``, ``mortar``, ``wall``, ...) to
+indices and holds one :class:`LinearContact` per unordered pair.  The simulation copies the
+table into Taichi fields, so changing a value at run time (calibration) never recompiles.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field, fields, replace
+
+from .errors import SettingError
+
+
+@dataclass(frozen=True)
+class Material:
+    """A particle or wall material.
+
+    Attributes:
+        name: unique name.
+        density: [kg/m^3] particle density (ignored for walls).
+        local_damping: PFC local damping coefficient alpha [-], 0 <= alpha < 1 (PHYSICS.md §3).
+    """
+
+    name: str
+    density: float = 2500.0
+    local_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise SettingError("material.name", self.name, "a non-empty string")
+        if not (self.density > 0 and math.isfinite(self.density)):
+            raise SettingError(f"{self.name}.density", self.density, "a finite value > 0 [kg/m^3]")
+        if not (0.0 <= self.local_damping < 1.0):
+            raise SettingError(f"{self.name}.local_damping", self.local_damping, "0 <= alpha < 1")
+
+
+@dataclass(frozen=True)
+class LinearContact:
+    """Parameters of the PFC ``linear`` contact model for one material pair.
+
+    Stiffness is given directly (``kn``, ``ks`` [N/m]) or, when ``emod`` is set, from the
+    deformability method: kn = pi r^2 E*/L with r = min(R_A, R_B), L = R_A + R_B (ball-wall:
+    r = L = R) and ks = kn / kratio (PHYSICS.md §1).
+
+    Attributes:
+        kn: normal stiffness [N/m].
+        ks: shear stiffness [N/m].
+        mu: friction coefficient [-].
+        beta: normal critical damping ratio [-] (Table 6 "critical damping ratio").
+        beta_s: shear critical damping ratio [-] (PFC dp_sratio, default 0).
+        dp_no_tension: PFC dashpot mode 1: the total normal force never becomes tensile.
+        emod: effective modulus E* [Pa]; 0 means "use kn, ks directly".
+        kratio: normal-to-shear stiffness ratio kappa* [-] for the modulus form.
+    """
+
+    kn: float = 1e5
+    ks: float = 1e5 * 2.0 / 7.0
+    mu: float = 0.3
+    beta: float = 0.0
+    beta_s: float = 0.0
+    dp_no_tension: bool = False
+    emod: float = 0.0
+    kratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name, lo in (("kn", 0.0), ("ks", 0.0), ("mu", 0.0), ("emod", 0.0)):
+            v = getattr(self, name)
+            if not (v >= lo and math.isfinite(v)):
+                raise SettingError(name, v, f"a finite value >= {lo}")
+        for name in ("beta", "beta_s"):
+            v = getattr(self, name)
+            if not (0.0 <= v < 1.0):
+                raise SettingError(name, v, "0 <= beta < 1 (critical damping ratio)")
+        if not (self.kratio > 0):
+            raise SettingError("kratio", self.kratio, "a value > 0")
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+def did_you_mean(word: str, choices) -> str:
+    """A 'did you mean' hint for a misspelt name, or an empty string."""
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f"did you mean '{close[0]}'?" if close else ""
+
+
+@dataclass
+class MaterialTable:
+    """Materials by name and the contact parameters of every unordered pair.
+
+    Args:
+        materials: the materials; walls are materials too.
+        max_materials: capacity of the Taichi pair table (compile-time).
+    """
+
+    materials: list[Material]
+    max_materials: int = 8
+    _pairs: dict[tuple[int, int], LinearContact] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names = [m.name for m in self.materials]
+        if len(set(names)) != len(names):
+            raise SettingError("materials", names, "unique names")
+        if not (1 <= len(self.materials) <= self.max_materials):
+            raise SettingError(
+                "materials", len(self.materials), f"between 1 and max_materials={self.max_materials}"
+            )
+
+    @property
+    def names(self) -> list[str]:
+        return [m.name for m in self.materials]
+
+    def index(self, name: str) -> int:
+        """The index of a material, or a clear error naming the known ones."""
+        for i, m in enumerate(self.materials):
+            if m.name == name:
+                return i
+        raise SettingError(
+            "material", name, f"one of {', '.join(self.names)}", did_you_mean(name, self.names)
+        )
+
+    def __getitem__(self, name: str) -> Material:
+        return self.materials[self.index(name)]
+
+    def set_pair(self, a: str, b: str, params: LinearContact | None = None, **kw) -> None:
+        """Set the contact parameters of pair (a, b); keyword arguments override fields."""
+        i, j = sorted((self.index(a), self.index(b)))
+        base = params if params is not None else self._pairs.get((i, j), LinearContact())
+        for k in kw:
+            if k not in LinearContact.keys():
+                raise SettingError(
+                    f"contacts.{a}_{b}.{k}",
+                    kw[k],
+                    f"one of {', '.join(LinearContact.keys())}",
+                    did_you_mean(k, LinearContact.keys()),
+                )
+        self._pairs[(i, j)] = replace(base, **kw)
+
+    def pair(self, i: int, j: int) -> LinearContact:
+        """Parameters of pair (i, j) by index; a pair never set has none (KeyError)."""
+        key = (min(i, j), max(i, j))
+        if key not in self._pairs:
+            raise SettingError(
+                "contacts",
+                f"{self.materials[key[0]].name}_{self.materials[key[1]].name}",
+                "a contact model set for every pair of materials that can touch",
+            )
+        return self._pairs[key]
+
+    def has_pair(self, i: int, j: int) -> bool:
+        return (min(i, j), max(i, j)) in self._pairs

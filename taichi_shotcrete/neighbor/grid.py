@@ -1,0 +1,321 @@
+"""Dense-grid neighbour search (counting sort, CPU-safe scan) with Verlet lists.
+
+How it works
+------------
+* **Counting sort, no per-cell capacity.**  Every active particle is binned into a dense grid
+  over the domain: count per cell (atomic), exclusive scan, scatter.  Nothing can overflow a
+  cell, so nothing is written into a neighbouring cell silently.  The scan is a two-pass block
+  scan written here, because ``ti.algorithms.PrefixSumExecutor`` does not run on the CPU
+  backend.
+* **Verlet lists with a skin.**  Candidate pairs closer than R_i + R_j + skin are stored per
+  owner in fixed slots (``max_neighbors``, checked).  The lists are rebuilt when any particle
+  has moved more than skin/2 since the last build, so no pair can come into contact unseen.
+* **Owner rule.**  The smaller particle owns the pair (equal radii: the lower index).  The
+  owner keeps the pair's history (shear force, tag) and adds the force to its partner with
+  an atomic.  Owning by the smaller particle bounds the slots an owner needs even when one
+  aggregate touches hundreds of mortar balls.
+* **Two levels for polydisperse sets (radius ratio up to ~12).**  A single grid sized for the
+  largest sphere would put thousands of mortar balls in one cell.  Instead particles with
+  R <= r_split = min(R_max, split_ratio R_min) go into a fine grid (cell >= 2 r_split + skin),
+  and the larger ones into a coarse grid (cell >= 2 R_max + skin).  Small-small pairs come
+  from the fine grid's 27-cell stencil; large-large pairs from the coarse grid's stencil; a
+  large particle finds its small partners by scanning the box of fine cells within
+  R_L + r_split + skin of its centre.  Every pair closer than R_i + R_j + skin is found
+  exactly once (tested against brute force at radius ratio 12).
+* History moves with the pair when lists are rebuilt (matched by partner index).
+"""
+
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from ..errors import SettingError
+
+SCAN_BLOCK = 4096
+
+
+@ti.data_oriented
+class DenseGrid:
+    """One level of the dense grid: cells of edge ``h`` over [lo, lo + dims * h)."""
+
+    def __init__(self, lo, hi, h: float, capacity: int, real) -> None:
+        lo = np.asarray(lo, float)
+        hi = np.asarray(hi, float)
+        dims = np.maximum(np.ceil((hi - lo) / h).astype(np.int64), 1)
+        n_cells = int(np.prod(dims))
+        if n_cells > 200_000_000:
+            raise SettingError(
+                "domain", (tuple(lo), tuple(hi)),
+                f"a box of at most 2e8 grid cells of edge {h:.3g} m (this one needs {n_cells:.3g})",
+            )
+        self.dims_host = dims
+        self.n_cells = n_cells
+        self.h_host = float(h)
+        self.lo = ti.Vector.field(3, real, ())
+        self.h = ti.field(real, ())
+        self.dims = ti.Vector.field(3, ti.i32, ())
+        self.lo[None] = lo
+        self.h[None] = h
+        self.dims[None] = dims.astype(np.int32)
+        self.count = ti.field(ti.i32, n_cells)
+        self.start = ti.field(ti.i32, n_cells)
+        self.n_blocks = (n_cells + SCAN_BLOCK - 1) // SCAN_BLOCK
+        self.block = ti.field(ti.i32, self.n_blocks)
+        self.sorted = ti.field(ti.i32, capacity)
+        self.cell_of = ti.field(ti.i32, capacity)
+        self.slot_of = ti.field(ti.i32, capacity)
+
+    @ti.func
+    def cell3(self, p):
+        c = ti.cast(ti.floor((p - self.lo[None]) / self.h[None]), ti.i32)
+        d = self.dims[None]
+        return ti.max(ti.min(c, d - 1), 0)
+
+    @ti.func
+    def flat(self, c):
+        d = self.dims[None]
+        return (c[0] * d[1] + c[1]) * d[2] + c[2]
+
+    @ti.kernel
+    def clear(self):
+        for c in range(self.n_cells):
+            self.count[c] = 0
+
+    @ti.kernel
+    def scan(self):
+        # two-pass exclusive block scan (runs on the CPU backend)
+        for b in range(self.n_blocks):
+            s = 0
+            for c in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, self.n_cells)):
+                s += self.count[c]
+            self.block[b] = s
+        ti.loop_config(serialize=True)
+        for b in range(1, self.n_blocks):
+            self.block[b] += self.block[b - 1]
+        for b in range(self.n_blocks):
+            s = 0
+            if b > 0:
+                s = self.block[b - 1]
+            for c in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, self.n_cells)):
+                self.start[c] = s
+                s += self.count[c]
+
+
+@ti.data_oriented
+class NeighborSearch:
+    """Verlet neighbour lists of a :class:`~taichi_shotcrete.state.ParticleState`.
+
+    Args:
+        state: the particles.
+        lo, hi: the domain box [m]; particles outside it are removed by the integrator.
+        r_min, r_max: radius range the grid is sized for [m].
+        skin: Verlet skin [m].
+        max_neighbors: slots per owner (checked; the error names this setting).
+        split_ratio: particles with R > split_ratio * r_min go to the coarse level.
+    """
+
+    def __init__(self, state, lo, hi, r_min, r_max, skin, max_neighbors, split_ratio, real) -> None:
+        if not (max_neighbors >= 1):
+            raise SettingError("max_neighbors", max_neighbors, "an integer >= 1")
+        if not (skin > 0 and math.isfinite(skin)):
+            raise SettingError("skin", skin, "a finite value > 0 [m]")
+        if not (split_ratio >= 1.0):
+            raise SettingError("split_ratio", split_ratio, "a value >= 1")
+        self.state = state
+        n = state.capacity
+        self.K = int(max_neighbors)
+        self.r_min = float(r_min)
+        self.r_max = float(r_max)
+        self.r_split = min(self.r_max, split_ratio * self.r_min)
+        self.two_level = self.r_max > self.r_split * (1 + 1e-12)
+        self.skin_host = float(skin)
+        self.skin = ti.field(real, ())
+        self.skin[None] = skin
+        self.r_split_f = ti.field(real, ())
+        self.r_split_f[None] = self.r_split * (1 + 1e-12)
+        self.fine = DenseGrid(lo, hi, 2 * self.r_split + skin, n, real)
+        self.coarse = DenseGrid(lo, hi, 2 * self.r_max + skin, n, real) if self.two_level else None
+        self.nbr = ti.field(ti.i32, (n, self.K))
+        self.nbr_n = ti.field(ti.i32, n)
+        self.hist = ti.Vector.field(3, real, (n, self.K))
+        self.tag = ti.field(ti.i32, (n, self.K))
+        self.nbr2 = ti.field(ti.i32, (n, self.K))
+        self.nbr_n2 = ti.field(ti.i32, n)
+        self.hist2 = ti.Vector.field(3, real, (n, self.K))
+        self.tag2 = ti.field(ti.i32, (n, self.K))
+        self.x_build = ti.Vector.field(3, real, n)
+        self.max_needed = ti.field(ti.i32, ())
+        self.worst = ti.field(ti.i32, ())
+        self.builds = 0
+        self.tag.fill(-1)
+        self.tag2.fill(-1)
+
+    # ------------------------------------------------------------------ build
+    def build(self) -> tuple[int, int]:
+        """Rebuild the lists.
+
+        Returns:
+            (most slots any owner needed, that owner); the caller raises if the first
+            exceeds ``max_neighbors`` (the lists are then incomplete).
+        """
+        self.fine.clear()
+        if self.coarse is not None:
+            self.coarse.clear()
+        self._bin(self.fine, 0)
+        if self.coarse is not None:
+            self._bin(self.coarse, 1)
+        self.fine.scan()
+        self._scatter(self.fine, 0)
+        if self.coarse is not None:
+            self.coarse.scan()
+            self._scatter(self.coarse, 1)
+            self._search_two_level(self.coarse)
+        else:
+            self._search_one_level()
+        self._carry_history()
+        self.builds += 1
+        return int(self.max_needed[None]), int(self.worst[None])
+
+    @ti.func
+    def is_large(self, i):
+        return self.state.r[i] > self.r_split_f[None]
+
+    @ti.kernel
+    def _bin(self, g: ti.template(), level: ti.i32):
+        for i in range(self.state.n_used[None]):
+            if self.state.active[i] != 0 and ti.cast(self.is_large(i), ti.i32) == level:
+                c = g.flat(g.cell3(self.state.x[i]))
+                g.cell_of[i] = c
+                g.slot_of[i] = ti.atomic_add(g.count[c], 1)
+
+    @ti.kernel
+    def _scatter(self, g: ti.template(), level: ti.i32):
+        for i in range(self.state.n_used[None]):
+            if self.state.active[i] != 0 and ti.cast(self.is_large(i), ti.i32) == level:
+                c = g.cell_of[i]
+                g.sorted[g.start[c] + g.slot_of[i]] = i
+
+    @ti.func
+    def owns(self, i, j):
+        ri = self.state.r[i]
+        rj = self.state.r[j]
+        return (ri < rj) or (ri == rj and i < j)
+
+    @ti.func
+    def close(self, i, j):
+        d = self.state.x[j] - self.state.x[i]
+        reach = self.state.r[i] + self.state.r[j] + self.skin[None]
+        return d.norm_sqr() < reach * reach
+
+    @ti.func
+    def push_own(self, i, j):
+        s = self.nbr_n2[i]
+        if s < self.K:
+            self.nbr2[i, s] = j
+        self.nbr_n2[i] = s + 1
+
+    @ti.func
+    def push_atomic(self, i, j):
+        s = ti.atomic_add(self.nbr_n2[i], 1)
+        if s < self.K:
+            self.nbr2[i, s] = j
+
+    @ti.func
+    def stencil(self, g: ti.template(), i):
+        """Own pairs of particle i with members of grid g in the 27 cells around it."""
+        c0 = g.cell3(self.state.x[i])
+        d = g.dims[None]
+        for oi, oj, ok in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+            c = c0 + ti.Vector([oi, oj, ok])
+            if (c >= 0).all() and (c < d).all():
+                fc = g.flat(c)
+                s = g.start[fc]
+                for q in range(s, s + g.count[fc]):
+                    j = g.sorted[q]
+                    if j != i and self.owns(i, j) and self.close(i, j):
+                        self.push_own(i, j)
+
+    @ti.kernel
+    def _search_one_level(self):
+        self.max_needed[None] = 0
+        for i in range(self.state.n_used[None]):
+            self.nbr_n2[i] = 0
+        for i in range(self.state.n_used[None]):
+            if self.state.active[i] != 0:
+                self.stencil(self.fine, i)
+        self._finish()
+
+    @ti.kernel
+    def _search_two_level(self, coarse: ti.template()):
+        self.max_needed[None] = 0
+        for i in range(self.state.n_used[None]):
+            self.nbr_n2[i] = 0
+        # small-small: each small particle appends to its own list (no atomics)
+        for i in range(self.state.n_used[None]):
+            if self.state.active[i] != 0 and not self.is_large(i):
+                self.stencil(self.fine, i)
+        # large-large (own list) and large-small (small partner owns: atomic append)
+        for i in range(self.state.n_used[None]):
+            if self.state.active[i] != 0 and self.is_large(i):
+                self.stencil(coarse, i)
+                reach = self.state.r[i] + self.r_split_f[None] + self.skin[None]
+                lo = self.fine.cell3(self.state.x[i] - reach)
+                hi = self.fine.cell3(self.state.x[i] + reach)
+                for a in range(lo[0], hi[0] + 1):
+                    for b in range(lo[1], hi[1] + 1):
+                        for c in range(lo[2], hi[2] + 1):
+                            fc = self.fine.flat(ti.Vector([a, b, c]))
+                            s = self.fine.start[fc]
+                            for q in range(s, s + self.fine.count[fc]):
+                                j = self.fine.sorted[q]
+                                if self.close(i, j):
+                                    self.push_atomic(j, i)
+        self._finish()
+
+    @ti.func
+    def _finish(self):
+        for i in range(self.state.n_used[None]):
+            ti.atomic_max(self.max_needed[None], self.nbr_n2[i])
+        for i in range(self.state.n_used[None]):
+            if self.nbr_n2[i] == self.max_needed[None]:
+                self.worst[None] = i
+            self.x_build[i] = self.state.x[i]
+
+    @ti.kernel
+    def _carry_history(self):
+        zero = ti.Vector([0.0, 0.0, 0.0])
+        for i in range(self.state.n_used[None]):
+            n_new = ti.min(self.nbr_n2[i], self.K)
+            n_old = ti.min(self.nbr_n[i], self.K)
+            for k in range(n_new):
+                j = self.nbr2[i, k]
+                h = zero
+                t = -1
+                for q in range(n_old):
+                    if self.nbr[i, q] == j:
+                        h = self.hist[i, q]
+                        t = self.tag[i, q]
+                        break
+                self.hist2[i, k] = h
+                self.tag2[i, k] = t
+        for i in range(self.state.n_used[None]):
+            n_new = ti.min(self.nbr_n2[i], self.K)
+            self.nbr_n[i] = n_new
+            for k in range(n_new):
+                self.nbr[i, k] = self.nbr2[i, k]
+                self.hist[i, k] = self.hist2[i, k]
+                self.tag[i, k] = self.tag2[i, k]
+
+    # ------------------------------------------------------------------ host
+    def pairs(self) -> np.ndarray:
+        """All listed candidate pairs as a sorted (P, 2) array of (min, max) indices."""
+        n = self.state.count
+        cnt = self.nbr_n.to_numpy()[:n]
+        nb = self.nbr.to_numpy()[:n]
+        rows = [(i, nb[i, k]) for i in range(n) for k in range(cnt[i])]
+        if not rows:
+            return np.zeros((0, 2), dtype=np.int64)
+        a = np.sort(np.array(rows, dtype=np.int64), axis=1)
+        return a[np.lexsort((a[:, 1], a[:, 0]))]
