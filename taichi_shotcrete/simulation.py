@@ -127,6 +127,7 @@ class Simulation:
         self.hist_w = ti.Vector.field(3, r, (capacity, max(max_walls, 1)))
         self.tag_w = ti.field(ti.i32, (capacity, max(max_walls, 1)))
         self.wall_force = ti.Vector.field(3, r, max(max_walls, 1))
+        self.wall_acc = ti.Vector.field(3, r, max(max_walls, 1))
         self.rebuild = ti.field(ti.i32, ())
         self.removed_n = ti.field(ti.i32, ())
         self.removed_m = ti.field(r, ())
@@ -138,6 +139,8 @@ class Simulation:
 
         self.nbr: NeighborSearch | None = None
         self.forces: list = []
+        self.body_terms: list = []  # terms with a per-particle @ti.func force(sim, i)
+        self.kernel_terms: list = []  # terms with their own kernel apply(sim)
         self.writers: list[_Writer] = []
         self.time = 0.0
         self.steps = 0
@@ -168,9 +171,22 @@ class Simulation:
         return self.walls.add(wall, self.materials.index(wall.material))
 
     def add_force(self, term) -> None:
-        """Append a force term (an object with ``bind(sim)`` and ``apply(sim)``)."""
+        """Append a force term.
+
+        A term has ``bind(sim)`` and either a ``@ti.func force(sim, i)`` returning the force
+        on particle i [N] (compiled into the step's single force loop), or ``apply(sim)``
+        that launches its own kernel adding into ``state.f``.  Terms are structure: add them
+        before the first step.
+        """
+        if self.prepared:
+            raise SettingError("forces", type(term).__name__,
+                               "force terms added before the first step (they are compiled in)")
         term.bind(self)
         self.forces.append(term)
+        if hasattr(term, "force"):
+            self.body_terms.append(term)
+        else:
+            self.kernel_terms.append(term)
 
     def add_writer(self, fn: Callable, every: float) -> None:
         """Call ``fn(sim)`` after the step at which simulated time passes each multiple of
@@ -336,14 +352,10 @@ class Simulation:
         for _ in range(n):
             if self.rebuild[None] != 0:
                 self._build()
-            self._pair_forces()
-            if self.walls.walls:
-                self._wall_forces()
-            for term in self.forces:
+            self._forces()
+            for term in self.kernel_terms:
                 term.apply(self)
             self._integrate()
-            if self.walls.walls:
-                self.walls.move(self.dt)
             self.steps += 1
             self.time += dt
             if self.steps % self.check_every == 0:
@@ -388,69 +400,86 @@ class Simulation:
             bar.close()
 
     @ti.kernel
-    def _pair_forces(self):
-        dt = self.dt[None]
+    def _forces(self):
+        """All forces of one step in one parallel loop: owned contacts (partner by atomic
+        add), walls, and every body-force term's ``force(sim, i)``."""
         for i in range(self.state.n_used[None]):
             if self.state.active[i] != 0:
-                fi = ti.Vector([0.0, 0.0, 0.0])
-                ti_ = ti.Vector([0.0, 0.0, 0.0])
-                xi = self.state.x[i]
-                ri = self.state.r[i]
-                mi = self.state.m[i]
-                ai = self.state.mat[i]
-                for k in range(self.nbr.nbr_n[i]):
-                    j = self.nbr.nbr[i, k]
-                    dx = self.state.x[j] - xi
-                    d = dx.norm()
-                    gap = d - ri - self.state.r[j]
-                    if self.state.active[j] != 0 and gap < 0.0 and d > 0.0:
-                        n = dx / d
-                        arm_i = (ri + 0.5 * gap) * n
-                        arm_j = arm_i - dx
-                        vrel = (self.state.v[j] + self.state.w[j].cross(arm_j)) - (self.state.v[i] + self.state.w[i].cross(arm_i))
-                        mj = self.state.m[j]
-                        aj = self.state.mat[j]
-                        kn, ks = stiffness(self.p_kn[ai, aj], self.p_ks[ai, aj], self.p_em[ai, aj],
-                                           self.p_kr[ai, aj], ri, self.state.r[j], False)
-                        F, fs, fn = linear_force(gap, n, vrel, self.nbr.hist[i, k], kn, ks,
-                                                 self.p_mu[ai, aj], self.p_bn[ai, aj], self.p_bs[ai, aj],
-                                                 self.p_nt[ai, aj], mi * mj / (mi + mj), dt)
-                        self.nbr.hist[i, k] = fs
-                        fi += F
-                        ti_ += arm_i.cross(F)
-                        self.state.f[j] -= F
-                        self.state.t[j] -= arm_j.cross(F)
-                    else:
-                        self.nbr.hist[i, k] = ti.Vector([0.0, 0.0, 0.0])
+                fi, mi = self._pair_forces_of(i)
+                if ti.static(self.walls.capacity > 0):
+                    fw, mw = self._wall_forces_of(i)
+                    fi += fw
+                    mi += mw
+                for term in ti.static(self.body_terms):
+                    fi += term.force(self, i)
                 self.state.f[i] += fi
-                self.state.t[i] += ti_
+                self.state.t[i] += mi
 
-    @ti.kernel
-    def _wall_forces(self):
+    @ti.func
+    def _pair_forces_of(self, i):
         dt = self.dt[None]
+        fi = ti.Vector([0.0, 0.0, 0.0])
+        ti_ = ti.Vector([0.0, 0.0, 0.0])
+        xi = self.state.x[i]
+        ri = self.state.r[i]
+        mi = self.state.m[i]
+        ai = self.state.mat[i]
+        for k in range(self.nbr.nbr_n[i]):
+            j = self.nbr.nbr[i, k]
+            dx = self.state.x[j] - xi
+            rsum = ri + self.state.r[j]
+            d2 = dx.norm_sqr()
+            if self.state.active[j] != 0 and d2 < rsum * rsum and d2 > 0.0:
+                d = ti.sqrt(d2)
+                gap = d - rsum
+                n = dx / d
+                arm_i = (ri + 0.5 * gap) * n
+                arm_j = arm_i - dx
+                vrel = (self.state.v[j] + self.state.w[j].cross(arm_j)) - (self.state.v[i] + self.state.w[i].cross(arm_i))
+                mj = self.state.m[j]
+                aj = self.state.mat[j]
+                kn, ks = stiffness(self.p_kn[ai, aj], self.p_ks[ai, aj], self.p_em[ai, aj],
+                                   self.p_kr[ai, aj], ri, self.state.r[j], False)
+                F, fs, fn = linear_force(gap, n, vrel, self.nbr.hist[i, k], kn, ks,
+                                         self.p_mu[ai, aj], self.p_bn[ai, aj], self.p_bs[ai, aj],
+                                         self.p_nt[ai, aj], mi * mj / (mi + mj), dt)
+                self.nbr.hist[i, k] = fs
+                fi += F
+                self.state.f[j] -= F
+                ft = F - F.dot(n) * n
+                if ft.norm_sqr() > 0.0:  # a purely normal force has no moment about centres
+                    ti_ += arm_i.cross(F)
+                    self.state.t[j] -= arm_j.cross(F)
+            elif self.nbr.hist[i, k].norm_sqr() > 0.0:
+                # contact lost: forget its shear history (written only when there is one)
+                self.nbr.hist[i, k] = ti.Vector([0.0, 0.0, 0.0])
+        return fi, ti_
+
+    @ti.func
+    def _wall_forces_of(self, i):
+        dt = self.dt[None]
+        fi = ti.Vector([0.0, 0.0, 0.0])
+        ti_ = ti.Vector([0.0, 0.0, 0.0])
         for w in range(self.walls.count[None]):
-            self.wall_force[w] = ti.Vector([0.0, 0.0, 0.0])
-        for i in range(self.state.n_used[None]):
-            if self.state.active[i] != 0:
-                for w in range(self.walls.count[None]):
-                    sd, n, q = self.walls.surface(w, self.state.x[i])
-                    gap = sd - self.state.r[i]
-                    if gap < 0.0:
-                        ai = self.state.mat[i]
-                        aw = self.walls.mat[w]
-                        arm = (self.state.r[i] + 0.5 * gap) * n
-                        vrel = self.walls.vel[w] - (self.state.v[i] + self.state.w[i].cross(arm))
-                        kn, ks = stiffness(self.p_kn[ai, aw], self.p_ks[ai, aw], self.p_em[ai, aw],
-                                           self.p_kr[ai, aw], self.state.r[i], self.state.r[i], True)
-                        F, fs, fn = linear_force(gap, n, vrel, self.hist_w[i, w], kn, ks,
-                                                 self.p_mu[ai, aw], self.p_bn[ai, aw], self.p_bs[ai, aw],
-                                                 self.p_nt[ai, aw], self.state.m[i], dt)
-                        self.hist_w[i, w] = fs
-                        self.state.f[i] += F
-                        self.state.t[i] += arm.cross(F)
-                        self.wall_force[w] -= F
-                    else:
-                        self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
+            sd, n, q = self.walls.surface(w, self.state.x[i])
+            gap = sd - self.state.r[i]
+            if gap < 0.0:
+                ai = self.state.mat[i]
+                aw = self.walls.mat[w]
+                arm = (self.state.r[i] + 0.5 * gap) * n
+                vrel = self.walls.vel[w] - (self.state.v[i] + self.state.w[i].cross(arm))
+                kn, ks = stiffness(self.p_kn[ai, aw], self.p_ks[ai, aw], self.p_em[ai, aw],
+                                   self.p_kr[ai, aw], self.state.r[i], self.state.r[i], True)
+                F, fs, fn = linear_force(gap, n, vrel, self.hist_w[i, w], kn, ks,
+                                         self.p_mu[ai, aw], self.p_bn[ai, aw], self.p_bs[ai, aw],
+                                         self.p_nt[ai, aw], self.state.m[i], dt)
+                self.hist_w[i, w] = fs
+                fi += F
+                ti_ += arm.cross(F)
+                self.wall_acc[w] -= F
+            elif self.hist_w[i, w].norm_sqr() > 0.0:
+                self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
+        return fi, ti_
 
     @ti.kernel
     def _integrate(self):
@@ -458,8 +487,14 @@ class Simulation:
         lo = self.lo[None]
         hi = self.hi[None]
         half = 0.5 * self.nbr.skin[None]
-        for i in range(self.state.n_used[None]):
-            if self.state.active[i] != 0:
+        nw = self.walls.count[None]
+        for i in range(ti.max(self.state.n_used[None], nw)):
+            if i < nw:
+                # forces of this step are complete: publish them, move walls
+                self.wall_force[i] = self.wall_acc[i]
+                self.wall_acc[i] = ti.Vector([0.0, 0.0, 0.0])
+                self.walls.translate(i, dt)
+            if i < self.state.n_used[None] and self.state.active[i] != 0:
                 alpha = self.alpha[self.state.mat[i]]
                 F = local_damping(self.state.f[i], self.state.v[i], alpha)
                 T = local_damping(self.state.t[i], self.state.w[i], alpha)
@@ -473,8 +508,9 @@ class Simulation:
                     self.removed_m[None] += self.state.m[i]
                 elif (p - self.nbr.x_build[i]).norm_sqr() > half * half:
                     self.rebuild[None] = 1
-            self.state.f[i] = ti.Vector([0.0, 0.0, 0.0])
-            self.state.t[i] = ti.Vector([0.0, 0.0, 0.0])
+            if i < self.state.n_used[None]:
+                self.state.f[i] = ti.Vector([0.0, 0.0, 0.0])
+                self.state.t[i] = ti.Vector([0.0, 0.0, 0.0])
 
     @ti.kernel
     def _remove_outside(self):

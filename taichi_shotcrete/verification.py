@@ -315,15 +315,24 @@ def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int) -
     sim = _sim(table, domain=(lo, hi), capacity=len(r), dt=1e-7, max_neighbors=64, skin=skin)
     sim.add_particles(x, r, "ball")
     sim.prepare()
-    got = sim.nbr.pairs()
-    active = sim.state.active.to_numpy()[: len(r)]
-    want = brute_force_pairs(x, r, skin, active)
-    a = {tuple(p) for p in got.tolist()}
-    b = {tuple(p) for p in want.tolist()}
-    mismatch = len(a ^ b) + (len(got) - len(a))  # missing, extra, or listed twice
-    return _result(name, mismatch, 0, 0, f"dense grid vs brute force, {len(r)} spheres, radius ratio "
-                   f"{r.max() / r.min():.1f}: pairs missing, extra or repeated", relative=False,
-                   pairs=len(b), two_level=sim.nbr.two_level, removed=sim.removed_count)
+
+    def mismatches() -> tuple[int, int]:
+        got = sim.nbr.pairs()
+        active = sim.state.active.to_numpy()[: len(r)]
+        want = brute_force_pairs(sim.state.x.to_numpy()[: len(r)], r, skin, active)
+        a = {tuple(p) for p in got.tolist()}
+        b = {tuple(p) for p in want.tolist()}
+        return len(a ^ b) + (len(got) - len(a)), len(b)  # missing, extra, or listed twice
+
+    bad1, pairs1 = mismatches()
+    # move everything and rebuild: cells left by the first build must not leak into the second
+    x2 = np.clip(x + rng.uniform(-4e-3, 4e-3, x.shape), lo, hi)
+    sim.state.x.from_numpy(np.vstack([x2, np.zeros((sim.state.capacity - len(r), 3))]))
+    sim._build()
+    bad2, pairs2 = mismatches()
+    return _result(name, bad1 + bad2, 0, 0, f"dense grid vs brute force, {len(r)} spheres, radius ratio "
+                   f"{r.max() / r.min():.1f}, two builds: pairs missing, extra or repeated", relative=False,
+                   pairs=[pairs1, pairs2], two_level=sim.nbr.two_level, removed=sim.removed_count)
 
 
 def case_grid_mono() -> CaseResult:

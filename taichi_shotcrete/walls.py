@@ -222,8 +222,8 @@ class WallSet:
                 nrm = -nrm
         return sd, nrm, q
 
-    @ti.kernel
-    def move(self, dt: ti.template()):
-        for w in range(self.count[None]):
-            if self.kind[w] == PLANE:
-                self.p[w] += self.vel[w] * dt[None]
+    @ti.func
+    def translate(self, w, dt):
+        """Move plane w by its velocity over dt (cones are fixed)."""
+        if self.kind[w] == PLANE:
+            self.p[w] += self.vel[w] * dt

@@ -29,11 +29,6 @@ class Gravity:
         if self.g is not None:
             self.g[None] = self.g_host
 
-    def apply(self, sim) -> None:
-        self._apply(sim.state)
-
-    @ti.kernel
-    def _apply(self, s: ti.template()):
-        for i in range(s.n_used[None]):
-            if s.active[i] != 0:
-                s.f[i] += s.m[i] * self.g[None]
+    @ti.func
+    def force(self, sim: ti.template(), i):
+        return sim.state.m[i] * self.g[None]

@@ -1,12 +1,14 @@
-"""Dense-grid neighbour search (counting sort, CPU-safe scan) with Verlet lists.
+"""Dense-grid neighbour search (counting sort, no per-cell capacity) with Verlet lists.
 
 How it works
 ------------
 * **Counting sort, no per-cell capacity.**  Every active particle is binned into a dense grid
-  over the domain: count per cell (atomic), exclusive scan, scatter.  Nothing can overflow a
-  cell, so nothing is written into a neighbouring cell silently.  The scan is a two-pass block
-  scan written here, because ``ti.algorithms.PrefixSumExecutor`` does not run on the CPU
-  backend.
+  over the domain: count per cell (atomic), one range of the sorted array per occupied cell,
+  scatter.  Nothing can overflow a cell, so nothing is written into a neighbouring cell
+  silently.  Instead of a prefix scan over all cells (``ti.algorithms.PrefixSumExecutor``
+  does not run on the CPU backend, and a scan over millions of empty cells is wasted), each
+  occupied cell takes its range with one atomic add, and a build clears only the cells the
+  previous one filled: O(particles) per build whatever the domain's size.
 * **Verlet lists with a skin.**  Candidate pairs closer than R_i + R_j + skin are stored per
   owner in fixed slots (``max_neighbors``, checked).  The lists are rebuilt when any particle
   has moved more than skin/2 since the last build, so no pair can come into contact unseen.
@@ -33,22 +35,29 @@ import taichi as ti
 
 from ..errors import SettingError
 
-SCAN_BLOCK = 4096
+MAX_CELLS = 60_000_000
 
 
 @ti.data_oriented
 class DenseGrid:
-    """One level of the dense grid: cells of edge ``h`` over [lo, lo + dims * h)."""
+    """One level of the dense grid: cells of edge ``h`` over [lo, lo + dims * h).
+
+    The cell arrays are dense, but no pass ever walks all cells: a build clears only the
+    cells the previous build filled, and gives each occupied cell its range of the sorted
+    array with one atomic add per cell (the ranges' order does not matter), so a build costs
+    O(particles) even for a domain of millions of cells.
+    """
 
     def __init__(self, lo, hi, h: float, capacity: int, real) -> None:
         lo = np.asarray(lo, float)
         hi = np.asarray(hi, float)
         dims = np.maximum(np.ceil((hi - lo) / h).astype(np.int64), 1)
         n_cells = int(np.prod(dims))
-        if n_cells > 200_000_000:
+        if n_cells > MAX_CELLS:
             raise SettingError(
                 "domain", (tuple(lo), tuple(hi)),
-                f"a box of at most 2e8 grid cells of edge {h:.3g} m (this one needs {n_cells:.3g})",
+                f"a box of at most {MAX_CELLS:.0e} grid cells of edge {h:.3g} m "
+                f"(this one needs {n_cells:.3g}); shrink the domain or raise skin",
             )
         self.dims_host = dims
         self.n_cells = n_cells
@@ -61,11 +70,11 @@ class DenseGrid:
         self.dims[None] = dims.astype(np.int32)
         self.count = ti.field(ti.i32, n_cells)
         self.start = ti.field(ti.i32, n_cells)
-        self.n_blocks = (n_cells + SCAN_BLOCK - 1) // SCAN_BLOCK
-        self.block = ti.field(ti.i32, self.n_blocks)
+        self.total = ti.field(ti.i32, ())
         self.sorted = ti.field(ti.i32, capacity)
         self.cell_of = ti.field(ti.i32, capacity)
         self.slot_of = ti.field(ti.i32, capacity)
+        self.binned = ti.field(ti.i32, capacity)  # 1 if binned by the last build
 
     @ti.func
     def cell3(self, p):
@@ -77,30 +86,6 @@ class DenseGrid:
     def flat(self, c):
         d = self.dims[None]
         return (c[0] * d[1] + c[1]) * d[2] + c[2]
-
-    @ti.kernel
-    def clear(self):
-        for c in range(self.n_cells):
-            self.count[c] = 0
-
-    @ti.kernel
-    def scan(self):
-        # two-pass exclusive block scan (runs on the CPU backend)
-        for b in range(self.n_blocks):
-            s = 0
-            for c in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, self.n_cells)):
-                s += self.count[c]
-            self.block[b] = s
-        ti.loop_config(serialize=True)
-        for b in range(1, self.n_blocks):
-            self.block[b] += self.block[b - 1]
-        for b in range(self.n_blocks):
-            s = 0
-            if b > 0:
-                s = self.block[b - 1]
-            for c in range(b * SCAN_BLOCK, ti.min((b + 1) * SCAN_BLOCK, self.n_cells)):
-                self.start[c] = s
-                s += self.count[c]
 
 
 @ti.data_oriented
@@ -160,16 +145,10 @@ class NeighborSearch:
             (most slots any owner needed, that owner); the caller raises if the first
             exceeds ``max_neighbors`` (the lists are then incomplete).
         """
-        self.fine.clear()
-        if self.coarse is not None:
-            self.coarse.clear()
         self._bin(self.fine, 0)
-        if self.coarse is not None:
-            self._bin(self.coarse, 1)
-        self.fine.scan()
         self._scatter(self.fine, 0)
         if self.coarse is not None:
-            self.coarse.scan()
+            self._bin(self.coarse, 1)
             self._scatter(self.coarse, 1)
             self._search_two_level(self.coarse)
         else:
@@ -184,16 +163,28 @@ class NeighborSearch:
 
     @ti.kernel
     def _bin(self, g: ti.template(), level: ti.i32):
+        """Clear the cells the last build filled, then count particles per cell."""
+        for i in range(self.state.capacity):
+            if g.binned[i] != 0:
+                g.count[g.cell_of[i]] = 0
+                g.binned[i] = 0
+        g.total[None] = 0
         for i in range(self.state.n_used[None]):
             if self.state.active[i] != 0 and ti.cast(self.is_large(i), ti.i32) == level:
                 c = g.flat(g.cell3(self.state.x[i]))
                 g.cell_of[i] = c
+                g.binned[i] = 1
                 g.slot_of[i] = ti.atomic_add(g.count[c], 1)
 
     @ti.kernel
     def _scatter(self, g: ti.template(), level: ti.i32):
+        """Give each occupied cell a range of the sorted array, then place the particles."""
         for i in range(self.state.n_used[None]):
-            if self.state.active[i] != 0 and ti.cast(self.is_large(i), ti.i32) == level:
+            if g.binned[i] != 0 and g.slot_of[i] == 0:
+                c = g.cell_of[i]
+                g.start[c] = ti.atomic_add(g.total[None], g.count[c])
+        for i in range(self.state.n_used[None]):
+            if g.binned[i] != 0:
                 c = g.cell_of[i]
                 g.sorted[g.start[c] + g.slot_of[i]] = i
 
@@ -231,8 +222,9 @@ class NeighborSearch:
             c = c0 + ti.Vector([oi, oj, ok])
             if (c >= 0).all() and (c < d).all():
                 fc = g.flat(c)
+                cnt = g.count[fc]
                 s = g.start[fc]
-                for q in range(s, s + g.count[fc]):
+                for q in range(s, s + cnt):
                     j = g.sorted[q]
                     if j != i and self.owns(i, j) and self.close(i, j):
                         self.push_own(i, j)
@@ -267,8 +259,9 @@ class NeighborSearch:
                     for b in range(lo[1], hi[1] + 1):
                         for c in range(lo[2], hi[2] + 1):
                             fc = self.fine.flat(ti.Vector([a, b, c]))
+                            cnt = self.fine.count[fc]
                             s = self.fine.start[fc]
-                            for q in range(s, s + self.fine.count[fc]):
+                            for q in range(s, s + cnt):
                                 j = self.fine.sorted[q]
                                 if self.close(i, j):
                                     self.push_atomic(j, i)
