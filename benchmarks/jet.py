@@ -72,11 +72,13 @@ def initial_state(path: str | None) -> np.ndarray:
 def main(argv=None) -> dict:
     p = C.parser(__doc__.splitlines()[0])
     p.add_argument("--side", type=float, default=0.9, help="domain half width sideways [m]")
+    p.add_argument("--n", type=int, default=N,
+                   help=f"use only the first n spheres of the RSA set (default {N}: the scene as defined)")
     args = p.parse_args(argv)
     import taichi_shotcrete as ts
     from taichi_shotcrete.simulation import Simulation
 
-    x = initial_state(args.init)
+    x = initial_state(args.init) if args.n == N else rsa_cylinder(args.n)
     ts.init(arch=args.arch, precision=args.precision, threads=args.threads)
     s = args.side
     sim = Simulation(C.materials(), ((-0.01, -s, -s), (WALL_X + 2e-3, s, s)), capacity=len(x),

@@ -50,7 +50,7 @@ def cmd_verify(args) -> int:
     if args.json:
         keys = ("name", "measured", "expected", "rel_error", "tolerance", "passed")
         print(json.dumps([{k: r.as_dict()[k] for k in keys} | {"description": r.description}
-                          for r in results], indent=1))
+                          for r in results], indent=1), file=args.out)
     else:
         failed = [r.name for r in results if not r.passed]
         print(f"{len(results) - len(failed)} passed, {len(failed)} failed")
@@ -69,10 +69,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import contextlib
+    import os
+
     from .errors import SettingError
 
     args = build_parser().parse_args(argv)
+    machine = getattr(args, "json", False)
+    if machine:
+        # keep stdout a clean JSON document: Taichi's banner would go there
+        os.environ["ENABLE_TAICHI_HEADER_PRINT"] = "0"
     try:
+        if machine:
+            real_stdout = sys.stdout
+            with contextlib.redirect_stdout(sys.stderr):
+                args.out = real_stdout
+                return args.func(args)
+        args.out = sys.stdout
         return args.func(args)
     except SettingError as e:
         print(f"shotcrete: error: {e}", file=sys.stderr)

@@ -102,3 +102,11 @@ def real():
 
     s = ensure_init()
     return ti.f64 if s.precision == "f64" else ti.f32
+
+
+def np_real():
+    """The numpy dtype matching :func:`real`."""
+    import numpy as np
+
+    s = ensure_init()
+    return np.float64 if s.precision == "f64" else np.float32

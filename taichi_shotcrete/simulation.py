@@ -32,7 +32,7 @@ from .integrate import local_damping
 from .materials import MaterialTable
 from .neighbor.grid import NeighborSearch
 from .state import ParticleState
-from .walls import Cone, Plane, WallSet
+from .walls import PLANE, Cone, Plane, WallSet
 
 
 @dataclass
@@ -217,15 +217,16 @@ class Simulation:
                     for k in arrays:
                         arrays[k][i, j] = getattr(p, k)
                     nt[i, j] = int(p.dp_no_tension)
-        self.p_kn.from_numpy(arrays["kn"])
-        self.p_ks.from_numpy(arrays["ks"])
-        self.p_mu.from_numpy(arrays["mu"])
-        self.p_bn.from_numpy(arrays["beta"])
-        self.p_bs.from_numpy(arrays["beta_s"])
-        self.p_em.from_numpy(arrays["emod"])
-        self.p_kr.from_numpy(arrays["kratio"])
+        f = runtime.np_real()
+        self.p_kn.from_numpy(arrays["kn"].astype(f))
+        self.p_ks.from_numpy(arrays["ks"].astype(f))
+        self.p_mu.from_numpy(arrays["mu"].astype(f))
+        self.p_bn.from_numpy(arrays["beta"].astype(f))
+        self.p_bs.from_numpy(arrays["beta_s"].astype(f))
+        self.p_em.from_numpy(arrays["emod"].astype(f))
+        self.p_kr.from_numpy(arrays["kratio"].astype(f))
         self.p_nt.from_numpy(nt)
-        al = np.zeros(M)
+        al = np.zeros(M, dtype=f)
         for i, m in enumerate(self.materials.materials):
             al[i] = m.local_damping
         self.alpha.from_numpy(al)
@@ -461,6 +462,11 @@ class Simulation:
         fi = ti.Vector([0.0, 0.0, 0.0])
         ti_ = ti.Vector([0.0, 0.0, 0.0])
         for w in range(self.walls.count[None]):
+            # quick reject for planes before the general surface query
+            if self.walls.kind[w] == PLANE and self.walls.plane_distance(w, self.state.x[i]) >= self.state.r[i]:
+                if self.hist_w[i, w].norm_sqr() > 0.0:
+                    self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
+                continue
             sd, n, q = self.walls.surface(w, self.state.x[i])
             gap = sd - self.state.r[i]
             if gap < 0.0:

@@ -327,7 +327,7 @@ def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int) -
     bad1, pairs1 = mismatches()
     # move everything and rebuild: cells left by the first build must not leak into the second
     x2 = np.clip(x + rng.uniform(-4e-3, 4e-3, x.shape), lo, hi)
-    sim.state.x.from_numpy(np.vstack([x2, np.zeros((sim.state.capacity - len(r), 3))]))
+    sim.state.x.from_numpy(np.vstack([x2, np.zeros((sim.state.capacity - len(r), 3))]).astype(runtime.np_real()))
     sim._build()
     bad2, pairs2 = mismatches()
     return _result(name, bad1 + bad2, 0, 0, f"dense grid vs brute force, {len(r)} spheres, radius ratio "

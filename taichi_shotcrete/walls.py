@@ -176,7 +176,7 @@ class WallSet:
         sd = 0.0
         nrm = ti.Vector([0.0, 0.0, 1.0])
         q = x
-        if self.kind[w] == PLANE:
+        if self.kind[w] == PLANE:  # PLANE: cheap; callers may pre-test plane_distance()
             pn = self.n[w]
             sd = (x - self.p[w]).dot(pn)
             nrm = -pn
@@ -221,6 +221,11 @@ class WallSet:
                 sd = -dist
                 nrm = -nrm
         return sd, nrm, q
+
+    @ti.func
+    def plane_distance(self, w, x):
+        """Signed distance to plane w (only meaningful when kind[w] == PLANE)."""
+        return (x - self.p[w]).dot(self.n[w])
 
     @ti.func
     def translate(self, w, dt):

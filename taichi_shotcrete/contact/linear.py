@@ -27,11 +27,13 @@ import taichi as ti
 @ti.func
 def rotate_into_plane(fs, n):
     """Project a stored shear vector onto the plane normal to ``n``, keeping its length."""
-    mag0 = fs.norm()
-    out = fs - fs.dot(n) * n
-    mag1 = out.norm()
-    if mag1 > 0.0:
-        out *= mag0 / mag1
+    out = fs
+    m0 = fs.norm_sqr()
+    if m0 > 0.0:
+        out = fs - fs.dot(n) * n
+        m1 = out.norm_sqr()
+        if m1 > 0.0:
+            out *= ti.sqrt(m0 / m1)
     return out
 
 
@@ -74,18 +76,18 @@ def linear_force(gap, n, vrel, fs_old, kn, ks, mu, beta_n, beta_s, no_tension, m
     vn = vrel.dot(n)
     vt = vrel - vn * n
     fn_lin = kn * (-gap)
-    fn_d = -2.0 * beta_n * ti.sqrt(m_c * kn) * vn
-    fn = fn_lin + fn_d
+    fn = fn_lin
+    if beta_n > 0.0:
+        fn -= 2.0 * beta_n * ti.sqrt(m_c * kn) * vn
     if no_tension != 0 and fn < 0.0:
         fn = 0.0
     fs = rotate_into_plane(fs_old, n) + ks * dt * vt
     fs_lim = mu * fn_lin
-    fs_mag = fs.norm()
+    fs_mag2 = fs.norm_sqr()
     fs_total = fs
-    if fs_mag > fs_lim:
-        if fs_mag > 0.0:
-            fs *= fs_lim / fs_mag
+    if fs_mag2 > fs_lim * fs_lim:
+        fs *= fs_lim / ti.sqrt(fs_mag2)
         fs_total = fs
-    else:
+    elif beta_s > 0.0:
         fs_total = fs + 2.0 * beta_s * ti.sqrt(m_c * ks) * vt
     return -fn * n + fs_total, fs, fn

@@ -1,0 +1,89 @@
+"""Benchmarks and scene scripts run for a few steps; the pack benchmark reproduces the peers'
+end state (kinetic energy) code to code."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+
+
+def test_pack_smoke(capsys, tmp_path):
+    import pack
+
+    dump = tmp_path / "final.txt"
+    out = pack.main(["--n", "5", "--steps", "20", "--threads", "1", "--json", "--dump", str(dump)])
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("n_particles", "steps", "seconds", "particle_steps_per_s", "contacts_per_particle", "peak_rss_mb"):
+        assert key in printed
+    assert printed["n_particles"] == 125 and out["removed"] == 0
+    table = np.loadtxt(dump)
+    assert table.shape == (125, 6)
+
+
+def test_jet_smoke(capsys):
+    import jet
+
+    out = jet.main(["--n", "300", "--steps", "20", "--threads", "1", "--json"])
+    assert out["n_particles"] == 300
+    assert out["removed"] == 0
+
+
+def test_jet_initial_state_is_the_specified_rsa():
+    """The first spheres of our RSA placement are deterministic and non-overlapping."""
+    import jet
+
+    x = jet.rsa_cylinder(400)
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1) + np.eye(len(x))
+    assert d.min() >= 2 * 2.5e-3
+    assert (np.hypot(x[:, 1], x[:, 2]) <= jet.RCYL - 2.5e-3 + 1e-12).all()
+    np.testing.assert_array_equal(x, jet.rsa_cylinder(400))
+
+
+PEERS_INIT = os.path.join(ROOT, "..", "shared", "bench", "peers", "gen_init.py")
+
+
+@pytest.mark.skipif(not os.path.exists(PEERS_INIT), reason="the peers' scripts are not beside this checkout")
+def test_jet_rsa_equals_peers_generator(tmp_path):
+    """Our RSA gives exactly the peers' initial jet state (first 400 spheres)."""
+    import jet
+
+    code = (
+        "import sys; sys.path.insert(0, %r); import common as C; C.JET_N = 400; "
+        "import gen_init as G; import numpy as np; p, _ = G.jet_positions(); np.save(%r, p)"
+    ) % (os.path.dirname(PEERS_INIT), str(tmp_path / "p.npy"))
+    subprocess.run([sys.executable, "-c", code], check=True)
+    np.testing.assert_array_equal(np.load(tmp_path / "p.npy"), jet.rsa_cylinder(400))
+
+
+def test_pack20_kinetic_energy_matches_peers():
+    """pack n=20 after 50 + 5000 steps: the three peer codes agree on KE = 5.2418e-7 J to ~1e-5."""
+    import pack
+
+    out = pack.main(["--n", "20", "--threads", "1"])
+    assert out["kinetic_energy_j"] == pytest.approx(5.2418e-7, rel=1e-4)
+
+
+def test_nozzle_demo_scene(tmp_path):
+    sys.path.insert(0, os.path.join(ROOT, "scenes"))
+    import nozzle_jet
+
+    s = nozzle_jet.main(["--n", "60", "--distance", "0.1", "--threads", "1", "--out", str(tmp_path)])
+    assert s["balls"] == 60
+    assert (tmp_path / "summary.json").exists()
+    # every ball is accounted for: still in the domain or removed with its mass
+    assert s["removed"] <= 60
+
+
+def test_nozzle_demo_rejects_bad_angle():
+    sys.path.insert(0, os.path.join(ROOT, "scenes"))
+    import nozzle_jet
+    from taichi_shotcrete.errors import SettingError
+
+    with pytest.raises(SettingError, match="angle"):
+        nozzle_jet.main(["--angle", "60"])
