@@ -6,7 +6,7 @@ Importing the package does not import Taichi; the first use of a Taichi-backed n
 __version__ = "0.1.0"
 
 from .errors import SettingError, SimulationError
-from .materials import LinearContact, Material, MaterialTable
+from .materials import LinearContact, Material, MaterialTable, ParallelBond
 from .runtime import init
 
 _LAZY = {"Cone": "walls", "Plane": "walls", "Simulation": "simulation"}
@@ -25,6 +25,7 @@ __all__ = [
     "LinearContact",
     "Material",
     "MaterialTable",
+    "ParallelBond",
     "Plane",
     "SettingError",
     "Simulation",

@@ -82,6 +82,45 @@ class LinearContact:
         return tuple(f.name for f in fields(cls))
 
 
+@dataclass(frozen=True)
+class ParallelBond:
+    """Parameters of the linear parallel bond (PFC ``linearpbond``) for one material pair.
+
+    Attributes:
+        kn: bond normal stiffness k̄n [Pa/m].
+        ks: bond shear stiffness k̄s [Pa/m].
+        ten: tensile strength σ̄_c [Pa].
+        coh: cohesion c̄ [Pa].
+        fa_deg: friction angle φ̄ [deg] of the shear envelope τ̄_c = c̄ - σ tan φ̄.
+        lam: radius multiplier λ̄ [-] (Table 6 "contact radius"): R̄ = λ̄ min(R_A, R_B).
+        mcf: moment contribution factor β̄ [-] in the peak stresses.
+        form_on_contact: form a bond (forces from zero) whenever this pair comes into contact.
+    """
+
+    kn: float = 1e9
+    ks: float = 1e9
+    ten: float = 1e6
+    coh: float = 1e6
+    fa_deg: float = 0.0
+    lam: float = 1.0
+    mcf: float = 1.0
+    form_on_contact: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("kn", "ks", "ten", "coh", "lam", "mcf"):
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise SettingError(f"pb_{name}", v, "a finite value >= 0")
+        if not (self.lam > 0):
+            raise SettingError("lambda", self.lam, "a radius multiplier > 0")
+        if not (0 <= self.fa_deg < 90):
+            raise SettingError("pb_fa", self.fa_deg, "0 <= friction angle < 90 [deg]")
+
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
 def did_you_mean(word: str, choices) -> str:
     """A 'did you mean' hint for a misspelt name, or an empty string."""
     close = difflib.get_close_matches(word, list(choices), n=1)
@@ -100,6 +139,7 @@ class MaterialTable:
     materials: list[Material]
     max_materials: int = 8
     _pairs: dict[tuple[int, int], LinearContact] = field(default_factory=dict)
+    _bonds: dict[tuple[int, int], ParallelBond] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         names = [m.name for m in self.materials]
@@ -153,3 +193,24 @@ class MaterialTable:
 
     def has_pair(self, i: int, j: int) -> bool:
         return (min(i, j), max(i, j)) in self._pairs
+
+    def set_bond(self, a: str, b: str, params: ParallelBond | None = None, **kw) -> None:
+        """Give pair (a, b) a parallel bond; ``params=None`` and no keywords removes it."""
+        i, j = sorted((self.index(a), self.index(b)))
+        if params is None and not kw:
+            self._bonds.pop((i, j), None)
+            return
+        base = params if params is not None else self._bonds.get((i, j), ParallelBond())
+        for k in kw:
+            if k not in ParallelBond.keys():
+                raise SettingError(f"contacts.{a}_{b}.{k}", kw[k], f"one of {', '.join(ParallelBond.keys())}",
+                                   did_you_mean(k, ParallelBond.keys()))
+        self._bonds[(i, j)] = replace(base, **kw)
+
+    def bond(self, i: int, j: int) -> ParallelBond | None:
+        """Bond parameters of pair (i, j) by index, or None if the pair does not bond."""
+        return self._bonds.get((min(i, j), max(i, j)))
+
+    @property
+    def any_bond(self) -> bool:
+        return bool(self._bonds)

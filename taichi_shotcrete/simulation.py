@@ -27,6 +27,7 @@ import taichi as ti
 
 from . import runtime
 from .contact.linear import linear_force, stiffness
+from .contact.parallel_bond import BROKEN_SHEAR, BROKEN_TENSION, INTACT, bond_failure, bond_geometry, bond_stresses, bond_update
 from .errors import SettingError, SimulationError
 from .integrate import local_damping
 from .materials import MaterialTable
@@ -60,6 +61,7 @@ class Simulation:
         split_ratio: radius ratio above which particles go to the coarse grid level.
         check_every: steps between host-side checks.
         dt_safety: fraction of the critical time step used when ``dt`` is ``None``.
+        max_bonds: parallel-bond slots per owner particle (0: bonds compiled out).
     """
 
     def __init__(
@@ -75,6 +77,7 @@ class Simulation:
         split_ratio: float = 2.0,
         check_every: int = 100,
         dt_safety: float = 0.2,
+        max_bonds: int = 0,
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
@@ -95,6 +98,11 @@ class Simulation:
                 raise SettingError("radius_range", radius_range, "0 < R_min <= R_max [m]")
         if not (isinstance(max_neighbors, int) and max_neighbors >= 1):
             raise SettingError("max_neighbors", max_neighbors, "an integer >= 1")
+        if not (isinstance(max_bonds, int) and max_bonds >= 0):
+            raise SettingError("max_bonds", max_bonds, "an integer >= 0 (bond slots per particle)")
+        if materials.any_bond and max_bonds == 0:
+            raise SettingError("max_bonds", 0, "an integer >= 1, since the material table defines bonds")
+        self.max_bonds = max_bonds
         self.materials = materials
         self.lo_host, self.hi_host = lo, hi
         self.dt_requested = dt
@@ -136,6 +144,25 @@ class Simulation:
         self.worst_dt = ti.field(r, ())
         self.n_contacts = ti.field(ti.i32, (2,))
         self.tag_w.fill(-1)
+        # parallel-bond parameters per material pair
+        for name in ("pb_kn", "pb_ks", "pb_ten", "pb_coh", "pb_tanphi", "pb_lam", "pb_mcf"):
+            setattr(self, name, ti.field(r, (M, M)))
+        self.pb_on = ti.field(ti.i32, (M, M))
+        self.pb_form = ti.field(ti.i32, (M, M))
+        # bond slots, kept by the owner particle; partner j >= 0 a particle, -(w + 1) wall w
+        nb = max(max_bonds, 1)
+        self.b_n = ti.field(ti.i32, capacity)
+        self.b_j = ti.field(ti.i32, (capacity, nb))
+        self.b_state = ti.field(ti.i32, (capacity, nb))
+        self.b_fn = ti.field(r, (capacity, nb))
+        self.b_fs = ti.Vector.field(3, r, (capacity, nb))
+        self.b_mt = ti.field(r, (capacity, nb))
+        self.b_mb = ti.Vector.field(3, r, (capacity, nb))
+        self.b_need = ti.field(ti.i32, ())
+        self.b_worst = ti.field(ti.i32, ())
+        self.b_formed = ti.field(ti.i32, ())
+        self.b_broken = ti.field(ti.i32, (4,))
+        self.b_count = ti.field(ti.i32, ())
 
         self.nbr: NeighborSearch | None = None
         self.forces: list = []
@@ -230,6 +257,24 @@ class Simulation:
         for i, m in enumerate(self.materials.materials):
             al[i] = m.local_damping
         self.alpha.from_numpy(al)
+        pb = {k: np.zeros((M, M), dtype=f) for k in ("kn", "ks", "ten", "coh", "tanphi", "lam", "mcf")}
+        on = np.zeros((M, M), dtype=np.int32)
+        form = np.zeros((M, M), dtype=np.int32)
+        nm = len(self.materials.materials)
+        for i in range(nm):
+            for j in range(nm):
+                b = self.materials.bond(i, j)
+                if b is None:
+                    continue
+                on[i, j] = 1
+                form[i, j] = int(b.form_on_contact)
+                for k in ("kn", "ks", "ten", "coh", "lam", "mcf"):
+                    pb[k][i, j] = getattr(b, k)
+                pb["tanphi"][i, j] = math.tan(math.radians(b.fa_deg))
+        for k, arr in pb.items():
+            getattr(self, f"pb_{k}").from_numpy(arr)
+        self.pb_on.from_numpy(on)
+        self.pb_form.from_numpy(form)
 
     def _validate_pairs(self) -> None:
         snap_mat = self.state.mat.to_numpy()[: self.state.count]
@@ -278,6 +323,14 @@ class Simulation:
                 else:
                     kn_b = np.full(len(sel), p.kn)
                     ks_b = np.full(len(sel), p.ks)
+                bond = self.materials.bond(a, b)
+                if bond is not None:
+                    area = math.pi * (bond.lam * rr[sel]) ** 2
+                    kn_b = kn_b + bond.kn * area
+                    ks_b = ks_b + bond.ks * area
+                    # rotation against bending: I / (k̄n Ī) expressed as an equivalent ks R^2
+                    ib = 0.25 * math.pi * (bond.lam * rr[sel]) ** 4
+                    ks_b = np.maximum(ks_b, bond.kn * ib / rr[sel] ** 2)
                 kn = np.maximum(kn, kn_b)
                 ks = np.maximum(ks, ks_b)
                 beta = max(beta, p.beta, p.beta_s)
@@ -361,6 +414,8 @@ class Simulation:
             self.time += dt
             if self.steps % self.check_every == 0:
                 self.check()
+                if self.max_bonds > 0:
+                    self._check_bond_capacity()
             for wr in self.writers:
                 if self.time >= wr.next_time - 1e-12 * max(1.0, self.time):
                     wr.fn(self)
@@ -411,6 +466,10 @@ class Simulation:
                     fw, mw = self._wall_forces_of(i)
                     fi += fw
                     mi += mw
+                if ti.static(self.max_bonds > 0):
+                    fb, mb = self._bond_forces_of(i)
+                    fi += fb
+                    mi += mb
                 for term in ti.static(self.body_terms):
                     fi += term.force(self, i)
                 self.state.f[i] += fi
@@ -445,6 +504,9 @@ class Simulation:
                                          self.p_mu[ai, aj], self.p_bn[ai, aj], self.p_bs[ai, aj],
                                          self.p_nt[ai, aj], mi * mj / (mi + mj), dt)
                 self.nbr.hist[i, k] = fs
+                if ti.static(self.max_bonds > 0):
+                    if self.pb_form[ai, aj] != 0:
+                        self._form_bond(i, j)
                 fi += F
                 self.state.f[j] -= F
                 ft = F - F.dot(n) * n
@@ -480,12 +542,210 @@ class Simulation:
                                          self.p_mu[ai, aw], self.p_bn[ai, aw], self.p_bs[ai, aw],
                                          self.p_nt[ai, aw], self.state.m[i], dt)
                 self.hist_w[i, w] = fs
+                if ti.static(self.max_bonds > 0):
+                    if self.pb_form[ai, aw] != 0:
+                        self._form_bond(i, -(w + 1))
                 fi += F
                 ti_ += arm.cross(F)
                 self.wall_acc[w] -= F
             elif self.hist_w[i, w].norm_sqr() > 0.0:
                 self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
         return fi, ti_
+
+    @ti.func
+    def _form_bond(self, i, j):
+        """Give owner i a bond with partner j (particle, or -(w+1) for wall w) unless it has
+        one (intact, or broken and still touching).  Forces start at zero."""
+        found = False
+        for s in range(self.b_n[i]):
+            if self.b_j[i, s] == j:
+                found = True
+        if not found:
+            s = self.b_n[i]
+            if s < self.max_bonds:
+                self.b_j[i, s] = j
+                self.b_state[i, s] = INTACT
+                self.b_fn[i, s] = 0.0
+                self.b_fs[i, s] = ti.Vector([0.0, 0.0, 0.0])
+                self.b_mt[i, s] = 0.0
+                self.b_mb[i, s] = ti.Vector([0.0, 0.0, 0.0])
+                self.b_n[i] = s + 1
+                self.b_formed[None] += 1
+            else:
+                if s + 1 > self.b_need[None]:
+                    self.b_worst[None] = i
+                ti.atomic_max(self.b_need[None], s + 1)
+
+    @ti.func
+    def _bond_forces_of(self, i):
+        """Forces and moments of owner i's bonds (partner's share by atomic add)."""
+        dt = self.dt[None]
+        fi = ti.Vector([0.0, 0.0, 0.0])
+        mi = ti.Vector([0.0, 0.0, 0.0])
+        xi = self.state.x[i]
+        ri = self.state.r[i]
+        ai = self.state.mat[i]
+        s = 0
+        while s < self.b_n[i]:
+            j = self.b_j[i, s]
+            n = ti.Vector([0.0, 0.0, 1.0])
+            gap = 0.0
+            arm_i = ti.Vector([0.0, 0.0, 0.0])
+            arm_j = ti.Vector([0.0, 0.0, 0.0])
+            vrel = ti.Vector([0.0, 0.0, 0.0])
+            wrel = -self.state.w[i]
+            rmin = ri
+            aj = 0
+            alive = True
+            if j >= 0:
+                alive = self.state.active[j] != 0
+                dx = self.state.x[j] - xi
+                d = dx.norm()
+                if d > 0.0:
+                    n = dx / d
+                gap = d - ri - self.state.r[j]
+                arm_i = (ri + 0.5 * gap) * n
+                arm_j = arm_i - dx
+                vrel = (self.state.v[j] + self.state.w[j].cross(arm_j)) - (self.state.v[i] + self.state.w[i].cross(arm_i))
+                wrel = self.state.w[j] - self.state.w[i]
+                rmin = ti.min(ri, self.state.r[j])
+                aj = self.state.mat[j]
+            else:
+                w = -j - 1
+                sd, nw, q = self.walls.surface(w, xi)
+                n = nw
+                gap = sd - ri
+                arm_i = (ri + 0.5 * gap) * n
+                vrel = self.walls.vel[w] - (self.state.v[i] + self.state.w[i].cross(arm_i))
+                aj = self.walls.mat[w]
+            remove = not alive
+            if alive and self.b_state[i, s] == INTACT:
+                rbar = self.pb_lam[ai, aj] * rmin
+                area, inertia, polar = bond_geometry(rbar)
+                fn, fs, mt, mb = bond_update(n, vrel, wrel, dt, self.b_fn[i, s], self.b_fs[i, s],
+                                             self.b_mt[i, s], self.b_mb[i, s], self.pb_kn[ai, aj],
+                                             self.pb_ks[ai, aj], area, inertia, polar)
+                sigma, tau = bond_stresses(fn, fs, mt, mb, rbar, area, inertia, polar, self.pb_mcf[ai, aj])
+                mode = bond_failure(sigma, tau, fn, area, self.pb_ten[ai, aj], self.pb_coh[ai, aj],
+                                    self.pb_tanphi[ai, aj])
+                if mode != 0:
+                    self.b_state[i, s] = mode
+                    self.b_broken[mode] += 1
+                    fn = 0.0
+                    fs = ti.Vector([0.0, 0.0, 0.0])
+                    mt = 0.0
+                    mb = ti.Vector([0.0, 0.0, 0.0])
+                self.b_fn[i, s] = fn
+                self.b_fs[i, s] = fs
+                self.b_mt[i, s] = mt
+                self.b_mb[i, s] = mb
+                fB = fn * n + fs  # on the partner
+                mB = mt * n + mb
+                fi -= fB
+                mi += -mB - arm_i.cross(fB)
+                if j >= 0:
+                    self.state.f[j] += fB
+                    self.state.t[j] += mB + arm_j.cross(fB)
+                else:
+                    self.wall_acc[-j - 1] += fB
+            elif alive and gap > 0.0:
+                remove = True  # a broken bond is forgotten once its pieces separate
+            if remove:
+                last = self.b_n[i] - 1
+                self.b_j[i, s] = self.b_j[i, last]
+                self.b_state[i, s] = self.b_state[i, last]
+                self.b_fn[i, s] = self.b_fn[i, last]
+                self.b_fs[i, s] = self.b_fs[i, last]
+                self.b_mt[i, s] = self.b_mt[i, last]
+                self.b_mb[i, s] = self.b_mb[i, last]
+                self.b_n[i] = last
+            else:
+                s += 1
+        return fi, mi
+
+    @ti.kernel
+    def _install(self, gmin: ti.f64, gmax: ti.f64):
+        for i in range(self.state.n_used[None]):
+            if self.state.active[i] != 0:
+                ai = self.state.mat[i]
+                for k in range(self.nbr.nbr_n[i]):
+                    j = self.nbr.nbr[i, k]
+                    if self.state.active[j] != 0 and self.pb_on[ai, self.state.mat[j]] != 0:
+                        gap = (self.state.x[j] - self.state.x[i]).norm() - self.state.r[i] - self.state.r[j]
+                        if gmin <= gap and gap <= gmax:
+                            self._form_bond(i, j)
+                for w in range(self.walls.count[None]):
+                    if self.pb_on[ai, self.walls.mat[w]] != 0:
+                        sd, n, q = self.walls.surface(w, self.state.x[i])
+                        gap = sd - self.state.r[i]
+                        if gmin <= gap and gap <= gmax:
+                            self._form_bond(i, -(w + 1))
+
+    def install_bonds(self, gap_min: float = -math.inf, gap_max: float = 0.0) -> int:
+        """Bond every pair (and particle-wall contact) whose materials have bond parameters
+        and whose gap lies in [gap_min, gap_max] [m] now (PFC ``bond gap``).  Returns the
+        number of bonds formed."""
+        if self.max_bonds == 0:
+            raise SettingError("max_bonds", 0, "an integer >= 1 to install bonds")
+        if not (gap_min <= gap_max):
+            raise SettingError("bond gap", (gap_min, gap_max), "gap_min <= gap_max [m]")
+        if not self.prepared:
+            self.prepare()
+        if gap_max > self.nbr.skin_host:
+            raise SettingError("bond gap", gap_max, f"<= the Verlet skin {self.nbr.skin_host:.4g} m")
+        before = int(self.b_formed[None])
+        self._install(max(gap_min, -1e30), gap_max)
+        self._check_bond_capacity()
+        return int(self.b_formed[None]) - before
+
+    def _check_bond_capacity(self) -> None:
+        need = int(self.b_need[None])
+        if need > self.max_bonds:
+            raise SimulationError(
+                f"step {self.steps}: particle {int(self.b_worst[None])} needs {need} bond slots but "
+                f"setting 'max_bonds' = {self.max_bonds}; raise it to at least {need}"
+            )
+
+    @ti.kernel
+    def _count_bonds(self) -> ti.i32:
+        self.b_count[None] = 0
+        for i in range(self.state.n_used[None]):
+            for s in range(self.b_n[i]):
+                if self.b_state[i, s] == INTACT:
+                    self.b_count[None] += 1
+        return self.b_count[None]
+
+    def bond_counts(self) -> dict[str, int]:
+        """Bonds formed so far, intact now, and broken in tension / shear so far."""
+        intact = self._count_bonds() if self.max_bonds > 0 else 0
+        return {
+            "formed": int(self.b_formed[None]),
+            "intact": int(intact),
+            "broken_tension": int(self.b_broken[BROKEN_TENSION]),
+            "broken_shear": int(self.b_broken[BROKEN_SHEAR]),
+        }
+
+    def bonds(self) -> dict[str, np.ndarray]:
+        """Every bond slot in use: owner, partner (-(w+1) for wall w), state, F̄n [N], F̄s [N],
+        M̄t [N m], M̄b [N m] (force and moments on the partner)."""
+        n = self.state.count
+        cnt = self.b_n.to_numpy()[:n]
+        own = np.repeat(np.arange(n), cnt)
+        slot = np.concatenate([np.arange(c) for c in cnt]) if n else np.zeros(0, int)
+        out = {"owner": own, "partner": self.b_j.to_numpy()[own, slot],
+               "state": self.b_state.to_numpy()[own, slot]}
+        out["fn"] = self.b_fn.to_numpy()[own, slot]
+        out["fs"] = self.b_fs.to_numpy()[own, slot]
+        out["mt"] = self.b_mt.to_numpy()[own, slot]
+        out["mb"] = self.b_mb.to_numpy()[own, slot]
+        return out
+
+    def fix(self, indices, fixed: bool = True) -> None:
+        """Prescribe the velocity of particles: fixed ones move with their current v and w,
+        ignoring forces (for loading tests)."""
+        arr = self.state.fixed.to_numpy()
+        arr[np.asarray(indices, dtype=np.int64)] = int(fixed)
+        self.state.fixed.from_numpy(arr)
 
     @ti.kernel
     def _integrate(self):
@@ -501,12 +761,13 @@ class Simulation:
                 self.wall_acc[i] = ti.Vector([0.0, 0.0, 0.0])
                 self.walls.translate(i, dt)
             if i < self.state.n_used[None] and self.state.active[i] != 0:
-                alpha = self.alpha[self.state.mat[i]]
-                F = local_damping(self.state.f[i], self.state.v[i], alpha)
-                T = local_damping(self.state.t[i], self.state.w[i], alpha)
-                self.state.v[i] += F / self.state.m[i] * dt
+                if self.state.fixed[i] == 0:
+                    alpha = self.alpha[self.state.mat[i]]
+                    F = local_damping(self.state.f[i], self.state.v[i], alpha)
+                    T = local_damping(self.state.t[i], self.state.w[i], alpha)
+                    self.state.v[i] += F / self.state.m[i] * dt
+                    self.state.w[i] += T / self.state.inertia[i] * dt
                 self.state.x[i] += self.state.v[i] * dt
-                self.state.w[i] += T / self.state.inertia[i] * dt
                 p = self.state.x[i]
                 if (p < lo).any() or (p > hi).any():
                     self.state.active[i] = 0
@@ -568,6 +829,22 @@ class Simulation:
                                            self.state.r[i], self.state.r[i], True)
                         self.ksum[i] += kn
                         self.n_contacts[1] += 1
+                if ti.static(self.max_bonds > 0):
+                    for b in range(self.b_n[i]):
+                        j = self.b_j[i, b]
+                        if self.b_state[i, b] == INTACT:
+                            aj = 0
+                            rmin = self.state.r[i]
+                            if j >= 0:
+                                aj = self.state.mat[j]
+                                rmin = ti.min(rmin, self.state.r[j])
+                            else:
+                                aj = self.walls.mat[-j - 1]
+                            rbar = self.pb_lam[self.state.mat[i], aj] * rmin
+                            kb = self.pb_kn[self.state.mat[i], aj] * 3.141592653589793 * rbar * rbar
+                            self.ksum[i] += kb
+                            if j >= 0:
+                                self.ksum[j] += kb
         out = -1
         if self.bad[None] != 2147483647:
             out = self.bad[None]

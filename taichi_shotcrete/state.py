@@ -45,6 +45,7 @@ class ParticleState:
         self.inertia = ti.field(real, n)
         self.mat = ti.field(ti.i32, n)
         self.active = ti.field(ti.i32, n)
+        self.fixed = ti.field(ti.i32, n)  # 1: velocity prescribed (forces ignored)
         self.count = 0  # particles ever added (slots 0..count-1 used)
         self.n_used = ti.field(ti.i32, ())  # the same count, for kernels
 
@@ -102,6 +103,7 @@ class ParticleState:
             fld.fill(0)
         self.mat.fill(0)
         self.active.fill(0)
+        self.fixed.fill(0)
         self.count = 0
         self.n_used[None] = 0
 

@@ -1,0 +1,120 @@
+"""Parallel bonds: the contact table from TOML, capacity checks, run-time parameters.
+
+The closed-form bond cases (tension, shear, bending, twisting, frequency, wall, formation on
+contact) are verification cases, run by tests/test_verification.py.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import taichi_shotcrete as ts
+from taichi_shotcrete import config
+from taichi_shotcrete.errors import SettingError, SimulationError
+from taichi_shotcrete.simulation import Simulation
+
+MATS = [ts.Material("aggregate", 2500.0), ts.Material("mortar", 1500.0), ts.Material("wall", 2500.0)]
+
+
+def test_paper_table_loads_literally():
+    t = config.paper_contact_table()
+    mm = t.pair(t.index("mortar"), t.index("mortar"))
+    assert (mm.kn, mm.ks, mm.mu, mm.beta) == (1e3, 1e2, 0.1, 0.5)
+    b = t.bond(t.index("mortar"), t.index("mortar"))
+    assert (b.kn, b.ks, b.ten, b.coh, b.lam) == (2e4, 1e4, 6e4, 3e4, 0.5)
+    assert t.bond(t.index("mortar"), t.index("wall")).lam == 1.0  # not printed: PFC default
+    assert t.bond(t.index("aggregate"), t.index("aggregate")) is None
+    assert t.bond(t.index("aggregate"), t.index("wall")) is None
+    assert t.bond(t.index("aggregate"), t.index("mortar")) is not None
+
+
+def test_unit_interpretation_scales():
+    t = config.paper_contact_table(stiffness_unit="kN/m", strength_unit="kPa")
+    mm = t.pair(t.index("mortar"), t.index("mortar"))
+    b = t.bond(t.index("mortar"), t.index("mortar"))
+    assert mm.kn == pytest.approx(1e6) and b.kn == pytest.approx(2e7) and b.ten == pytest.approx(6e7)
+    with pytest.raises(SettingError, match="stiffness_unit"):
+        config.paper_contact_table(stiffness_unit="lbf/in")
+
+
+@pytest.mark.parametrize(
+    "section, match",
+    [
+        ({"mortar_morter": {"kn": 1, "ks": 1, "mu": 0, "beta": 0}}, "did you mean 'mortar_mortar'"),
+        ({"mortar_mortar": {"kn": 1, "ks": 1, "mu": 0, "beta": 0, "pb_tem": 1}}, "did you mean 'pb_ten'"),
+        ({"mortar_mortar": {"ks": 1, "mu": 0, "beta": 0}}, r"contacts.mortar_mortar.kn.*required"),
+        ({"mortar_mortar": {"kn": -1, "ks": 1, "mu": 0, "beta": 0}}, r"contacts.mortar_mortar.kn.*>= 0"),
+        ({"mortar_mortar": {"kn": "x", "ks": 1, "mu": 0, "beta": 0}}, "a number"),
+        ({"mortar_mortar": {"kn": 1, "ks": 1, "mu": 0, "beta": 0, "pb_kn": 1}}, "pb_ks"),
+    ],
+)
+def test_table_validation(section, match):
+    with pytest.raises(SettingError, match=match):
+        config.contact_table({"contacts": section}, MATS)
+
+
+def _pair_sim(max_bonds=4, ten=1e6):
+    t = ts.MaterialTable(MATS)
+    c = ts.LinearContact(kn=1e5, ks=3e4, mu=0.3, beta=0.3)
+    for a, b in (("mortar", "mortar"), ("mortar", "wall"), ("aggregate", "mortar"),
+                 ("aggregate", "aggregate"), ("aggregate", "wall")):
+        t.set_pair(a, b, c)
+    t.set_bond("mortar", "mortar", ts.ParallelBond(kn=1e10, ks=1e10, ten=ten, coh=ten))
+    return t, Simulation(t, ((-0.1,) * 3, (0.1,) * 3), capacity=8, dt=2e-6, max_bonds=max_bonds)
+
+
+def test_bonds_need_slots():
+    t, _ = _pair_sim()
+    with pytest.raises(SettingError, match="max_bonds"):
+        Simulation(t, ((-0.1,) * 3, (0.1,) * 3), capacity=8, dt=2e-6)
+
+
+def test_bond_capacity_overflow():
+    _, sim = _pair_sim(max_bonds=1)
+    r = 2.5e-3
+    # particle 0 (smallest) owns the bonds with both neighbours
+    sim.add_particles([[0, 0, 0]], 0.9 * r, "mortar")
+    sim.add_particles([[-1.9 * r, 0, 0], [1.9 * r, 0, 0]], r, "mortar")
+    with pytest.raises(SimulationError, match="max_bonds.*at least 2"):
+        sim.install_bonds(-1e-3, 0.0)
+
+
+def test_bond_strength_changes_at_run_time():
+    """Strength is a run-time value: lowering it between trials breaks the bond, same kernels."""
+    t, sim = _pair_sim(ten=1e6)
+    r = 2.5e-3
+    sim.add_particles([[-r, 0, 0], [r, 0, 0]], r, "mortar")
+    assert sim.install_bonds(-1e-9, 1e-9) == 1
+    sim.fix([0, 1])
+    sim.state.v[1] = (0.01, 0, 0)
+    sim.step(1000)  # u = 2e-5 m: sigma = 2e5 Pa < 1e6
+    assert sim.bond_counts() == {"formed": 1, "intact": 1, "broken_tension": 0, "broken_shear": 0}
+    t.set_bond("mortar", "mortar", ten=1e5)
+    sim.push_parameters()
+    sim.step(1)
+    assert sim.bond_counts()["broken_tension"] == 1
+
+
+def test_broken_bond_reforms_only_after_separation():
+    _, sim = _pair_sim(ten=1e3)
+    r = 2.5e-3
+    sim.add_particles([[-r + 1e-6, 0, 0], [r - 1e-6, 0, 0]], r, "mortar", v=[[0.05, 0, 0], [-0.05, 0, 0]])
+    sim.step(20)
+    c = sim.bond_counts()
+    assert c["formed"] == 1  # formed on contact, once, however many steps they touch
+    sim.step(3000)
+    c = sim.bond_counts()
+    assert c["broken_tension"] + c["broken_shear"] == c["formed"]
+    assert c["intact"] == 0
+
+
+def test_bond_stiffness_enters_critical_dt():
+    t, sim = _pair_sim()
+    sim.add_particles([[0, 0, 0]], 2.5e-3, "mortar")
+    crit, _ = sim.critical_dt()
+    m = 1500 * 4 / 3 * math.pi * 2.5e-3**3
+    k = 1e5 + 1e10 * math.pi * 2.5e-3**2
+    f = math.sqrt(1 + 0.3**2) - 0.3
+    assert crit <= f * math.sqrt(m / k) * (1 + 1e-12)
+    assert np.isfinite(crit)
