@@ -2,6 +2,7 @@
 
 Subcommands:
     verify [NAME ...] [--json]   run the physics verification cases (closed forms, invariants)
+    run [spray] --set k=v --seeds N --out DIR [--quick]   spray one setting over N seeds
 """
 
 from __future__ import annotations
@@ -57,6 +58,52 @@ def cmd_verify(args) -> int:
     return 0 if all(r.passed for r in results) else 1
 
 
+def _parse_sets(items: list[str]) -> dict:
+    from .errors import SettingError
+
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise SettingError("--set", it, "key=value, e.g. spray_distance_m=0.8")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def cmd_run(args) -> int:
+    """One spray setting, N seeds: DIR/summary.json, DIR/settings.json, DIR/runs/*.json."""
+    import os
+
+    from .shotcrete.replicates import run_seeds, summarize
+    from .shotcrete.settings import preset
+
+    if args.scene not in ("spray",):
+        from .errors import SettingError
+
+        raise SettingError("SCENE", args.scene, "spray")
+    if args.seeds < 1:
+        from .errors import SettingError
+
+        raise SettingError("--seeds", args.seeds, "an integer >= 1")
+    cfg = preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
+    out = args.out or os.path.join("outputs", "run")
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "settings.json"), "w") as f:
+        json.dump(cfg.as_dict() | {"preset": "quick" if args.quick else "default", "seeds": args.seeds}, f, indent=1)
+    print(f"shotcrete run: {args.seeds} seed(s), aggregate {cfg.aggregate_mm} mm ({cfg.aggregate_size_is}), "
+          f"distance {cfg.spray_distance_m} m, contraction {cfg.contraction_angle_deg} deg -> {out}",
+          file=sys.stderr, flush=True)
+    runs = run_seeds(cfg, args.seeds, out, workers=args.workers, arch=args.arch,
+                     log=lambda m: print(m, file=sys.stderr, flush=True))
+    summ = summarize(runs, cfg)
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summ, f, indent=1)
+    print(f"rebound {summ['rebound_pct']:.2f} % +- {summ['rebound_pct_ci95']:.2f}  "
+          f"spray range {summ['spray_range_mm']:.0f} mm +- {summ['spray_range_mm_ci95']:.0f}  "
+          f"({summ['seeds']} seeds, 95 % CI)  -> {os.path.join(out, 'summary.json')}", file=args.out_stream)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="shotcrete", description="DEM simulator of wet-mix shotcrete spraying")
     sub = p.add_subparsers(dest="command", required=True)
@@ -65,6 +112,15 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     _add_runtime(v)
     v.set_defaults(func=cmd_verify)
+    r = sub.add_parser("run", help="spray one setting over N seeds (rebound rate, spray range)")
+    r.add_argument("scene", nargs="?", default="spray", help="scene (default spray)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting (repeatable)")
+    r.add_argument("--seeds", type=int, default=3, help="replicates with different packings (default 3)")
+    r.add_argument("--out", default=None, help="output folder (default outputs/run)")
+    r.add_argument("--quick", action="store_true", help="small batch preset for tests and first tries")
+    r.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
+    _add_runtime(r)
+    r.set_defaults(func=cmd_run)
     return p
 
 
@@ -84,8 +140,11 @@ def main(argv: list[str] | None = None) -> int:
             real_stdout = sys.stdout
             with contextlib.redirect_stdout(sys.stderr):
                 args.out = real_stdout
+                args.out_stream = real_stdout
                 return args.func(args)
-        args.out = sys.stdout
+        args.out_stream = sys.stdout
+        if not hasattr(args, "out") or args.func is cmd_verify:
+            args.out = sys.stdout
         return args.func(args)
     except SettingError as e:
         print(f"shotcrete: error: {e}", file=sys.stderr)

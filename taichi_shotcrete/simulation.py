@@ -555,8 +555,9 @@ class Simulation:
     @ti.func
     def _form_bond(self, i, j):
         """Give owner i a bond with partner j (particle, or -(w+1) for wall w) unless it has
-        one (intact, or broken and still touching).  Forces start at zero."""
-        found = False
+        one (intact, or broken and still touching) or either is not ``bondable``.  Forces
+        start at zero."""
+        found = self.state.bondable[i] == 0 or (j >= 0 and self.state.bondable[j] == 0)
         for s in range(self.b_n[i]):
             if self.b_j[i, s] == j:
                 found = True

@@ -46,6 +46,7 @@ class ParticleState:
         self.mat = ti.field(ti.i32, n)
         self.active = ti.field(ti.i32, n)
         self.fixed = ti.field(ti.i32, n)  # 1: velocity prescribed (forces ignored)
+        self.bondable = ti.field(ti.i32, n)  # 0: forms no new bonds (e.g. still in the nozzle)
         self.count = 0  # particles ever added (slots 0..count-1 used)
         self.n_used = ti.field(ti.i32, ())  # the same count, for kernels
 
@@ -86,6 +87,7 @@ class ParticleState:
         self._write(self.inertia, sl, 0.4 * m * r**2)
         self._write(self.mat, sl, np.broadcast_to(np.asarray(mat, dtype=np.int32), (k,)))
         self._write(self.active, sl, np.ones(k, dtype=np.int32))
+        self._write(self.bondable, sl, np.ones(k, dtype=np.int32))
         idx = np.arange(self.count, self.count + k)
         self.count += k
         self.n_used[None] = self.count
@@ -104,6 +106,7 @@ class ParticleState:
         self.mat.fill(0)
         self.active.fill(0)
         self.fixed.fill(0)
+        self.bondable.fill(0)
         self.count = 0
         self.n_used[None] = 0
 

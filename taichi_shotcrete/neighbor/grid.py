@@ -305,10 +305,11 @@ class NeighborSearch:
     def pairs(self) -> np.ndarray:
         """All listed candidate pairs as a sorted (P, 2) array of (min, max) indices."""
         n = self.state.count
-        cnt = self.nbr_n.to_numpy()[:n]
+        cnt = np.minimum(self.nbr_n.to_numpy()[:n], self.K)
         nb = self.nbr.to_numpy()[:n]
-        rows = [(i, nb[i, k]) for i in range(n) for k in range(cnt[i])]
-        if not rows:
+        mask = np.arange(self.K)[None, :] < cnt[:, None]
+        a = np.stack([np.repeat(np.arange(n), cnt), nb[mask]], axis=1).astype(np.int64)
+        if not len(a):
             return np.zeros((0, 2), dtype=np.int64)
-        a = np.sort(np.array(rows, dtype=np.int64), axis=1)
+        a = np.sort(a, axis=1)
         return a[np.lexsort((a[:, 1], a[:, 0]))]

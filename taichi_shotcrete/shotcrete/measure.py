@@ -1,0 +1,132 @@
+"""What a spraying run measured: stuck vs rebounded, rebound rate, spray range.
+
+Rules (documented choices; the paper gives none):
+
+* **Stuck**: at the end of the run a particle is stuck if it is connected to the target wall
+  through a chain of intact bonds or overlapping contacts (a graph with the wall as one node).
+  Everything else that left the nozzle has rebounded: particles removed from the domain
+  (flown back, sideways or fallen off), and particles still loose in the air.
+* **Sprayed mass** W1 + W2 is the mass that left the nozzle outlet at some time (x > 0, or
+  removed); particles that never left it are reported apart (``in_nozzle_kg``); one that
+  flew back into the nozzle has rebounded.
+* **Rebound rate** n = W1 / (W1 + W2), by mass (paper eq. 1), in percent.
+* **Spray range**: the diameter of the circle on the wall, centred on the deposit's centre of
+  mass, that holds ``range_mass_fraction`` (95 %) of the deposited mass [mm].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .mix import AGGREGATE, MORTAR
+
+
+def _contacts(sim, snap) -> np.ndarray:
+    pairs = sim.nbr.pairs()
+    if not len(pairs):
+        return pairs
+    x, r, act = snap["x"], snap["r"], snap["active"] != 0
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.linalg.norm(x[j] - x[i], axis=1) - r[i] - r[j]
+    return pairs[(gap < 0) & act[i] & act[j]]
+
+
+def max_overlap_ratio(sim) -> float:
+    """Largest overlap over the smaller radius among current particle contacts."""
+    snap = sim.state.snapshot()
+    c = _contacts(sim, snap)
+    if not len(c):
+        return 0.0
+    x, r = snap["x"], snap["r"]
+    i, j = c[:, 0], c[:, 1]
+    ov = r[i] + r[j] - np.linalg.norm(x[j] - x[i], axis=1)
+    return float((ov / np.minimum(r[i], r[j])).max())
+
+
+def classify(scene) -> dict[str, np.ndarray]:
+    """Boolean masks ``stuck``, ``rebound`` and ``in_nozzle`` over the scene's particles."""
+    sim = scene.sim
+    snap = sim.state.snapshot()
+    n = len(snap["x"])
+    act = snap["active"] != 0
+    x, r = snap["x"], snap["r"]
+    wall = scene.wall_index
+    p0 = np.array([scene.cfg.spray_distance_m, 0.0, 0.0])
+    sd = (x - p0) @ scene.wall_normal
+    on_wall = act & (sd < r)
+    edges = [_contacts(sim, snap)]
+    b = sim.bonds()
+    intact = b["state"] == 1
+    pp = intact & (b["partner"] >= 0)
+    edges.append(np.stack([b["owner"][pp], b["partner"][pp]], axis=1))
+    pw = intact & (b["partner"] == -(wall + 1))
+    wall_nodes = np.concatenate([np.flatnonzero(on_wall), b["owner"][pw]])
+    edges.append(np.stack([wall_nodes, np.full(len(wall_nodes), n)], axis=1))
+    e = np.concatenate([q.reshape(-1, 2) for q in edges]).astype(np.int64)
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n + 1, n + 1))
+    _, label = connected_components(g, directed=False)
+    stuck = act & (label[:n] == label[n])
+    left = getattr(scene, "left_nozzle", None)
+    never_left = (x[:, 0] < 0.0) if left is None else ~left
+    in_nozzle = act & ~stuck & never_left
+    return {"stuck": stuck, "rebound": ~stuck & ~in_nozzle, "in_nozzle": in_nozzle}
+
+
+def spray_range(scene, stuck: np.ndarray, masses: np.ndarray) -> tuple[float, dict]:
+    """Diameter [mm] of the circle holding the chosen mass fraction of the deposit, and the
+    radial mass profile (10 mm rings)."""
+    if not stuck.any():
+        return 0.0, {"ring_mm": [], "mass_kg": []}
+    x = scene.sim.state.snapshot()["x"][stuck]
+    m = masses[stuck]
+    n = scene.wall_normal
+    t1 = np.array([0.0, 1.0, 0.0])
+    t2 = np.cross(n, t1)
+    uv = np.stack([x @ t1, x @ t2], axis=1)
+    c = (uv * m[:, None]).sum(0) / m.sum()
+    rho = np.linalg.norm(uv - c, axis=1)
+    order = np.argsort(rho)
+    cum = np.cumsum(m[order]) / m.sum()
+    k = int(np.searchsorted(cum, scene.cfg.range_mass_fraction))
+    r_q = float(rho[order][min(k, len(rho) - 1)])
+    edges = np.arange(0.0, rho.max() + 0.01, 0.01)
+    hist, _ = np.histogram(rho, bins=edges, weights=m) if len(edges) > 1 else (np.array([m.sum()]), None)
+    return 2e3 * r_q, {"ring_mm": (1e3 * edges[1:]).round(1).tolist(), "mass_kg": hist.tolist(),
+                       "centre_mm": (1e3 * c).round(2).tolist()}
+
+
+def _pct(num: float, den: float) -> float:
+    return float(100.0 * num / den) if den > 0 else float("nan")
+
+
+def summarize(scene) -> dict:
+    """The run's figures: rebound rate, spray range, splits by phase and size."""
+    cls = classify(scene)
+    m = scene.mass
+    sprayed = ~cls["in_nozzle"]
+    rng_mm, profile = spray_range(scene, cls["stuck"], m)
+    out = {
+        "rebound_pct": _pct(m[cls["rebound"]].sum(), m[sprayed].sum()),
+        "spray_range_mm": rng_mm,
+        "mass_sprayed_kg": float(m[sprayed].sum()),
+        "mass_stuck_kg": float(m[cls["stuck"]].sum()),
+        "mass_rebound_kg": float(m[cls["rebound"]].sum()),
+        "in_nozzle_kg": float(m[cls["in_nozzle"]].sum()),
+        "removed_kg": scene.sim.removed_mass,
+        "radial_profile": profile,
+    }
+    for ph, name in ((MORTAR, "mortar"), (AGGREGATE, "aggregate")):
+        sel = (scene.phase == ph) & sprayed
+        out[f"rebound_{name}_pct"] = _pct(m[sel & cls["rebound"]].sum(), m[sel].sum())
+    d = 2e3 * scene.r
+    bins = np.unique(np.concatenate([np.floor(d / 2) * 2, [np.floor(d.max() / 2) * 2 + 2]]))
+    rows = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        sel = sprayed & (d >= lo) & (d < hi)
+        if sel.any():
+            rows.append({"d_mm": [float(lo), float(hi)], "sprayed_kg": float(m[sel].sum()),
+                         "rebound_pct": _pct(m[sel & cls["rebound"]].sum(), m[sel].sum())})
+    out["rebound_by_size"] = rows
+    return out

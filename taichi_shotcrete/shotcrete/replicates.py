@@ -1,0 +1,108 @@
+"""Replicates over seeds: one run per seed (a different random packing), mean and 95 %
+confidence interval of every figure.
+
+Runs go through a local process pool (one Taichi runtime per worker, one thread each).  Each
+finished run is written to ``DIR/runs/seed_<k>.json`` at once, and a restarted batch skips
+the seeds already there, so killing a batch loses only the runs in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+from .settings import SprayConfig
+
+FIGURES = ("rebound_pct", "spray_range_mm", "rebound_mortar_pct", "rebound_aggregate_pct",
+           "mass_sprayed_kg", "mass_stuck_kg")
+
+
+def ci95(values) -> tuple[float, float]:
+    """Mean and half-width of the 95 % confidence interval (Student t; nan for one value)."""
+    from scipy import stats
+
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=float)
+    if len(v) == 0:
+        return float("nan"), float("nan")
+    if len(v) == 1:
+        return float(v[0]), float("nan")
+    h = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v))
+    return float(v.mean()), float(h)
+
+
+def _worker(cfg_dict: dict, seed: int, arch: str, path: str) -> dict:
+    from .. import runtime
+
+    runtime.init(arch=arch, threads=1)
+    from .scene import SprayScene
+
+    cfg = SprayConfig(**{k: (tuple(v) if k == "mortar_radius_mm" else v) for k, v in cfg_dict.items()
+                         if k in SprayConfig.__dataclass_fields__})
+    out = SprayScene(cfg, seed).run(progress=False)
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(out, f, default=float)
+    os.replace(tmp, path)
+    return out
+
+
+def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
+              log=print) -> list[dict]:
+    """Run ``seeds`` replicates (seeds 1..N), skipping those already stored in out_dir."""
+    runs_dir = Path(out_dir) / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    stamp = runs_dir / "settings.json"
+    wanted = json.loads(json.dumps(cfg.as_dict() | {"arch": arch}, default=float))
+    if stamp.exists():
+        if json.loads(stamp.read_text()) != wanted:
+            from ..errors import SettingError
+
+            raise SettingError("--out", str(out_dir), "a folder whose stored runs have these settings "
+                               "(it holds runs of other settings: choose another --out or delete it)")
+    else:
+        stamp.write_text(json.dumps(wanted, indent=1))
+    results: dict[int, dict] = {}
+    todo = []
+    for k in range(1, seeds + 1):
+        p = runs_dir / f"seed_{k}.json"
+        if p.exists():
+            results[k] = json.loads(p.read_text())
+        else:
+            todo.append(k)
+    if todo:
+        import multiprocessing as mp
+
+        t0 = time.perf_counter()
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=ctx) as ex:
+            futs = {ex.submit(_worker, cfg.as_dict(), k, arch, str(runs_dir / f"seed_{k}.json")): k for k in todo}
+            for f in as_completed(futs):
+                k = futs[f]
+                results[k] = f.result()
+                done = len(results)
+                log(f"  run {done}/{seeds} done (seed {k}: rebound {results[k]['rebound_pct']:.2f} %, "
+                    f"range {results[k]['spray_range_mm']:.0f} mm, {results[k]['wall_time_s']:.0f} s); "
+                    f"{len(futs) - sum(1 for x in futs if x.done())} running or left; "
+                    f"{time.perf_counter() - t0:.0f} s elapsed")
+    return [results[k] for k in sorted(results)]
+
+
+def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
+    out: dict = {"seeds": len(runs), "particles": int(np.mean([r["particles"] for r in runs]))}
+    for key in FIGURES:
+        m, h = ci95([r[key] for r in runs])
+        out[key] = m
+        out[f"{key}_ci95"] = h
+    out["wall_time_s"] = float(sum(r["wall_time_s"] for r in runs))
+    out["wall_time_per_run_s"] = float(np.mean([r["wall_time_s"] for r in runs]))
+    out["in_nozzle_kg"] = float(np.mean([r["in_nozzle_kg"] for r in runs]))
+    out["aggregate_size_is"] = cfg.aggregate_size_is
+    out["per_seed"] = [{k: r[k] for k in ("seed", "rebound_pct", "spray_range_mm", "particles", "steps",
+                                          "simulated_s", "stop_reason", "wall_time_s")} for r in runs]
+    return out

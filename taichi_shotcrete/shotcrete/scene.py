@@ -1,0 +1,235 @@
+"""The spraying scene: mix in the pipe, relaxation, jet through the nozzle, target wall.
+
+Order of a run (PHYSICS.md §4):
+
+1. grading and random placement of the batch in the inlet pipe (overlaps allowed);
+2. relaxation: ``relax_cycles`` cycles without gravity, velocities zeroed every
+   ``relax_zero_every`` cycles, no bonds forming; the batch may expand along the pipe
+   (a back plate closes the pipe's upstream end);
+3. the jet: every particle gets ``speed_m_s`` along +x, gravity (-z) is switched on, and
+   bonds now form on contact for the pairs of Table 6 (mortar-mortar, aggregate-mortar,
+   mortar-wall) between particles that have left the nozzle outlet (``bond_in_nozzle``
+   lets them bond inside too).  The nozzle is its own material ("nozzle"): the wall's linear
+   contact, no bonds;
+4. run until nothing moves towards the wall any more, then ``settle_s`` more, and until the
+   deposit is at rest (speeds below ``rest_speed_m_s``), or ``max_time_s``;
+5. measure (``measure.py``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..config import paper_contact_table, paper_materials
+from ..effects import Gravity
+from ..simulation import Simulation
+from ..walls import Cone, Plane
+from . import measure
+from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, solid_fractions
+from .settings import SprayConfig
+
+SIDE_M = 0.6  # domain half width across the jet [m]; particles beyond are removed (rebound)
+
+
+class SprayScene:
+    """Builds and runs one spraying simulation for a :class:`SprayConfig` and a seed."""
+
+    def __init__(self, cfg: SprayConfig, seed: int = 0) -> None:
+        self.cfg = cfg.validate()
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        c = self.cfg
+        r_in = c.pipe_radius_mm / 1e3
+        r_out = c.outlet_radius_mm / 1e3
+        self.cone_len = c.cone_length_m
+        self.x_cone = -self.cone_len
+        margin = 0.02
+        self.pipe_len = c.batch_length_m + 2 * margin
+        self.x_pipe = self.x_cone - self.pipe_len
+        # batch
+        self.batch_volume = math.pi * r_in**2 * c.batch_length_m
+        r, phase = grading(c, self.batch_volume, rng)
+        x0 = self.x_pipe + margin
+        x = place_in_cylinder(r, x0, x0 + c.batch_length_m, r_in, rng)
+        self.fractions = solid_fractions(r, phase, self.batch_volume)
+        order = np.argsort(phase, kind="stable")  # mortar first, then aggregate
+        self.r, self.phase, x = r[order], phase[order], x[order]
+        # materials and contacts (paper Tables 4 and 6)
+        self.table = paper_contact_table(c.stiffness_unit, c.strength_unit, c.local_damping)
+        mats = {m.name: m for m in paper_materials(c.local_damping)}
+        self.table.materials[self.table.index("mortar")] = type(mats["mortar"])(
+            "mortar", c.mortar_density, c.local_damping)
+        self.table.materials[self.table.index("aggregate")] = type(mats["aggregate"])(
+            "aggregate", c.aggregate_density, c.local_damping)
+        # the nozzle is steel, lubricated by paste: the wall's linear contact, no bonds
+        from ..materials import Material
+
+        self.table.materials.append(Material("nozzle", 7800.0, 0.0))
+        for other in ("mortar", "aggregate"):
+            self.table.set_pair(other, "nozzle", self.table.pair(self.table.index(other), self.table.index("wall")))
+        # simulation
+        D = c.spray_distance_m
+        lo = (self.x_pipe - 0.01, -SIDE_M, -SIDE_M)
+        hi = (D + 0.05, SIDE_M, SIDE_M)
+        rmin = min(c.mortar_radius_mm[0], c.aggregate_range_mm[0] / 2) / 1e3
+        rmax = max(c.mortar_radius_mm[1], c.aggregate_range_mm[1] / 2) / 1e3
+        self.sim = Simulation(self.table, (lo, hi), capacity=len(self.r), radius_range=(rmin, rmax),
+                              max_neighbors=48, max_walls=4, max_bonds=24, dt_safety=c.dt_safety)
+        self.sim.add_wall(Plane((self.x_pipe, 0, 0), (1, 0, 0), "nozzle", display_size=2 * r_in))
+        self.sim.add_wall(Cone((self.x_pipe, 0, 0), (1, 0, 0), r_in, r_in, self.pipe_len, "nozzle"))
+        self.sim.add_wall(Cone((self.x_cone, 0, 0), (1, 0, 0), r_in, r_out, self.cone_len, "nozzle"))
+        a = math.radians(c.spray_angle_deg)
+        self.wall_normal = np.array([-math.sin(a), 0.0, -math.cos(a)])
+        self.wall_index = self.sim.add_wall(Plane((D, 0, 0), tuple(self.wall_normal), "wall", display_size=1.0))
+        self.gravity = Gravity((0, 0, 0))
+        self.sim.add_force(self.gravity)
+        names = ("mortar", "aggregate")
+        for ph, name in enumerate(names):
+            sel = self.phase == ph
+            self.sim.add_particles(x[sel], self.r[sel], name)
+        self.mass = self.sim.state.m.to_numpy()[: len(self.r)].astype(float)
+        self.left_nozzle = np.zeros(len(self.r), dtype=bool)  # ever beyond the outlet (x > 0)
+        self.relax_report: dict = {}
+        self.timings: dict = {}
+
+    # ------------------------------------------------------------------ phases
+    def _bonds_forming(self, on: bool) -> None:
+        for a, b in (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall")):
+            bp = self.table.bond(self.table.index(a), self.table.index(b))
+            if bp is not None:
+                self.table.set_bond(a, b, form_on_contact=on)
+        self.sim.push_parameters()
+
+    def relax(self) -> dict:
+        """The paper's relaxation: cycles with velocities zeroed every few cycles."""
+        c = self.cfg
+        t0 = time.perf_counter()
+        self._bonds_forming(False)
+        sim = self.sim
+        done = 0
+        while done < c.relax_cycles:
+            k = min(c.relax_zero_every, c.relax_cycles - done)
+            sim.step(k)
+            sim.state.v.fill(0)
+            sim.state.w.fill(0)
+            done += k
+        sim.time = 0.0
+        sim.steps = 0
+        ov = measure.max_overlap_ratio(sim)
+        self.relax_report = {"cycles": done, "max_overlap_over_rmin": ov, "removed": sim.removed_count}
+        self.timings["relax_s"] = time.perf_counter() - t0
+        return self.relax_report
+
+    def launch(self) -> None:
+        """Start the jet: uniform speed along the axis, gravity on, bonds forming."""
+        n = len(self.r)
+        v = np.zeros((n, 3))
+        v[:, 0] = self.cfg.speed_m_s
+        self.sim.state.v.from_numpy(np.vstack([v, np.zeros((self.sim.state.capacity - n, 3))]))
+        self.gravity.set((0, 0, -9.8))
+        # PFC local damping is not Galilean invariant: in flight it brakes every particle
+        # whose unbalanced force fluctuates (bonded clusters), so the jet uses its own value
+        from ..materials import Material
+
+        for name in ("mortar", "aggregate"):
+            k = self.table.index(name)
+            m = self.table.materials[k]
+            self.table.materials[k] = Material(m.name, m.density, self.cfg.spray_local_damping)
+        self._bonds_forming(True)
+        self._update_bondable()
+
+    def _update_bondable(self) -> None:
+        """Bonds form only between particles that have left the nozzle (unless
+        ``bond_in_nozzle``): inside, the pumped concrete is sheared apart by the air."""
+        self.track()
+        if self.cfg.bond_in_nozzle:
+            return
+        n = len(self.r)
+        x = self.sim.state.x.to_numpy()[:n, 0]
+        flag = np.zeros(self.sim.state.capacity, dtype=np.int32)
+        flag[:n] = x > 0.0
+        self.sim.state.bondable.from_numpy(flag)
+
+    def track(self) -> None:
+        """Remember which particles have left the nozzle (called every chunk of steps)."""
+        n = len(self.r)
+        snap_x = self.sim.state.x.to_numpy()[:n, 0]
+        act = self.sim.state.active.to_numpy()[:n] != 0
+        self.left_nozzle |= (snap_x > 0.0) | ~act
+
+    def run(self, progress: bool = False) -> dict:
+        """Relax, launch and spray; returns the run's measured figures."""
+        t_start = time.perf_counter()
+        self.relax()
+        self.launch()
+        c = self.cfg
+        sim = self.sim
+        D = c.spray_distance_m
+        rmax = float(self.r.max())
+        travel = D - self.x_pipe
+        t_arrive_min = travel / c.speed_m_s
+        chunk = 250
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(c.max_time_s, 4), unit="s(sim)", dynamic_ncols=True, mininterval=1.0,
+                       bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s simulated [{elapsed}<{remaining}{postfix}]")
+        t0 = time.perf_counter()
+        arrived_at = None
+        stop_reason = "max_time_s"
+        while sim.time < c.max_time_s:
+            sim.step(chunk)
+            self._update_bondable()
+            snap = sim.state.snapshot()
+            act = snap["active"] != 0
+            xs, vs = snap["x"], snap["v"]
+            incoming = act & (xs[:, 0] < D - 2 * rmax) & (vs[:, 0] > 0.5)
+            if bar is not None:
+                near = act & (xs[:, 0] > D - 0.3) & (np.linalg.norm(vs, axis=1) < 1.0)
+                bar.set_postfix({"steps": sim.steps, "on wall": int(near.sum()),
+                                 "left domain": sim.removed_count, "incoming": int(incoming.sum())},
+                                refresh=False)
+                bar.n = round(sim.time, 4)
+                bar.refresh()
+            if sim.time < t_arrive_min:
+                continue
+            # arrived: nothing left the nozzle and still flies towards the wall (particles
+            # jammed in the nozzle, stuck on the wall, or flying back do not count)
+            in_flight = incoming & (xs[:, 0] > 0.0)
+            if in_flight.any():
+                stuck_now = measure.classify(self)["stuck"] if sim.steps % (8 * chunk) == 0 else None
+                if stuck_now is not None:
+                    in_flight &= ~stuck_now
+            # stragglers under 0.5 % of the mass are not waited for (they count as rebound)
+            if arrived_at is None and self.mass[: len(in_flight)][in_flight].sum() < 0.005 * self.mass.sum():
+                arrived_at = sim.time
+            if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
+                stuck = measure.classify(self)["stuck"]
+                speed = np.linalg.norm(vs[stuck], axis=1)
+                if speed.size == 0 or speed.max() < c.rest_speed_m_s:
+                    stop_reason = "deposit at rest"
+                    break
+        if bar is not None:
+            bar.close()
+        self.timings["spray_s"] = time.perf_counter() - t0
+        self.timings["total_s"] = time.perf_counter() - t_start
+        out = measure.summarize(self)
+        out.update({
+            "seed": self.seed, "particles": len(self.r), "steps": sim.steps, "simulated_s": sim.time,
+            "dt_s": float(sim.dt[None]), "stop_reason": stop_reason, "arrived_s": arrived_at,
+            "relax": self.relax_report, "mix": self.fractions, "bonds": sim.bond_counts(),
+            "wall_time_s": self.timings["total_s"], "timings": self.timings,
+        })
+        return out
+
+
+def run_one(cfg: SprayConfig, seed: int, progress: bool = False) -> dict:
+    """Build and run one spraying simulation (the unit of work of a replicate set)."""
+    return SprayScene(cfg, seed).run(progress=progress)
+
+
+__all__ = ["AGGREGATE", "MORTAR", "SprayScene", "run_one"]

@@ -1,0 +1,186 @@
+"""Settings of the shotcrete spraying scene, with presets and ``key=value`` overrides.
+
+Every setting has a unit and an allowed range; a bad value raises a
+:class:`~taichi_shotcrete.errors.SettingError` naming it, before any work starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+
+from ..errors import SettingError
+from ..materials import did_you_mean
+
+
+@dataclass(frozen=True)
+class SprayConfig:
+    """One spraying run.  SI units unless the name says otherwise.
+
+    Geometry (PHYSICS.md §4; the paper gives no nozzle dimensions, so these are documented
+    defaults): an inlet pipe of radius ``pipe_radius_mm`` and length ``pipe_length_m`` feeds a
+    converging cone down to ``outlet_radius_mm``; the cone's *half* angle is
+    ``contraction_angle_deg`` (the paper's "contraction angle" read as the half angle), so its
+    length is (r_in - r_out) / tan(angle).  The nozzle outlet is at x = 0, the jet runs along
+    +x, the target wall is at x = ``spray_distance_m`` and gravity is -z, along the wall.
+    """
+
+    # design factors (the paper's Table 3 columns)
+    aggregate_mm: str = "15"  # a single size ("15") or a class ("5-11"), see aggregate_size_is
+    spray_distance_m: float = 1.0
+    contraction_angle_deg: float = 6.0
+    spray_angle_deg: float = 90.0  # angle between the jet axis and the wall
+    speed_m_s: float = 20.0
+    # mix (section 3.2, Table 4)
+    aggregate_size_is: str = "diameter"  # or "radius"
+    mortar_radius_mm: tuple = (2.0, 3.0)
+    mortar_fraction: float = 0.4  # of the solids' volume
+    porosity: float = 0.2
+    mortar_density: float = 1500.0
+    aggregate_density: float = 2500.0
+    local_damping: float = 0.7  # Table 4; used while the mix relaxes
+    spray_local_damping: float = 0.0  # once the jet is launched (PHYSICS.md §3)
+    relax_cycles: int = 2000
+    relax_zero_every: int = 5
+    # nozzle and batch
+    pipe_radius_mm: float = 32.5
+    outlet_radius_mm: float = 25.0
+    batch_length_m: float = 0.10
+    bond_in_nozzle: bool = False  # bonds form only after the outlet unless true
+    # contact table: paper Table 6, and how to read its unit-less numbers
+    stiffness_unit: str = "kN/m"
+    strength_unit: str = "Pa"
+    # run control
+    settle_s: float = 0.05
+    rest_speed_m_s: float = 0.5
+    max_time_s: float = 1.0
+    dt_safety: float = 0.5
+    # measurement
+    range_mass_fraction: float = 0.95
+
+    # ----------------------------------------------------------------- derived
+    @property
+    def aggregate_range_mm(self) -> tuple[float, float]:
+        """(min, max) aggregate *diameter* [mm]."""
+        a, b = parse_size(self.aggregate_mm)
+        if self.aggregate_size_is == "radius":
+            a, b = 2 * a, 2 * b
+        return a, b
+
+    @property
+    def cone_length_m(self) -> float:
+        r_in, r_out = self.pipe_radius_mm / 1e3, self.outlet_radius_mm / 1e3
+        return (r_in - r_out) / math.tan(math.radians(self.contraction_angle_deg))
+
+    def validate(self) -> "SprayConfig":
+        def rng(name, lo, hi, unit=""):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and lo <= v <= hi):
+                raise SettingError(name, v, f"{lo} .. {hi} {unit}".strip())
+
+        a, b = parse_size(self.aggregate_mm)
+        if self.aggregate_size_is not in ("diameter", "radius"):
+            raise SettingError("aggregate_size_is", self.aggregate_size_is, "diameter or radius")
+        lo, hi = self.aggregate_range_mm
+        if not (2.0 <= lo <= hi <= 50.0):
+            raise SettingError("aggregate_mm", self.aggregate_mm, "aggregate diameters within 2 .. 50 mm")
+        rng("spray_distance_m", 0.1, 3.0, "m")
+        rng("contraction_angle_deg", 1.0, 30.0, "deg (half angle)")
+        rng("spray_angle_deg", 30.0, 90.0, "deg")
+        rng("speed_m_s", 1.0, 100.0, "m/s")
+        m0, m1 = self.mortar_radius_mm
+        if not (0.5 <= m0 <= m1 <= 10.0):
+            raise SettingError("mortar_radius_mm", self.mortar_radius_mm, "0.5 <= min <= max <= 10 mm")
+        rng("mortar_fraction", 0.0, 1.0)
+        rng("porosity", 0.0, 0.6)
+        rng("mortar_density", 100.0, 10000.0, "kg/m^3")
+        rng("aggregate_density", 100.0, 10000.0, "kg/m^3")
+        rng("local_damping", 0.0, 0.99)
+        rng("spray_local_damping", 0.0, 0.99)
+        rng("relax_cycles", 0, 100000, "cycles")
+        rng("relax_zero_every", 1, 1000, "cycles")
+        rng("outlet_radius_mm", 5.0, 100.0, "mm")
+        if not (self.outlet_radius_mm < self.pipe_radius_mm <= 200.0):
+            raise SettingError("pipe_radius_mm", self.pipe_radius_mm, f"> outlet_radius_mm = {self.outlet_radius_mm} and <= 200 mm")
+        if 2 * hi / 1e3 > self.outlet_radius_mm * 2 / 1e3:
+            raise SettingError("aggregate_mm", self.aggregate_mm, f"aggregate smaller than the {2 * self.outlet_radius_mm} mm outlet")
+        rng("batch_length_m", 0.005, 2.0, "m")
+        rng("settle_s", 0.0, 5.0, "s")
+        rng("rest_speed_m_s", 0.0, 10.0, "m/s")
+        rng("max_time_s", 0.01, 100.0, "s")
+        rng("dt_safety", 0.01, 1.0)
+        rng("range_mass_fraction", 0.5, 1.0)
+        from ..config import STIFFNESS_UNITS, STRENGTH_UNITS
+
+        if self.stiffness_unit not in STIFFNESS_UNITS:
+            raise SettingError("stiffness_unit", self.stiffness_unit, " or ".join(STIFFNESS_UNITS))
+        if self.strength_unit not in STRENGTH_UNITS:
+            raise SettingError("strength_unit", self.strength_unit, " or ".join(STRENGTH_UNITS))
+        return self
+
+    def with_settings(self, pairs: dict) -> "SprayConfig":
+        """A copy with settings changed from strings or values (``--set key=value``)."""
+        names = {f.name: f for f in fields(self)}
+        changes = {}
+        for key, raw in pairs.items():
+            if key not in names:
+                raise SettingError(key, raw, "a scene setting: " + ", ".join(names), did_you_mean(key, names))
+            current = getattr(self, key)
+            changes[key] = _coerce(key, raw, current)
+        return dataclasses.replace(self, **changes).validate()
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["mortar_radius_mm"] = list(self.mortar_radius_mm)
+        d["cone_length_m"] = self.cone_length_m
+        d["aggregate_diameter_range_mm"] = list(self.aggregate_range_mm)
+        return d
+
+
+def parse_size(text) -> tuple[float, float]:
+    """'15' -> (15, 15); '5-11' -> (5, 11)."""
+    s = str(text).replace("~", "-").strip()
+    try:
+        parts = [float(p) for p in s.split("-")] if "-" in s[1:] else [float(s)]
+    except ValueError:
+        raise SettingError("aggregate_mm", text, "a size such as 15 or a class such as 5-11 [mm]") from None
+    if len(parts) == 1:
+        parts = parts * 2
+    if len(parts) != 2 or not (0 < parts[0] <= parts[1]):
+        raise SettingError("aggregate_mm", text, "a size such as 15 or a class such as 5-11 [mm]")
+    return parts[0], parts[1]
+
+
+def _coerce(key: str, raw, current):
+    if not isinstance(raw, str):
+        return raw
+    try:
+        if isinstance(current, bool):
+            if raw.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            return raw.lower() in ("true", "1")
+        if isinstance(current, int):
+            return int(raw)
+        if isinstance(current, float):
+            return float(raw)
+        if isinstance(current, tuple):
+            return tuple(float(p) for p in raw.split(","))
+    except ValueError:
+        raise SettingError(key, raw, f"a value of the type of its default ({current!r})") from None
+    return raw
+
+
+PRESETS = {
+    # what results are quoted at
+    "default": {},
+    # small batch for tests and first tries: the 8 quick field groups x 2 seeds in minutes
+    "quick": {"batch_length_m": 0.025, "relax_cycles": 400, "settle_s": 0.02, "dt_safety": 0.8,
+              "max_time_s": 0.5},
+}
+
+
+def preset(name: str) -> SprayConfig:
+    if name not in PRESETS:
+        raise SettingError("preset", name, " or ".join(PRESETS), did_you_mean(name, PRESETS))
+    return SprayConfig().with_settings(PRESETS[name])

@@ -1,0 +1,128 @@
+"""The spraying scene: mix grading, single-particle impacts, mass bookkeeping, the CLI."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import taichi_shotcrete as ts
+from taichi_shotcrete.errors import SettingError
+from taichi_shotcrete.shotcrete import SprayConfig, preset
+from taichi_shotcrete.shotcrete.mix import AGGREGATE, MORTAR, grading, solid_fractions
+from taichi_shotcrete.simulation import Simulation
+
+
+@pytest.mark.parametrize("agg", ["15", "5", "5-11", "17-25"])
+def test_mix_fractions_and_porosity(agg):
+    cfg = SprayConfig(aggregate_mm=agg).validate()
+    vol = math.pi * 0.0325**2 * cfg.batch_length_m
+    r, phase = grading(cfg, vol, np.random.default_rng(3))
+    f = solid_fractions(r, phase, vol)
+    assert abs(f["mortar_fraction"] - 0.4) < 0.01
+    assert abs(f["porosity"] - 0.2) < 0.01
+    d_agg = 2e3 * r[phase == AGGREGATE]
+    lo, hi = cfg.aggregate_range_mm
+    assert d_agg.min() >= lo - 1e-9 and d_agg.max() <= hi + 1e-9
+    rm = 1e3 * r[phase == MORTAR]
+    assert rm.min() >= 2.0 and rm.max() <= 3.0
+
+
+def test_aggregate_size_as_radius():
+    assert SprayConfig(aggregate_mm="5-11", aggregate_size_is="radius").aggregate_range_mm == (10.0, 22.0)
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("spray_distance_m", "5", "spray_distance_m"),
+    ("contraction_angle_deg", "0", "contraction_angle_deg"),
+    ("aggregate_mm", "abc", "aggregate_mm"),
+    ("spray_distanse_m", "1", "did you mean 'spray_distance_m'"),
+    ("stiffness_unit", "psi", "stiffness_unit"),
+])
+def test_bad_scene_settings(key, value, match):
+    with pytest.raises(SettingError, match=match):
+        preset("quick").with_settings({key: value})
+
+
+def _single_impact(bond_strength: float | None):
+    """One 15 mm aggregate fired at 5 m/s at a bare wall (paper Table 6, stiffness as kN/m)."""
+    from taichi_shotcrete.config import paper_contact_table
+
+    t = paper_contact_table(stiffness_unit="kN/m", local_damping=0.0)
+    if bond_strength is not None:
+        t.set_bond("aggregate", "wall", ts.ParallelBond(kn=2e7, ks=1e7, ten=bond_strength,
+                                                          coh=bond_strength, lam=0.5))
+    sim = Simulation(t, ((-0.2, -0.2, -0.2), (0.05, 0.2, 0.2)), capacity=2, max_bonds=4, dt_safety=0.5)
+    sim.add_wall(ts.Plane((0, 0, 0), (-1, 0, 0), "wall"))
+    r = 7.5e-3
+    sim.add_particles([[-r - 1e-4, 0, 0]], r, "aggregate", v=[[5.0, 0, 0]])
+    fronts = []
+    while sim.time < 0.02:
+        sim.step(50)
+        fronts.append(float(sim.state.x[0][0]) + r)
+    # farthest the ball's front got from the wall during the second half
+    return float(sim.state.v[0][0]), min(fronts[len(fronts) // 2:]), sim.bond_counts()
+
+
+def test_single_aggregate_rebounds_from_bare_wall():
+    vx, front, c = _single_impact(None)
+    assert vx < -0.5 and front < -0.02  # flies back
+    assert c["formed"] == 0
+
+
+def test_single_aggregate_sticks_with_strong_wall_bond():
+    vx, front, c = _single_impact(1e8)
+    assert c["formed"] == 1 and c["intact"] == 1
+    assert front > -3e-3  # held within 3 mm of the wall: the soft bond spring still rings
+
+
+def test_mass_bookkeeping_every_chunk():
+    """sprayed = stuck + rebounded + in flight at every step: the engine never loses mass
+    (active mass + removed mass stays the batch's mass), and the classes partition it."""
+    from taichi_shotcrete.shotcrete import measure
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings({"spray_distance_m": "0.15", "batch_length_m": "0.01",
+                                         "relax_cycles": "50"})
+    sc = SprayScene(cfg, seed=4)
+    total = sc.mass.sum()
+    sc.relax()
+    sc.launch()
+    for _ in range(12):
+        for _ in range(100):
+            sc.sim.step(1)
+            act = sc.sim.state.active.to_numpy()[: len(sc.mass)] != 0
+            assert sc.mass[act].sum() + sc.sim.removed_mass == pytest.approx(total, rel=1e-12)
+        sc.track()
+        cls = measure.classify(sc)
+        parts = cls["stuck"].astype(int) + cls["rebound"] + cls["in_nozzle"]
+        assert (parts == 1).all()
+
+
+def test_cli_run_quick(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
+                        "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",
+                        "--out", str(tmp_path), "--workers", "2"],
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr[-3000:]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for k in ("rebound_pct", "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "seeds",
+              "particles", "mass_sprayed_kg", "wall_time_s"):
+        assert k in s
+    assert s["seeds"] == 2 and 0 <= s["rebound_pct"] <= 100
+    assert (tmp_path / "settings.json").exists()
+    assert len(list((tmp_path / "runs").glob("seed_*.json"))) == 2
+    # a second call finds both runs done and repeats none
+    p2 = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
+                         "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",
+                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert p2.returncode == 0 and "run 1/2 done" not in p2.stderr
+    assert json.loads((tmp_path / "summary.json").read_text())["rebound_pct"] == s["rebound_pct"]
+
+
+def test_cli_run_bad_setting():
+    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick",
+                        "--set", "spray_distance_m=9"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "spray_distance_m" in p.stderr
