@@ -94,7 +94,7 @@ def cmd_run(args) -> int:
           f"distance {cfg.spray_distance_m} m, contraction {cfg.contraction_angle_deg} deg -> {out}",
           file=sys.stderr, flush=True)
     runs = run_seeds(cfg, args.seeds, out, workers=args.workers, arch=args.arch,
-                     log=lambda m: print(m, file=sys.stderr, flush=True))
+                     log=lambda m: print(m, file=sys.stderr, flush=True), frames=args.frames)
     summ = summarize(runs, cfg)
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summ, f, indent=1)
@@ -119,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="output folder (default outputs/run)")
     r.add_argument("--quick", action="store_true", help="small batch preset for tests and first tries")
     r.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
+    r.add_argument("--frames", action="store_true", help="draw side/front views of seed 1 into OUT/frames")
     _add_runtime(r)
     r.set_defaults(func=cmd_run)
     return p

@@ -36,7 +36,7 @@ def ci95(values) -> tuple[float, float]:
     return float(v.mean()), float(h)
 
 
-def _worker(cfg_dict: dict, seed: int, arch: str, path: str) -> dict:
+def _worker(cfg_dict: dict, seed: int, arch: str, path: str, frames_dir: str | None = None) -> dict:
     from .. import runtime
 
     runtime.init(arch=arch, threads=1)
@@ -44,7 +44,7 @@ def _worker(cfg_dict: dict, seed: int, arch: str, path: str) -> dict:
 
     cfg = SprayConfig(**{k: (tuple(v) if k == "mortar_radius_mm" else v) for k, v in cfg_dict.items()
                          if k in SprayConfig.__dataclass_fields__})
-    out = SprayScene(cfg, seed).run(progress=False)
+    out = SprayScene(cfg, seed).run(progress=False, frames_dir=frames_dir)
     tmp = path + ".tmp"
     with open(tmp, "w") as f:
         json.dump(out, f, default=float)
@@ -53,8 +53,9 @@ def _worker(cfg_dict: dict, seed: int, arch: str, path: str) -> dict:
 
 
 def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
-              log=print) -> list[dict]:
-    """Run ``seeds`` replicates (seeds 1..N), skipping those already stored in out_dir."""
+              log=print, frames: bool = False) -> list[dict]:
+    """Run ``seeds`` replicates (seeds 1..N), skipping those already stored in out_dir.
+    With ``frames``, seed 1 draws side/front views into ``out_dir/frames``."""
     runs_dir = Path(out_dir) / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     stamp = runs_dir / "settings.json"
@@ -81,7 +82,9 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
         t0 = time.perf_counter()
         ctx = mp.get_context("spawn")
         with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=ctx) as ex:
-            futs = {ex.submit(_worker, cfg.as_dict(), k, arch, str(runs_dir / f"seed_{k}.json")): k for k in todo}
+            fdir = str(Path(out_dir) / "frames") if frames else None
+            futs = {ex.submit(_worker, cfg.as_dict(), k, arch, str(runs_dir / f"seed_{k}.json"),
+                              fdir if k == 1 else None): k for k in todo}
             for f in as_completed(futs):
                 k = futs[f]
                 results[k] = f.result()

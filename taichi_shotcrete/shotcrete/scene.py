@@ -160,8 +160,9 @@ class SprayScene:
         act = self.sim.state.active.to_numpy()[:n] != 0
         self.left_nozzle |= (snap_x > 0.0) | ~act
 
-    def run(self, progress: bool = False) -> dict:
-        """Relax, launch and spray; returns the run's measured figures."""
+    def run(self, progress: bool = False, frames_dir: str | None = None, frame_every_s: float = 0.02) -> dict:
+        """Relax, launch and spray; returns the run's measured figures.  With ``frames_dir``,
+        a side and front view is drawn every ``frame_every_s`` of simulated time."""
         t_start = time.perf_counter()
         self.relax()
         self.launch()
@@ -181,9 +182,20 @@ class SprayScene:
         t0 = time.perf_counter()
         arrived_at = None
         stop_reason = "max_time_s"
+        next_frame = 0.0
+        frames = []
+        if frames_dir:
+            import os
+
+            from .frames import draw_state
+
+            os.makedirs(frames_dir, exist_ok=True)
         while sim.time < c.max_time_s:
             sim.step(chunk)
             self._update_bondable()
+            if frames_dir and sim.time >= next_frame:
+                frames.append(draw_state(self, os.path.join(frames_dir, f"frame_{len(frames):04d}.png")))
+                next_frame += frame_every_s
             snap = sim.state.snapshot()
             act = snap["active"] != 0
             xs, vs = snap["x"], snap["v"]
@@ -215,6 +227,8 @@ class SprayScene:
                     break
         if bar is not None:
             bar.close()
+        if frames_dir:
+            frames.append(draw_state(self, os.path.join(frames_dir, "final.png"), "end of run"))
         self.timings["spray_s"] = time.perf_counter() - t0
         self.timings["total_s"] = time.perf_counter() - t_start
         out = measure.summarize(self)
