@@ -3,6 +3,7 @@
 Subcommands:
     verify [NAME ...] [--json]   run the physics verification cases (closed forms, invariants)
     run [spray] --set k=v --seeds N --out DIR [--quick]   spray one setting over N seeds
+    field-test --seeds N --out DIR [--quick]             the paper's 8 field groups
 """
 
 from __future__ import annotations
@@ -104,6 +105,35 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_field_test(args) -> int:
+    """The 8 field groups: DIR/field_test.csv and DIR/field_test.png."""
+    import os
+
+    from .errors import SettingError
+    from .shotcrete.field import run_field_test
+    from .shotcrete.settings import preset
+
+    if args.seeds < 1:
+        raise SettingError("--seeds", args.seeds, "an integer >= 1")
+    base = preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
+    out = args.out or os.path.join("outputs", "field_test")
+    os.makedirs(out, exist_ok=True)
+    print(f"shotcrete field-test: 8 groups x {args.seeds} seed(s), preset {'quick' if args.quick else 'default'}"
+          f" -> {out}", file=sys.stderr, flush=True)
+    rows = run_field_test(base, args.seeds, out, workers=args.workers, arch=args.arch,
+                          log=lambda m: print(m, file=sys.stderr, flush=True))
+    print(f"{'group':>5} {'agg mm':>6} {'dist m':>6} {'angle':>5} | {'rebound %':>16} {'field':>6} {'paper':>6} |"
+          f" {'range mm':>14} {'field':>6} {'paper':>6}", file=args.out_stream)
+    for r in rows:
+        print(f"{r['group']:5d} {r['aggregate_mm']:6g} {r['spray_distance_m']:6g} {r['contraction_angle_deg']:5g} | "
+              f"{r['rebound_pct']:7.2f} +- {r['rebound_pct_ci95']:5.2f} {r['measured_rebound_pct']:6.2f} "
+              f"{r['paper_rebound_pct']:6.2f} | {r['spray_range_mm']:6.0f} +- {r['spray_range_mm_ci95']:4.0f} "
+              f"{r['measured_spray_range_mm']:6.0f} {r['paper_spray_range_mm']:6.0f}", file=args.out_stream)
+    print(f"written: {os.path.join(out, 'field_test.csv')}, {os.path.join(out, 'field_test.png')}",
+          file=args.out_stream)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="shotcrete", description="DEM simulator of wet-mix shotcrete spraying")
     sub = p.add_subparsers(dest="command", required=True)
@@ -122,6 +152,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--frames", action="store_true", help="draw side/front views of seed 1 into OUT/frames")
     _add_runtime(r)
     r.set_defaults(func=cmd_run)
+    ft = sub.add_parser("field-test", help="run the paper's 8 field-test groups (Table 3)")
+    ft.add_argument("--seeds", type=int, default=3, help="replicates per group (default 3)")
+    ft.add_argument("--out", default=None, help="output folder (default outputs/field_test)")
+    ft.add_argument("--quick", action="store_true", help="small batch preset")
+    ft.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all groups")
+    ft.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
+    _add_runtime(ft)
+    ft.set_defaults(func=cmd_field_test)
     return p
 
 

@@ -62,6 +62,8 @@ class Simulation:
         check_every: steps between host-side checks.
         dt_safety: fraction of the critical time step used when ``dt`` is ``None``.
         max_bonds: parallel-bond slots per owner particle (0: bonds compiled out).
+        serial: run the per-step loops in the calling thread (no thread-pool launch);
+            ``None``: when the runtime has one thread or capacity <= 4000.
     """
 
     def __init__(
@@ -78,6 +80,7 @@ class Simulation:
         check_every: int = 100,
         dt_safety: float = 0.2,
         max_bonds: int = 0,
+        serial: bool | None = None,
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
@@ -103,6 +106,9 @@ class Simulation:
         if materials.any_bond and max_bonds == 0:
             raise SettingError("max_bonds", 0, "an integer >= 1, since the material table defines bonds")
         self.max_bonds = max_bonds
+        rt = runtime.current()
+        self.serial = bool(serial) if serial is not None else (
+            capacity <= 4000 or (rt is not None and rt.threads == 1 and rt.arch == "cpu"))
         self.materials = materials
         self.lo_host, self.hi_host = lo, hi
         self.dt_requested = dt
@@ -378,7 +384,7 @@ class Simulation:
         skin = self.skin_requested if self.skin_requested is not None else r_min
         self.nbr = NeighborSearch(
             self.state, self.lo_host, self.hi_host, r_min, r_max, skin,
-            self.max_neighbors, self.split_ratio, self.real,
+            self.max_neighbors, self.split_ratio, self.real, serial=self.serial,
         )
         self.prepared = True
         self._remove_outside()
@@ -457,23 +463,34 @@ class Simulation:
 
     @ti.kernel
     def _forces(self):
-        """All forces of one step in one parallel loop: owned contacts (partner by atomic
-        add), walls, and every body-force term's ``force(sim, i)``."""
-        for i in range(self.state.n_used[None]):
-            if self.state.active[i] != 0:
-                fi, mi = self._pair_forces_of(i)
-                if ti.static(self.walls.capacity > 0):
-                    fw, mw = self._wall_forces_of(i)
-                    fi += fw
-                    mi += mw
-                if ti.static(self.max_bonds > 0):
-                    fb, mb = self._bond_forces_of(i)
-                    fi += fb
-                    mi += mb
-                for term in ti.static(self.body_terms):
-                    fi += term.force(self, i)
-                self.state.f[i] += fi
-                self.state.t[i] += mi
+        """All forces of one step in one loop over particles: owned contacts (partner by
+        atomic add), walls, bonds, and every body-force term's ``force(sim, i)``."""
+        if ti.static(self.serial):
+            # a loop below the kernel's top level runs in the calling thread: no thread-pool
+            # wake-up (~0.14 ms a launch on these machines), the faster choice for small sets
+            if self.state.n_used[None] >= 0:
+                for i in range(self.state.n_used[None]):
+                    self._force_one(i)
+        else:
+            for i in range(self.state.n_used[None]):
+                self._force_one(i)
+
+    @ti.func
+    def _force_one(self, i):
+        if self.state.active[i] != 0:
+            fi, mi = self._pair_forces_of(i)
+            if ti.static(self.walls.capacity > 0):
+                fw, mw = self._wall_forces_of(i)
+                fi += fw
+                mi += mw
+            if ti.static(self.max_bonds > 0):
+                fb, mb = self._bond_forces_of(i)
+                fi += fb
+                mi += mb
+            for term in ti.static(self.body_terms):
+                fi += term.force(self, i)
+            self.state.f[i] += fi
+            self.state.t[i] += mi
 
     @ti.func
     def _pair_forces_of(self, i):
@@ -750,35 +767,46 @@ class Simulation:
 
     @ti.kernel
     def _integrate(self):
+        nw = self.walls.count[None]
+        n = ti.max(self.state.n_used[None], nw)
+        if ti.static(self.serial):
+            if n >= 0:
+                for i in range(n):
+                    self._integrate_one(i)
+        else:
+            for i in range(n):
+                self._integrate_one(i)
+
+    @ti.func
+    def _integrate_one(self, i):
         dt = self.dt[None]
         lo = self.lo[None]
         hi = self.hi[None]
         half = 0.5 * self.nbr.skin[None]
         nw = self.walls.count[None]
-        for i in range(ti.max(self.state.n_used[None], nw)):
-            if i < nw:
-                # forces of this step are complete: publish them, move walls
-                self.wall_force[i] = self.wall_acc[i]
-                self.wall_acc[i] = ti.Vector([0.0, 0.0, 0.0])
-                self.walls.translate(i, dt)
-            if i < self.state.n_used[None] and self.state.active[i] != 0:
-                if self.state.fixed[i] == 0:
-                    alpha = self.alpha[self.state.mat[i]]
-                    F = local_damping(self.state.f[i], self.state.v[i], alpha)
-                    T = local_damping(self.state.t[i], self.state.w[i], alpha)
-                    self.state.v[i] += F / self.state.m[i] * dt
-                    self.state.w[i] += T / self.state.inertia[i] * dt
-                self.state.x[i] += self.state.v[i] * dt
-                p = self.state.x[i]
-                if (p < lo).any() or (p > hi).any():
-                    self.state.active[i] = 0
-                    self.removed_n[None] += 1
-                    self.removed_m[None] += self.state.m[i]
-                elif (p - self.nbr.x_build[i]).norm_sqr() > half * half:
-                    self.rebuild[None] = 1
-            if i < self.state.n_used[None]:
-                self.state.f[i] = ti.Vector([0.0, 0.0, 0.0])
-                self.state.t[i] = ti.Vector([0.0, 0.0, 0.0])
+        if i < nw:
+            # forces of this step are complete: publish them, move walls
+            self.wall_force[i] = self.wall_acc[i]
+            self.wall_acc[i] = ti.Vector([0.0, 0.0, 0.0])
+            self.walls.translate(i, dt)
+        if i < self.state.n_used[None] and self.state.active[i] != 0:
+            if self.state.fixed[i] == 0:
+                alpha = self.alpha[self.state.mat[i]]
+                F = local_damping(self.state.f[i], self.state.v[i], alpha)
+                T = local_damping(self.state.t[i], self.state.w[i], alpha)
+                self.state.v[i] += F / self.state.m[i] * dt
+                self.state.w[i] += T / self.state.inertia[i] * dt
+            self.state.x[i] += self.state.v[i] * dt
+            p = self.state.x[i]
+            if (p < lo).any() or (p > hi).any():
+                self.state.active[i] = 0
+                self.removed_n[None] += 1
+                self.removed_m[None] += self.state.m[i]
+            elif (p - self.nbr.x_build[i]).norm_sqr() > half * half:
+                self.rebuild[None] = 1
+        if i < self.state.n_used[None]:
+            self.state.f[i] = ti.Vector([0.0, 0.0, 0.0])
+            self.state.t[i] = ti.Vector([0.0, 0.0, 0.0])
 
     @ti.kernel
     def _remove_outside(self):

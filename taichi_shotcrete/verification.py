@@ -293,7 +293,8 @@ def case_coulomb() -> CaseResult:
 
 
 # ---------------------------------------------------------------- neighbour search
-def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int) -> CaseResult:
+def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int,
+               serial: bool | None = None) -> CaseResult:
     from .neighbor.brute import brute_force_pairs
 
     rng = np.random.default_rng(seed)
@@ -312,7 +313,7 @@ def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int) -
     x[k + 10 : k + 20, 1] = hi[1]
     x[k + 20 : k + 30, 2] = hi[2] * (1 - 1e-15)
     table = _table(LinearContact(kn=KN))
-    sim = _sim(table, domain=(lo, hi), capacity=len(r), dt=1e-7, max_neighbors=64, skin=skin)
+    sim = _sim(table, domain=(lo, hi), capacity=len(r), dt=1e-7, max_neighbors=64, skin=skin, serial=serial)
     sim.add_particles(x, r, "ball")
     sim.prepare()
 
@@ -340,7 +341,7 @@ def case_grid_mono() -> CaseResult:
 
 
 def case_grid_poly12() -> CaseResult:
-    return _grid_case("grid_poly12", 12.0, 3000, 60, 11)
+    return _grid_case("grid_poly12", 12.0, 3000, 60, 11, serial=False)  # the parallel (atomic) path
 
 
 CASES: dict[str, Callable[[], CaseResult]] = {

@@ -126,3 +126,36 @@ def test_cli_run_bad_setting():
     p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick",
                         "--set", "spray_distance_m=9"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "spray_distance_m" in p.stderr
+
+
+def test_field_groups_read_and_validated(tmp_path):
+    from taichi_shotcrete.shotcrete.field import read_groups
+
+    g = read_groups()
+    assert [r["group"] for r in g] == list(range(1, 9))
+    bad = tmp_path / "bad.csv"
+    bad.write_text("group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"
+                   "1,15,0.6,six,225,12.5\n")
+    with pytest.raises(SettingError, match="line 2 column contraction_angle_deg"):
+        read_groups(bad)
+    bad.write_text("group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm\n1,15,0.6,6,225\n")
+    with pytest.raises(SettingError, match="column rebound_pct"):
+        read_groups(bad)
+
+
+def test_quick_field_test_cli(tmp_path):
+    """The quick field test: 8 groups x 2 seeds (a few minutes on 2 cores)."""
+    import csv
+
+    from taichi_shotcrete.shotcrete.field import COLUMNS
+
+    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "field-test", "--quick", "--seeds", "2",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=1200)
+    assert p.returncode == 0, p.stderr[-3000:]
+    with open(tmp_path / "field_test.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0].keys()) == COLUMNS and len(rows) == 8
+    for r in rows:
+        assert 0 <= float(r["rebound_pct"]) <= 100
+        assert float(r["measured_rebound_pct"]) > 0 and float(r["paper_rebound_pct"]) > 0
+    assert (tmp_path / "field_test.png").stat().st_size > 10_000

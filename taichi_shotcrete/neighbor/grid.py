@@ -101,7 +101,8 @@ class NeighborSearch:
         split_ratio: particles with R > split_ratio * r_min go to the coarse level.
     """
 
-    def __init__(self, state, lo, hi, r_min, r_max, skin, max_neighbors, split_ratio, real) -> None:
+    def __init__(self, state, lo, hi, r_min, r_max, skin, max_neighbors, split_ratio, real,
+                 serial: bool = False) -> None:
         if not (max_neighbors >= 1):
             raise SettingError("max_neighbors", max_neighbors, "an integer >= 1")
         if not (skin > 0 and math.isfinite(skin)):
@@ -109,6 +110,7 @@ class NeighborSearch:
         if not (split_ratio >= 1.0):
             raise SettingError("split_ratio", split_ratio, "a value >= 1")
         self.state = state
+        self.serial = serial  # build in the calling thread (small sets: no thread-pool launches)
         n = state.capacity
         self.K = int(max_neighbors)
         self.r_min = float(r_min)
@@ -163,6 +165,14 @@ class NeighborSearch:
 
     @ti.kernel
     def _bin(self, g: ti.template(), level: ti.i32):
+        if ti.static(self.serial):
+            if self.state.n_used[None] >= 0:  # below top level: runs in the calling thread
+                self._bin_body(g, level)
+        else:
+            self._bin_body(g, level)
+
+    @ti.func
+    def _bin_body(self, g: ti.template(), level):
         """Clear the cells the last build filled, then count particles per cell."""
         for i in range(self.state.capacity):
             if g.binned[i] != 0:
@@ -178,6 +188,14 @@ class NeighborSearch:
 
     @ti.kernel
     def _scatter(self, g: ti.template(), level: ti.i32):
+        if ti.static(self.serial):
+            if self.state.n_used[None] >= 0:  # below top level: runs in the calling thread
+                self._scatter_body(g, level)
+        else:
+            self._scatter_body(g, level)
+
+    @ti.func
+    def _scatter_body(self, g: ti.template(), level):
         """Give each occupied cell a range of the sorted array, then place the particles."""
         for i in range(self.state.n_used[None]):
             if g.binned[i] != 0 and g.slot_of[i] == 0:
@@ -231,6 +249,14 @@ class NeighborSearch:
 
     @ti.kernel
     def _search_one_level(self):
+        if ti.static(self.serial):
+            if self.state.n_used[None] >= 0:  # below top level: runs in the calling thread
+                self._search_one_level_body()
+        else:
+            self._search_one_level_body()
+
+    @ti.func
+    def _search_one_level_body(self):
         self.max_needed[None] = 0
         for i in range(self.state.n_used[None]):
             self.nbr_n2[i] = 0
@@ -241,6 +267,14 @@ class NeighborSearch:
 
     @ti.kernel
     def _search_two_level(self, coarse: ti.template()):
+        if ti.static(self.serial):
+            if self.state.n_used[None] >= 0:  # below top level: runs in the calling thread
+                self._search_two_level_body(coarse)
+        else:
+            self._search_two_level_body(coarse)
+
+    @ti.func
+    def _search_two_level_body(self, coarse: ti.template()):
         self.max_needed[None] = 0
         for i in range(self.state.n_used[None]):
             self.nbr_n2[i] = 0
@@ -278,6 +312,14 @@ class NeighborSearch:
 
     @ti.kernel
     def _carry_history(self):
+        if ti.static(self.serial):
+            if self.state.n_used[None] >= 0:  # below top level: runs in the calling thread
+                self._carry_history_body()
+        else:
+            self._carry_history_body()
+
+    @ti.func
+    def _carry_history_body(self):
         zero = ti.Vector([0.0, 0.0, 0.0])
         for i in range(self.state.n_used[None]):
             n_new = ti.min(self.nbr_n2[i], self.K)

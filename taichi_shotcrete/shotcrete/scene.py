@@ -47,13 +47,16 @@ class SprayScene:
         self.cone_len = c.cone_length_m
         self.x_cone = -self.cone_len
         margin = 0.02
-        self.pipe_len = c.batch_length_m + 2 * margin
-        self.x_pipe = self.x_cone - self.pipe_len
-        # batch
+        # batch: porosity fixes the solids' volume of the nominal batch; random balls cannot
+        # pack at 80 %, so they are placed over the pipe length they fill at place_solid_fraction
         self.batch_volume = math.pi * r_in**2 * c.batch_length_m
         r, phase = grading(c, self.batch_volume, rng)
+        solids = float((4.0 / 3.0 * math.pi * r**3).sum())
+        self.place_length = solids / (c.place_solid_fraction * math.pi * r_in**2)
+        self.pipe_len = self.place_length + 2 * margin
+        self.x_pipe = self.x_cone - self.pipe_len
         x0 = self.x_pipe + margin
-        x = place_in_cylinder(r, x0, x0 + c.batch_length_m, r_in, rng)
+        x = place_in_cylinder(r, x0, x0 + self.place_length, r_in, rng)
         self.fractions = solid_fractions(r, phase, self.batch_volume)
         order = np.argsort(phase, kind="stable")  # mortar first, then aggregate
         self.r, self.phase, x = r[order], phase[order], x[order]
@@ -91,7 +94,8 @@ class SprayScene:
             sel = self.phase == ph
             self.sim.add_particles(x[sel], self.r[sel], name)
         self.mass = self.sim.state.m.to_numpy()[: len(self.r)].astype(float)
-        self.left_nozzle = np.zeros(len(self.r), dtype=bool)  # ever beyond the outlet (x > 0)
+        self.left_nozzle = np.zeros(len(self.r), dtype=bool)
+        self.mass_removed_before_launch = 0.0  # ever beyond the outlet (x > 0)
         self.relax_report: dict = {}
         self.timings: dict = {}
 
@@ -109,17 +113,41 @@ class SprayScene:
         t0 = time.perf_counter()
         self._bonds_forming(False)
         sim = self.sim
+        sim.prepare()
+        dt_run = float(sim.dt[None])
+        # the random packing starts with large overlaps: relax with a small time step so no
+        # ball is shot through the pipe wall before the velocities are zeroed
+        sim.set_dt(0.5 * sim.critical_dt()[0])
         done = 0
-        while done < c.relax_cycles:
-            k = min(c.relax_zero_every, c.relax_cycles - done)
-            sim.step(k)
-            sim.state.v.fill(0)
-            sim.state.w.fill(0)
-            done += k
+        target = c.relax_cycles
+        while True:
+            while done < target:
+                k = min(c.relax_zero_every, target - done)
+                sim.step(k)
+                sim.state.v.fill(0)
+                sim.state.w.fill(0)
+                done += k
+            # go on until the overlaps are below the bound (at most 5x the cycles asked for)
+            if measure.max_overlap_ratio(sim) <= c.relax_max_overlap or done >= 5 * c.relax_cycles:
+                break
+            target = done + 500
+        sim.set_dt(dt_run)
         sim.time = 0.0
         sim.steps = 0
+        # a ball that left the pipe during relaxation is taken out of the batch (reported)
+        n = len(self.r)
+        snap = sim.state.snapshot()
+        rho = np.hypot(snap["x"][:n, 1], snap["x"][:n, 2])
+        escaped = (snap["active"][:n] != 0) & ((rho > c.pipe_radius_mm / 1e3) | (snap["x"][:n, 0] < self.x_pipe))
+        if escaped.any():
+            act = sim.state.active.to_numpy()
+            act[np.flatnonzero(escaped)] = 0
+            sim.state.active.from_numpy(act)
+            self.mass_removed_before_launch = float(self.mass[escaped].sum())
         ov = measure.max_overlap_ratio(sim)
-        self.relax_report = {"cycles": done, "max_overlap_over_rmin": ov, "removed": sim.removed_count}
+        self.relax_report = {"cycles": done, "max_overlap_over_rmin": ov, "bound": c.relax_max_overlap,
+                             "within_bound": bool(ov <= c.relax_max_overlap), "removed": sim.removed_count,
+                             "escaped_pipe": int(escaped.sum())}
         self.timings["relax_s"] = time.perf_counter() - t0
         return self.relax_report
 

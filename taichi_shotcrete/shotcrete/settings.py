@@ -42,11 +42,13 @@ class SprayConfig:
     local_damping: float = 0.7  # Table 4; used while the mix relaxes
     spray_local_damping: float = 0.0  # once the jet is launched (PHYSICS.md §3)
     relax_cycles: int = 2000
-    relax_zero_every: int = 5
+    relax_zero_every: int = 25  # paper: 5 (at PFC's time step; at ours 5 converges far slower)
+    relax_max_overlap: float = 0.05  # of the smaller radius; relaxation goes on until below
     # nozzle and batch
     pipe_radius_mm: float = 32.5
     outlet_radius_mm: float = 25.0
     batch_length_m: float = 0.10
+    place_solid_fraction: float = 0.5  # solids' share of the pipe length the balls are placed in
     bond_in_nozzle: bool = False  # bonds form only after the outlet unless true
     # contact table: paper Table 6, and how to read its unit-less numbers
     stiffness_unit: str = "kN/m"
@@ -100,12 +102,14 @@ class SprayConfig:
         rng("spray_local_damping", 0.0, 0.99)
         rng("relax_cycles", 0, 100000, "cycles")
         rng("relax_zero_every", 1, 1000, "cycles")
+        rng("relax_max_overlap", 0.001, 1.0, "(overlap / smaller radius)")
         rng("outlet_radius_mm", 5.0, 100.0, "mm")
         if not (self.outlet_radius_mm < self.pipe_radius_mm <= 200.0):
             raise SettingError("pipe_radius_mm", self.pipe_radius_mm, f"> outlet_radius_mm = {self.outlet_radius_mm} and <= 200 mm")
         if 2 * hi / 1e3 > self.outlet_radius_mm * 2 / 1e3:
             raise SettingError("aggregate_mm", self.aggregate_mm, f"aggregate smaller than the {2 * self.outlet_radius_mm} mm outlet")
         rng("batch_length_m", 0.005, 2.0, "m")
+        rng("place_solid_fraction", 0.1, 0.8)
         rng("settle_s", 0.0, 5.0, "s")
         rng("rest_speed_m_s", 0.0, 10.0, "m/s")
         rng("max_time_s", 0.01, 100.0, "s")
@@ -175,7 +179,7 @@ PRESETS = {
     # what results are quoted at
     "default": {},
     # small batch for tests and first tries: the 8 quick field groups x 2 seeds in minutes
-    "quick": {"batch_length_m": 0.025, "relax_cycles": 400, "settle_s": 0.02, "dt_safety": 0.8,
+    "quick": {"batch_length_m": 0.025, "relax_cycles": 1500, "settle_s": 0.02, "dt_safety": 0.5,
               "max_time_s": 0.5},
 }
 
