@@ -87,3 +87,12 @@ def test_nozzle_demo_rejects_bad_angle():
 
     with pytest.raises(SettingError, match="angle"):
         nozzle_jet.main(["--angle", "60"])
+
+
+def test_spray_scene_script(tmp_path):
+    p = subprocess.run([sys.executable, os.path.join(ROOT, "scenes", "spray.py"), "--seeds", "1",
+                        "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.01",
+                        "--out", str(tmp_path / "s")], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert (tmp_path / "s" / "summary.json").exists()
+    assert (tmp_path / "s" / "frames" / "final.png").exists()
