@@ -8,15 +8,7 @@ Same as ``shotcrete field-test``; writes outputs/field_test/field_test.csv and .
 
 import sys
 
-from taichi_shotcrete.cli import main
+from taichi_shotcrete.cli import scene_script
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    defaults = ["field-test", "--out", "outputs/field_test"]
-    if "--seeds" not in args:
-        defaults += ["--seeds", "2"]
-    if "--default" in args:
-        args.remove("--default")
-    else:
-        defaults.append("--quick")
-    sys.exit(main(defaults + args))
+    sys.exit(scene_script("field-test", "outputs/field_test", sys.argv[1:]))

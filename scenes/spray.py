@@ -8,15 +8,7 @@ Same as ``shotcrete run``; writes outputs/spray/summary.json and frames of seed 
 
 import sys
 
-from taichi_shotcrete.cli import main
+from taichi_shotcrete.cli import scene_script
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    defaults = ["run", "--out", "outputs/spray", "--frames"]
-    if "--seeds" not in args:
-        defaults += ["--seeds", "2"]
-    if "--default" in args:
-        args.remove("--default")
-    else:
-        defaults.append("--quick")
-    sys.exit(main(defaults + args))
+    sys.exit(scene_script("run", "outputs/spray", sys.argv[1:] + ["--frames"]))

@@ -163,6 +163,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def scene_script(command: str, out_dir: str, argv: list[str]) -> int:
+    """Entry of the scene scripts: ``command`` with the quick preset and 2 seeds unless the
+    arguments say otherwise (``--default`` selects the default preset)."""
+    args = list(argv)
+    defaults = [command, "--out", out_dir]
+    if "--seeds" not in args:
+        defaults += ["--seeds", "2"]
+    if "--default" in args:
+        args.remove("--default")
+    else:
+        defaults.append("--quick")
+    return main(defaults + args)
+
+
 def main(argv: list[str] | None = None) -> int:
     import contextlib
     import os

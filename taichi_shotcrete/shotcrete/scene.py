@@ -169,24 +169,24 @@ class SprayScene:
         self._bonds_forming(True)
         self._update_bondable()
 
-    def _update_bondable(self) -> None:
+    def _update_bondable(self, snap: dict | None = None) -> None:
         """Bonds form only between particles that have left the nozzle (unless
         ``bond_in_nozzle``): inside, the pumped concrete is sheared apart by the air."""
-        self.track()
+        n = len(self.r)
+        snap = snap if snap is not None else self.sim.state.snapshot()
+        self.track(snap)
         if self.cfg.bond_in_nozzle:
             return
-        n = len(self.r)
-        x = self.sim.state.x.to_numpy()[:n, 0]
+        x = snap["x"][:n, 0]
         flag = np.zeros(self.sim.state.capacity, dtype=np.int32)
         flag[:n] = x > 0.0
         self.sim.state.bondable.from_numpy(flag)
 
-    def track(self) -> None:
+    def track(self, snap: dict | None = None) -> None:
         """Remember which particles have left the nozzle (called every chunk of steps)."""
         n = len(self.r)
-        snap_x = self.sim.state.x.to_numpy()[:n, 0]
-        act = self.sim.state.active.to_numpy()[:n] != 0
-        self.left_nozzle |= (snap_x > 0.0) | ~act
+        snap = snap if snap is not None else self.sim.state.snapshot()
+        self.left_nozzle |= (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
 
     def run(self, progress: bool = False, frames_dir: str | None = None, frame_every_s: float = 0.02) -> dict:
         """Relax, launch and spray; returns the run's measured figures.  With ``frames_dir``,
@@ -220,11 +220,11 @@ class SprayScene:
             os.makedirs(frames_dir, exist_ok=True)
         while sim.time < c.max_time_s:
             sim.step(chunk)
-            self._update_bondable()
+            snap = sim.state.snapshot()
+            self._update_bondable(snap)
             if frames_dir and sim.time >= next_frame:
                 frames.append(draw_state(self, os.path.join(frames_dir, f"frame_{len(frames):04d}.png")))
                 next_frame += frame_every_s
-            snap = sim.state.snapshot()
             act = snap["active"] != 0
             xs, vs = snap["x"], snap["v"]
             incoming = act & (xs[:, 0] < D - 2 * rmax) & (vs[:, 0] > 0.5)
