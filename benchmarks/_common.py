@@ -39,6 +39,8 @@ def parser(desc: str) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--dump", default=None, help="write the final state: x y z vx vy vz per line")
     p.add_argument("--init", default=None, help="read the initial state from an x y z r file")
+    p.add_argument("--serial", default="auto", choices=["auto", "on", "off"],
+                   help="per-step loops in the calling thread (on), in the thread pool (off), or chosen by size")
     return p
 
 
@@ -71,6 +73,7 @@ def run_timed(sim, steps: int, args, scene: str, extra: dict | None = None) -> d
     pp, pw = sim.contacts()
     out = {
         "scene": scene,
+        "serial": sim.serial,
         "n_particles": n,
         "steps": steps,
         "seconds": seconds,
@@ -96,3 +99,7 @@ def run_timed(sim, steps: int, args, scene: str, extra: dict | None = None) -> d
             print(f"{k:24s} {v}")
     sys.stdout.flush()
     return out
+
+
+def serial_arg(args):
+    return {"auto": None, "on": True, "off": False}[args.serial]

@@ -82,7 +82,7 @@ def main(argv=None) -> dict:
     ts.init(arch=args.arch, precision=args.precision, threads=args.threads)
     s = args.side
     sim = Simulation(C.materials(), ((-0.01, -s, -s), (WALL_X + 2e-3, s, s)), capacity=len(x),
-                     dt=C.DT, skin=C.R, max_neighbors=24, max_walls=1)
+                     dt=C.DT, skin=C.R, max_neighbors=24, max_walls=1, serial=C.serial_arg(args))
     sim.add_particles(x, C.R, "ball", v=np.tile([V0, 0.0, 0.0], (len(x), 1)))
     sim.add_wall(ts.Plane((WALL_X, 0, 0), (-1, 0, 0), "wall"))
     out = C.run_timed(sim, args.steps or 20000, args, "jet", {"wall_x": WALL_X})

@@ -37,7 +37,7 @@ def main(argv=None) -> dict:
     x = C.read_xyzr(args.init) if args.init else lattice(n)
     m = 2.0e-3
     sim = Simulation(C.materials(), ((-m, -m, -m), (L + m, L + m, L + 2 * m)), capacity=len(x),
-                     dt=C.DT, skin=C.R, max_neighbors=12, max_walls=5)
+                     dt=C.DT, skin=C.R, max_neighbors=12, max_walls=5, serial=C.serial_arg(args))
     sim.add_particles(x, C.R, "ball")
     for point, normal in (((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)), ((L, 0, 0), (-1, 0, 0)),
                           ((0, 0, 0), (0, 1, 0)), ((0, L, 0), (0, -1, 0))):
