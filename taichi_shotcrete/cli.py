@@ -28,15 +28,9 @@ def _init(args) -> None:
 
 
 def cmd_verify(args) -> int:
-    from .verification import CASES, run_cases
+    from .verification import check_names, run_cases
 
-    names = args.names or list(CASES)
-    from .errors import SettingError
-    from .materials import did_you_mean
-
-    for n in names:
-        if n not in CASES:
-            raise SettingError("verify case", n, f"one of {', '.join(CASES)}", did_you_mean(n, CASES))
+    names = check_names(args.names)
     _init(args)
     results = []
     if not args.json:

@@ -360,7 +360,8 @@ CASES: dict[str, Callable[[], CaseResult]] = {
 }
 
 
-def run_cases(names: list[str] | None = None) -> list[CaseResult]:
+def check_names(names: list[str] | None) -> list[str]:
+    """The case names to run (all by default); an unknown one raises, naming the known ones."""
     from .errors import SettingError
     from .materials import did_you_mean
 
@@ -368,7 +369,11 @@ def run_cases(names: list[str] | None = None) -> list[CaseResult]:
     for n in names:
         if n not in CASES:
             raise SettingError("verify case", n, f"one of {', '.join(CASES)}", did_you_mean(n, CASES))
-    return [CASES[n]() for n in names]
+    return names
+
+
+def run_cases(names: list[str] | None = None) -> list[CaseResult]:
+    return [CASES[n]() for n in check_names(names)]
 
 
 # ---------------------------------------------------------------- parallel bonds

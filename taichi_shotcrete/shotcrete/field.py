@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..config import package_data
 from ..errors import SettingError
-from .replicates import _worker, ci95
+from .replicates import _worker, ci95, stamp_runs
 from .settings import SprayConfig
 
 COLUMNS = ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "rebound_pct",
@@ -52,12 +52,7 @@ def run_field_test(base: SprayConfig, seeds: int, out_dir, workers: int = 2, arc
                                   "contraction_angle_deg": g["contraction_angle_deg"]})
         cfgs[g["group"]] = cfg
         gdir = out_dir / "groups" / f"group_{g['group']}" / "runs"
-        gdir.mkdir(parents=True, exist_ok=True)
-        stamp = gdir / "settings.json"
-        want = json.loads(json.dumps(cfg.as_dict() | {"arch": arch}, default=float))
-        if stamp.exists() and json.loads(stamp.read_text()) != want:
-            raise SettingError("--out", str(out_dir), "a folder whose stored runs have these settings")
-        stamp.write_text(json.dumps(want, indent=1))
+        stamp_runs(gdir, cfg, arch, out_dir)
         for s in range(1, seeds + 1):
             jobs.append((g["group"], s, gdir / f"seed_{s}.json"))
     results: dict[tuple[int, int], dict] = {}

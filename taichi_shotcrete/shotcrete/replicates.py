@@ -52,11 +52,9 @@ def _worker(cfg_dict: dict, seed: int, arch: str, path: str, frames_dir: str | N
     return out
 
 
-def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
-              log=print, frames: bool = False) -> list[dict]:
-    """Run ``seeds`` replicates (seeds 1..N), skipping those already stored in out_dir.
-    With ``frames``, seed 1 draws side/front views into ``out_dir/frames``."""
-    runs_dir = Path(out_dir) / "runs"
+def stamp_runs(runs_dir: Path, cfg: SprayConfig, arch: str, out_dir) -> None:
+    """Create ``runs_dir`` and record the settings its runs belong to; refuse a folder that
+    already holds runs of other settings (restarts must not mix them)."""
     runs_dir.mkdir(parents=True, exist_ok=True)
     stamp = runs_dir / "settings.json"
     wanted = json.loads(json.dumps(cfg.as_dict() | {"arch": arch}, default=float))
@@ -68,6 +66,14 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
                                "(it holds runs of other settings: choose another --out or delete it)")
     else:
         stamp.write_text(json.dumps(wanted, indent=1))
+
+
+def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
+              log=print, frames: bool = False) -> list[dict]:
+    """Run ``seeds`` replicates (seeds 1..N), skipping those already stored in out_dir.
+    With ``frames``, seed 1 draws side/front views into ``out_dir/frames``."""
+    runs_dir = Path(out_dir) / "runs"
+    stamp_runs(runs_dir, cfg, arch, out_dir)
     results: dict[int, dict] = {}
     todo = []
     for k in range(1, seeds + 1):
