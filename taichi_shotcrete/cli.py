@@ -4,6 +4,7 @@ Subcommands:
     verify [NAME ...] [--json]   run the physics verification cases (closed forms, invariants)
     run [spray] --set k=v --seeds N --out DIR [--quick]   spray one setting over N seeds
     field-test --seeds N --out DIR [--quick]             the paper's 8 field groups
+    run ... --vtu --view --resume DIR; render RUN_DIR --movie   output (output/cli.py)
 """
 
 from __future__ import annotations
@@ -76,20 +77,28 @@ def cmd_run(args) -> int:
         from .errors import SettingError
 
         raise SettingError("SCENE", args.scene, "spray")
+    if args.resume:  # continue a killed run with its stored settings (output/cli.py)
+        from .output.cli import apply_resume
+
+        apply_resume(args)
     if args.seeds < 1:
         from .errors import SettingError
 
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
-    cfg = preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
+    cfg = getattr(args, "resume_cfg", None) or preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
     out = args.out or os.path.join("outputs", "run")
+    from .output.cli import run_options, stored
+
+    output = run_options(args, out)
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "settings.json"), "w") as f:
-        json.dump(cfg.as_dict() | {"preset": "quick" if args.quick else "default", "seeds": args.seeds}, f, indent=1)
+        json.dump(cfg.as_dict() | {"preset": "quick" if args.quick else "default", "seeds": args.seeds}
+                  | stored(output), f, indent=1)
     print(f"shotcrete run: {args.seeds} seed(s), aggregate {cfg.aggregate_mm} mm ({cfg.aggregate_size_is}), "
           f"distance {cfg.spray_distance_m} m, contraction {cfg.contraction_angle_deg} deg -> {out}",
           file=sys.stderr, flush=True)
     runs = run_seeds(cfg, args.seeds, out, workers=args.workers, arch=args.arch,
-                     log=lambda m: print(m, file=sys.stderr, flush=True), frames=args.frames)
+                     log=lambda m: print(m, file=sys.stderr, flush=True), frames=args.frames, output=output)
     summ = summarize(runs, cfg)
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summ, f, indent=1)
@@ -144,8 +153,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="small batch preset for tests and first tries")
     r.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
     r.add_argument("--frames", action="store_true", help="draw side/front views of seed 1 into OUT/frames")
+    from .output.cli import add_render_parser, add_run_options
+
+    add_run_options(r)
     _add_runtime(r)
     r.set_defaults(func=cmd_run)
+    add_render_parser(sub)
     ft = sub.add_parser("field-test", help="run the paper's 8 field-test groups (Table 3)")
     ft.add_argument("--seeds", type=int, default=3, help="replicates per group (default 3)")
     ft.add_argument("--out", default=None, help="output folder (default outputs/field_test)")

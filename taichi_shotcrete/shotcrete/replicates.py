@@ -36,7 +36,8 @@ def ci95(values) -> tuple[float, float]:
     return float(v.mean()), float(h)
 
 
-def _worker(cfg_dict: dict, seed: int, arch: str, path: str, frames_dir: str | None = None) -> dict:
+def _worker(cfg_dict: dict, seed: int, arch: str, path: str, frames_dir: str | None = None,
+            output: dict | None = None) -> dict:
     from .. import runtime
 
     runtime.init(arch=arch, threads=1)
@@ -44,7 +45,12 @@ def _worker(cfg_dict: dict, seed: int, arch: str, path: str, frames_dir: str | N
 
     cfg = SprayConfig(**{k: (tuple(v) if k == "mortar_radius_mm" else v) for k, v in cfg_dict.items()
                          if k in SprayConfig.__dataclass_fields__})
-    out = SprayScene(cfg, seed).run(progress=False, frames_dir=frames_dir)
+    outputs = None
+    if output is not None:  # VTU series, checkpoints, live view (output/run.py)
+        from ..output.run import RunOutputs
+
+        outputs = RunOutputs(output)
+    out = SprayScene(cfg, seed).run(progress=False, frames_dir=frames_dir, output=outputs)
     tmp = path + ".tmp"
     with open(tmp, "w") as f:
         json.dump(out, f, default=float)
@@ -69,7 +75,7 @@ def stamp_runs(runs_dir: Path, cfg: SprayConfig, arch: str, out_dir) -> None:
 
 
 def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
-              log=print, frames: bool = False) -> list[dict]:
+              log=print, frames: bool = False, output: dict | None = None) -> list[dict]:
     """Run ``seeds`` replicates (seeds 1..N), skipping those already stored in out_dir.
     With ``frames``, seed 1 draws side/front views into ``out_dir/frames``."""
     runs_dir = Path(out_dir) / "runs"
@@ -90,7 +96,7 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
         with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=ctx) as ex:
             fdir = str(Path(out_dir) / "frames") if frames else None
             futs = {ex.submit(_worker, cfg.as_dict(), k, arch, str(runs_dir / f"seed_{k}.json"),
-                              fdir if k == 1 else None): k for k in todo}
+                              fdir if k == 1 else None, _seed_output(output, k)): k for k in todo}
             for f in as_completed(futs):
                 k = futs[f]
                 results[k] = f.result()
@@ -100,6 +106,15 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
                     f"{len(futs) - sum(1 for x in futs if x.done())} running or left; "
                     f"{time.perf_counter() - t0:.0f} s elapsed")
     return [results[k] for k in sorted(results)]
+
+
+def _seed_output(output: dict | None, seed: int) -> dict | None:
+    """One seed's output options (``output.run.options``: VTU and view for seed 1 only)."""
+    if output is None:
+        return None
+    from ..output.run import for_seed
+
+    return for_seed(output, seed)
 
 
 def summarize(runs: list[dict], cfg: SprayConfig) -> dict:

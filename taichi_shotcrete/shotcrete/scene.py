@@ -188,12 +188,18 @@ class SprayScene:
         snap = snap if snap is not None else self.sim.state.snapshot()
         self.left_nozzle |= (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
 
-    def run(self, progress: bool = False, frames_dir: str | None = None, frame_every_s: float = 0.02) -> dict:
+    def run(self, progress: bool = False, frames_dir: str | None = None, frame_every_s: float = 0.02,
+            output=None) -> dict:
         """Relax, launch and spray; returns the run's measured figures.  With ``frames_dir``,
         a side and front view is drawn every ``frame_every_s`` of simulated time."""
         t_start = time.perf_counter()
-        self.relax()
-        self.launch()
+        # output: VTU series, checkpoints and live view (output/run.py RunOutputs), or None
+        resumed = output.resume(self) if output is not None else None
+        if resumed is None:
+            self.relax()
+            self.launch()
+        if output is not None:
+            output.started(self)
         c = self.cfg
         sim = self.sim
         D = c.spray_distance_m
@@ -218,7 +224,11 @@ class SprayScene:
             from .frames import draw_state
 
             os.makedirs(frames_dir, exist_ok=True)
+        if resumed is not None:  # the loop state saved with the checkpoint
+            arrived_at, next_frame, frames = resumed["arrived_at"], resumed["next_frame"], [None] * resumed["n_frames"]
         while sim.time < c.max_time_s:
+            if output is not None:  # a chunk boundary: checkpoints are taken here
+                output.chunk(self, {"arrived_at": arrived_at, "next_frame": next_frame, "n_frames": len(frames)})
             sim.step(chunk)
             snap = sim.state.snapshot()
             self._update_bondable(snap)
@@ -255,6 +265,8 @@ class SprayScene:
                     break
         if bar is not None:
             bar.close()
+        if output is not None:
+            output.finished(self)
         if frames_dir:
             frames.append(draw_state(self, os.path.join(frames_dir, "final.png"), "end of run"))
         self.timings["spray_s"] = time.perf_counter() - t0
