@@ -1,0 +1,89 @@
+"""The candidate effects of issue 7 (PHYSICS.md §5): which scene settings switch each on.
+
+``CANDIDATES`` maps a name to a :class:`Candidate`: the :class:`SprayConfig` settings it
+controls, the value of each that switches the effect off (the setting's default), and a
+plausible range of each for a signature sweep (residual analysis, ``shotcrete loop``).
+Every effect is off by default, so a run with default settings is the paper's model.
+
+Usage::
+
+    from taichi_shotcrete.effects import CANDIDATES
+    for name, c in CANDIDATES.items():
+        for setting, (lo, hi) in c.ranges.items():
+            ...  # sweep cfg.with_settings({setting: value}) for value in [lo, hi]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate effect.
+
+    Attributes:
+        name: the registry key.
+        description: what it models, where it acts, its source.
+        ranges: setting name -> (lo, hi) plausible values for a sweep (units as the setting).
+        off: setting name -> the value that switches the effect off (the default).
+        fixed: settings that shape the effect but are not swept, with their defaults.
+    """
+
+    name: str
+    description: str
+    ranges: dict[str, tuple[float, float]]
+    off: dict[str, float]
+    fixed: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def settings(self) -> tuple[str, ...]:
+        """The swept settings."""
+        return tuple(self.ranges)
+
+
+CANDIDATES: dict[str, Candidate] = {
+    "air_jet": Candidate(
+        name="air_jet",
+        description=(
+            "Carrier air jet: decaying round free jet from the nozzle outlet (potential core "
+            "B D, then u_c = u0 B D / x; Gaussian profile, r_1/2 = S x; Pope 2000 §5.1) and "
+            "Schiller-Naumann drag on every particle (effects/air_jet.py). Makes the impact "
+            "speed depend on particle size and spray distance; fines follow the air most."
+        ),
+        ranges={"air_jet_speed_m_s": (0.0, 60.0)},
+        off={"air_jet_speed_m_s": 0.0},
+        fixed={"air_jet_core_B": 5.8, "air_jet_spread": 0.094, "air_drag_still": False},
+    ),
+    "cushion": Candidate(
+        name="cushion",
+        description=(
+            "Cushion effect: the bare wall holds and damps differently from fresh concrete. "
+            "Scales the mortar-wall bond strengths (pb_ten, pb_coh) and the particle-wall "
+            "normal damping ratio relative to Table 6; particle-particle values unchanged."
+        ),
+        ranges={"cushion_wall_bond_scale": (0.2, 2.0), "cushion_wall_damping_scale": (0.5, 1.5)},
+        off={"cushion_wall_bond_scale": 1.0, "cushion_wall_damping_scale": 1.0},
+    ),
+    "rolling_resistance": Candidate(
+        name="rolling_resistance",
+        description=(
+            "Rolling resistance, constant directional torque (CDT, Ai et al. 2011 model A): "
+            "M_r = -mu_r R_eff F_n w_r/|w_r| on every particle-particle and particle-wall "
+            "contact (not the nozzle). Keeps spheres from rolling off the fresh layer."
+        ),
+        ranges={"rolling_friction": (0.0, 0.3)},
+        off={"rolling_friction": 0.0},
+    ),
+    "angle_coupling": Candidate(
+        name="angle_coupling",
+        description=(
+            "Contraction angle coupled to the jet: exit speed = speed_m_s (1 + k (angle - "
+            "angle_ref)), and a random divergence of half-angle k_div * angle (directions "
+            "uniform over the cone's solid angle) given at launch."
+        ),
+        ranges={"angle_speed_coeff_per_deg": (-0.05, 0.05), "angle_divergence_coeff": (0.0, 1.0)},
+        off={"angle_speed_coeff_per_deg": 0.0, "angle_divergence_coeff": 0.0},
+        fixed={"angle_ref_deg": 6.0},
+    ),
+}
