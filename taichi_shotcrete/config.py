@@ -15,8 +15,9 @@ The table has one section per material pair, in the shape of the paper's Table 6
     lambda = 0.5    # bond radius multiplier ("contact radius")
 
 Optional keys: ``beta_s`` (shear damping ratio, default 0), ``dp_no_tension`` (bool),
-``emod``/``kratio`` (stiffness from a modulus), ``pb_fa`` (bond friction angle [deg], default
-0), ``mcf`` (moment contribution factor, default 1), ``form_on_contact`` (default true).
+``emod``/``kratio`` (stiffness from a modulus), ``rolling_friction`` (rolling resistance
+mu_r, default 0: off), ``pb_fa`` (bond friction angle [deg], default 0), ``mcf`` (moment
+contribution factor, default 1), ``form_on_contact`` (default true).
 A pair with any ``pb_*`` key has a parallel bond and needs all four of pb_kn, pb_ks, pb_ten,
 pb_coh; ``lambda`` defaults to 1 (Table 6 prints none for mortar-wall).
 
@@ -45,7 +46,7 @@ from .materials import LinearContact, Material, MaterialTable, ParallelBond, did
 STIFFNESS_UNITS = {"N/m": 1.0, "kN/m": 1e3, "MN/m": 1e6}
 STRENGTH_UNITS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6}
 
-LINEAR_KEYS = {"kn", "ks", "mu", "beta", "beta_s", "dp_no_tension", "emod", "kratio"}
+LINEAR_KEYS = {"kn", "ks", "mu", "beta", "beta_s", "dp_no_tension", "emod", "kratio", "rolling_friction"}
 BOND_KEYS = {"pb_kn", "pb_ks", "pb_ten", "pb_coh", "pb_fa", "lambda", "mcf", "form_on_contact"}
 REQUIRED_LINEAR = ("kn", "ks", "mu", "beta")
 REQUIRED_BOND = ("pb_kn", "pb_ks", "pb_ten", "pb_coh")
@@ -135,6 +136,7 @@ def contact_table(
             dp_no_tension=bool(sec.get("dp_no_tension", False)),
             emod=_number(section, "emod", sec.get("emod", 0.0)),
             kratio=_number(section, "kratio", sec.get("kratio", 1.0)),
+            rolling_friction=_number(section, "rolling_friction", sec.get("rolling_friction", 0.0)),
         )
         table.set_pair(a, b, LinearContact(**lin))
         if any(k in sec for k in BOND_KEYS if k not in ("lambda", "mcf", "form_on_contact")):

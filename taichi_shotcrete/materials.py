@@ -54,6 +54,9 @@ class LinearContact:
         dp_no_tension: PFC dashpot mode 1: the total normal force never becomes tensile.
         emod: effective modulus E* [Pa]; 0 means "use kn, ks directly".
         kratio: normal-to-shear stiffness ratio kappa* [-] for the modulus form.
+        rolling_friction: rolling resistance coefficient mu_r [-] of the constant directional
+            torque M_r = -mu_r R_eff F_n w_r/|w_r| (``contact/linear.py`` ``rolling_torque``);
+            0 (default) switches it off.
     """
 
     kn: float = 1e5
@@ -64,9 +67,10 @@ class LinearContact:
     dp_no_tension: bool = False
     emod: float = 0.0
     kratio: float = 1.0
+    rolling_friction: float = 0.0
 
     def __post_init__(self) -> None:
-        for name, lo in (("kn", 0.0), ("ks", 0.0), ("mu", 0.0), ("emod", 0.0)):
+        for name, lo in (("kn", 0.0), ("ks", 0.0), ("mu", 0.0), ("emod", 0.0), ("rolling_friction", 0.0)):
             v = getattr(self, name)
             if not (v >= lo and math.isfinite(v)):
                 raise SettingError(name, v, f"a finite value >= {lo}")
