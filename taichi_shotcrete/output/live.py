@@ -134,7 +134,19 @@ class LiveView:
             if self.show and not self.window.running:
                 self.closed = True  # the user closed the window: the run goes on
                 return None
-            self._draw_ggui(snap, state)
+            if not self.saved and not getattr(self, "drawn", False):
+                # GGUI compiles its own f32 kernels at the first draw; in an f64 runtime each
+                # prints a "may lose precision" warning that says nothing about this run
+                import taichi as ti
+
+                ti.set_logging_level(ti.ERROR)
+                try:
+                    self._draw_ggui(snap, state)
+                finally:
+                    ti.set_logging_level(ti.INFO)
+                self.drawn = True
+            else:
+                self._draw_ggui(snap, state)
             if path:
                 self.window.save_image(path)
             if self.show:
@@ -172,7 +184,7 @@ class LiveView:
         self.canvas.set_background_color((1.0, 1.0, 1.0))
         self.canvas.scene(self.gscene)
         g = self.window.get_gui()
-        with g.sub_window("time", 0.01, 0.01, 0.32, 0.12) as w:
+        with g.sub_window("time", 0.01, 0.01, 0.55, 0.12) as w:
             w.text(f"t = {self.scene.sim.time * 1e3:.1f} ms")
             w.text("  ".join(f"{k}: {n}" for k, n in zip(STATE_NAMES, np.bincount(state[act], minlength=4))))
 
