@@ -85,7 +85,9 @@ def cmd_run(args) -> int:
         from .errors import SettingError
 
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
-    cfg = getattr(args, "resume_cfg", None) or preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
+    cfg = getattr(args, "resume_cfg", None)  # set by --resume
+    if cfg is None:
+        cfg = preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
     out = args.out or os.path.join("outputs", "run")
     from .output.cli import run_options, stored
 

@@ -133,7 +133,7 @@ def test_rendered_frames_show_jet_and_deposit(spray, rendered):
     front1 = iio.imread(out / "front_0001.png")
     side1 = iio.imread(out / "side_0001.png")
     # early frame: blue particles in flight between the nozzle (left) and the wall (right)
-    h, w = side0.shape[:2]
+    w = side0.shape[1]
     blue = _colour_pixels(side0, STATE_HEX[1])
     assert blue[:, w // 4:].sum() > 200
     # last frame: green (stuck) particles near the wall in the side view, and on the front view
@@ -166,7 +166,7 @@ def test_live_view_off_screen_frames(spray):
     assert len(view.saved) >= 3
     img = iio.imread(view.saved[len(view.saved) // 2])
     assert img.shape[:2] == (540, 960)
-    hexes = ["#" + "".join(f"{int(round(255 * c)):02x}" for c in rgb) for rgb in STATE_RGB[1:]]
+    hexes = ["#" + "".join(f"{round(255 * c):02x}" for c in rgb) for rgb in STATE_RGB[1:]]
     coloured = sum(_colour_pixels(img, h, tol=90).sum() for h in hexes)
     assert coloured > 100, "no particle colours in the live view frame"
 
@@ -236,7 +236,7 @@ def test_killed_run_resumes_to_the_same_figures(spray, tmp_path):
     assert not (d / "summary.json").exists()
     for e in read_pvd(d / "vtu" / "spray.pvd"):  # the half-written series is readable
         pv.read(e["file"])
-    q = subprocess.run(_cli("run", "--resume", str(d)), capture_output=True, text=True, timeout=600)
+    q = subprocess.run(_cli("run", "--resume", str(d)), capture_output=True, text=True, timeout=600, check=False)
     assert q.returncode == 0, q.stderr[-3000:]
     assert "resumed from" in q.stderr
     got = json.loads((d / "summary.json").read_text())

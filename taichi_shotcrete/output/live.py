@@ -71,7 +71,7 @@ class LiveView:
             self.rad = ti.field(ti.f32, cap)
             self._wall_fields()
             self.backend = "ggui"
-        except Exception as e:  # no Vulkan device: fall back to pyvista off screen
+        except Exception as e:  # noqa: BLE001 - no Vulkan device (any error): fall back to pyvista
             self.window = None
             self.show = False
             self.backend = "pyvista"

@@ -138,7 +138,7 @@ def _write_png(path: Path, img: np.ndarray) -> None:
 def combine(side: np.ndarray, front: np.ndarray) -> np.ndarray:
     """Side and front view next to each other (front padded to the side's height)."""
     h = max(side.shape[0], front.shape[0])
-    pad = lambda a: np.pad(a, ((0, h - a.shape[0]), (0, 0), (0, 0)), constant_values=255)  # noqa: E731
+    pad = lambda a: np.pad(a, ((0, h - a.shape[0]), (0, 0), (0, 0)), constant_values=255)
     return np.concatenate([pad(side[..., :3]), pad(front[..., :3])], axis=1)
 
 

@@ -225,7 +225,8 @@ class SprayScene:
 
             os.makedirs(frames_dir, exist_ok=True)
         if resumed is not None:  # the loop state saved with the checkpoint
-            arrived_at, next_frame, frames = resumed["arrived_at"], resumed["next_frame"], [None] * resumed["n_frames"]
+            arrived_at, next_frame = resumed["arrived_at"], resumed["next_frame"]
+            frames = [None] * resumed["n_frames"]
         while sim.time < c.max_time_s:
             if output is not None:  # a chunk boundary: checkpoints are taken here
                 output.chunk(self, {"arrived_at": arrived_at, "next_frame": next_frame, "n_frames": len(frames)})
