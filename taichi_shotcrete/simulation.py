@@ -26,7 +26,7 @@ import numpy as np
 import taichi as ti
 
 from . import runtime
-from .contact.linear import linear_force, stiffness
+from .contact.linear import linear_force, rolling_torque, stiffness
 from .contact.parallel_bond import BROKEN_SHEAR, BROKEN_TENSION, INTACT, bond_failure, bond_geometry, bond_stresses, bond_update
 from .errors import SettingError, SimulationError
 from .integrate import local_damping
@@ -132,6 +132,7 @@ class Simulation:
         self.p_nt = ti.field(ti.i32, (M, M))
         self.p_em = ti.field(r, (M, M))
         self.p_kr = ti.field(r, (M, M))
+        self.p_mur = ti.field(r, (M, M))  # rolling friction mu_r [-] (0: off)
         self.alpha = ti.field(r, M)
         self.dt = ti.field(r, ())
         self.lo = ti.Vector.field(3, r, ())
@@ -143,6 +144,8 @@ class Simulation:
         self.wall_force = ti.Vector.field(3, r, max(max_walls, 1))
         self.wall_acc = ti.Vector.field(3, r, max(max_walls, 1))
         self.rebuild = ti.field(ti.i32, ())
+        self.n_builds = ti.field(ti.i32, ())
+        self.fused = True  # serial mode: many steps per launch (False: a launch per phase)
         self.removed_n = ti.field(ti.i32, ())
         self.removed_m = ti.field(r, ())
         self.bad = ti.field(ti.i32, ())
@@ -240,7 +243,8 @@ class Simulation:
     def push_parameters(self) -> None:
         """Copy the material table into the Taichi fields (no recompilation)."""
         M = self.n_mat
-        arrays = {k: np.zeros((M, M)) for k in ("kn", "ks", "mu", "beta", "beta_s", "emod", "kratio")}
+        arrays = {k: np.zeros((M, M)) for k in ("kn", "ks", "mu", "beta", "beta_s", "emod", "kratio",
+                                                 "rolling_friction")}
         nt = np.zeros((M, M), dtype=np.int32)
         arrays["kratio"][:] = 1.0
         for i in range(len(self.materials.materials)):
@@ -258,6 +262,7 @@ class Simulation:
         self.p_bs.from_numpy(arrays["beta_s"].astype(f))
         self.p_em.from_numpy(arrays["emod"].astype(f))
         self.p_kr.from_numpy(arrays["kratio"].astype(f))
+        self.p_mur.from_numpy(arrays["rolling_friction"].astype(f))
         self.p_nt.from_numpy(nt)
         al = np.zeros(M, dtype=f)
         for i, m in enumerate(self.materials.materials):
@@ -408,6 +413,9 @@ class Simulation:
         """Advance ``n`` steps."""
         if not self.prepared:
             self.prepare()
+        if self.serial and self.fused and not self.kernel_terms:
+            self._step_fused(n)
+            return
         dt = float(self.dt[None])
         for _ in range(n):
             if self.rebuild[None] != 0:
@@ -426,6 +434,63 @@ class Simulation:
                 if self.time >= wr.next_time - 1e-12 * max(1.0, self.time):
                     wr.fn(self)
                     wr.next_time = self.time + wr.every if wr.every > 0 else self.time
+
+    def _step_fused(self, n: int) -> None:
+        """Serial mode: many steps per kernel launch, the same arithmetic in the same order
+        as the one-launch-per-phase loop (bitwise equal results), stopping at every host
+        check and writer time."""
+        dt = float(self.dt[None])
+        left = n
+        while left > 0:
+            k = min(left, self.check_every - self.steps % self.check_every)
+            t = self.time
+            for wr in self.writers:  # stop at the step after which the next writer is due
+                tt, q = t, 0
+                while q < k:
+                    tt += dt
+                    q += 1
+                    if tt >= wr.next_time - 1e-12 * max(1.0, tt):
+                        break
+                k = min(k, q)
+            done = int(self._steps_serial(k))
+            self.nbr.builds += int(self.n_builds[None])
+            for _ in range(done):
+                self.steps += 1
+                self.time += dt
+            left -= done
+            if done < k:  # a rebuild found more candidates than slots
+                self._build()  # raises with the particle and the size needed
+            if self.steps % self.check_every == 0:
+                self.check()
+                if self.max_bonds > 0:
+                    self._check_bond_capacity()
+            for wr in self.writers:
+                if self.time >= wr.next_time - 1e-12 * max(1.0, self.time):
+                    wr.fn(self)
+                    wr.next_time = self.time + wr.every if wr.every > 0 else self.time
+
+    @ti.kernel
+    def _steps_serial(self, n: ti.i32) -> ti.i32:
+        """``n`` whole steps in one launch, all loops in the calling thread: neighbour
+        rebuild when due, forces, integration.  Returns the steps done (fewer when a
+        rebuild needs more neighbour slots than there are)."""
+        done = 0
+        self.n_builds[None] = 0
+        if self.state.n_used[None] >= 0:  # below the top level: serial
+            for _s in range(n):
+                if self.rebuild[None] != 0:
+                    self.nbr.build_body()
+                    self.n_builds[None] += 1
+                    if self.nbr.max_needed[None] > self.nbr.K:
+                        break
+                    self.rebuild[None] = 0
+                for i in range(self.state.n_used[None]):
+                    self._force_one(i)
+                m = ti.max(self.state.n_used[None], self.walls.count[None])
+                for i in range(m):
+                    self._integrate_one(i)
+                done += 1
+        return done
 
     def run(self, steps: int | None = None, until: float | None = None, progress: bool = False,
             status: Callable | None = None, chunk: int = 200) -> None:
@@ -530,6 +595,13 @@ class Simulation:
                 if ft.norm_sqr() > 0.0:  # a purely normal force has no moment about centres
                     ti_ += arm_i.cross(F)
                     self.state.t[j] -= arm_j.cross(F)
+                mur = self.p_mur[ai, aj]
+                if mur > 0.0:
+                    rj = self.state.r[j]
+                    mr = rolling_torque(n, self.state.w[i] - self.state.w[j], mur, ri * rj / (ri + rj),
+                                        kn * (-gap), 1.0 / self.state.inertia[i] + 1.0 / self.state.inertia[j], dt)
+                    ti_ += mr
+                    self.state.t[j] -= mr
             elif self.nbr.hist[i, k].norm_sqr() > 0.0:
                 # contact lost: forget its shear history (written only when there is one)
                 self.nbr.hist[i, k] = ti.Vector([0.0, 0.0, 0.0])
@@ -565,6 +637,10 @@ class Simulation:
                 fi += F
                 ti_ += arm.cross(F)
                 self.wall_acc[w] -= F
+                mur = self.p_mur[ai, aw]
+                if mur > 0.0:
+                    ti_ += rolling_torque(n, self.state.w[i], mur, self.state.r[i], kn * (-gap),
+                                          1.0 / self.state.inertia[i], dt)
             elif self.hist_w[i, w].norm_sqr() > 0.0:
                 self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
         return fi, ti_

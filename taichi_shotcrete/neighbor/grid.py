@@ -160,6 +160,20 @@ class NeighborSearch:
         return int(self.max_needed[None]), int(self.worst[None])
 
     @ti.func
+    def build_body(self):
+        """The whole build of :meth:`build` as one function, for a kernel that steps many
+        times in one launch (``Simulation`` in serial mode)."""
+        self._bin_body(self.fine, 0)
+        self._scatter_body(self.fine, 0)
+        if ti.static(self.two_level):
+            self._bin_body(self.coarse, 1)
+            self._scatter_body(self.coarse, 1)
+            self._search_two_level_body(self.coarse)
+        else:
+            self._search_one_level_body()
+        self._carry_history_body()
+
+    @ti.func
     def is_large(self, i):
         return self.state.r[i] > self.r_split_f[None]
 
