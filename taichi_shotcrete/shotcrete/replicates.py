@@ -65,11 +65,20 @@ def stamp_runs(runs_dir: Path, cfg: SprayConfig, arch: str, out_dir) -> None:
     stamp = runs_dir / "settings.json"
     wanted = json.loads(json.dumps(cfg.as_dict() | {"arch": arch}, default=float))
     if stamp.exists():
-        if json.loads(stamp.read_text()) != wanted:
-            from ..errors import SettingError
+        stored = json.loads(stamp.read_text())
+        if stored != wanted:
+            # settings added to the code since (absent from the stamp) match when at their defaults
+            defaults = json.loads(json.dumps(SprayConfig().as_dict(), default=float))
+            differ = sorted(k for k in set(stored) | set(wanted)
+                            if stored.get(k, defaults.get(k)) != wanted.get(k, defaults.get(k)))
+            if differ:
+                from ..errors import SettingError
 
-            raise SettingError("--out", str(out_dir), "a folder whose stored runs have these settings "
-                               "(it holds runs of other settings: choose another --out or delete it)")
+                shown = ", ".join(f"{k}: stored {stored.get(k, defaults.get(k))!r}, now {wanted.get(k, defaults.get(k))!r}"
+                                  for k in differ[:4])
+                raise SettingError("--out", str(out_dir), "a folder whose stored runs have these settings "
+                                   f"(its runs differ in {shown}: choose another --out or delete it)")
+            stamp.write_text(json.dumps(wanted, indent=1))
     else:
         stamp.write_text(json.dumps(wanted, indent=1))
 
@@ -93,7 +102,10 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
 
         t0 = time.perf_counter()
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=ctx) as ex:
+        # a fresh process per run: its kernels load from Taichi's offline cache, while a second
+        # simulation in the same process would compile them again
+        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=ctx,
+                                 max_tasks_per_child=1) as ex:
             fdir = str(Path(out_dir) / "frames") if frames else None
             futs = {ex.submit(_worker, cfg.as_dict(), k, arch, str(runs_dir / f"seed_{k}.json"),
                               fdir if k == 1 else None, _seed_output(output, k)): k for k in todo}

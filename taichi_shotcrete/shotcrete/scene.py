@@ -12,7 +12,8 @@ Order of a run (PHYSICS.md §4):
    lets them bond inside too).  The nozzle is its own material ("nozzle"): the wall's linear
    contact, no bonds;
 4. run until nothing moves towards the wall any more, then ``settle_s`` more, and until the
-   deposit is at rest (speeds below ``rest_speed_m_s``), or ``max_time_s``;
+   deposit is at rest (its mass-weighted median speed below ``rest_speed_m_s`` and the stuck
+   set unchanged over a chunk of 250 steps), or ``max_time_s``;
 5. measure (``measure.py``).
 """
 
@@ -28,6 +29,7 @@ from ..effects import Gravity
 from ..simulation import Simulation
 from ..walls import Cone, Plane
 from . import measure
+from .effect_settings import air_jet_on, apply_candidate_contacts, launch_velocities, make_air_jet
 from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, solid_fractions
 from .settings import SprayConfig
 
@@ -62,6 +64,7 @@ class SprayScene:
         self.r, self.phase, x = r[order], phase[order], x[order]
         # materials and contacts (paper Tables 4 and 6)
         self.table = paper_contact_table(c.stiffness_unit, c.strength_unit, c.local_damping)
+        scale_contact_table(self.table, c)
         mats = {m.name: m for m in paper_materials(c.local_damping)}
         self.table.materials[self.table.index("mortar")] = type(mats["mortar"])(
             "mortar", c.mortar_density, c.local_damping)
@@ -73,14 +76,17 @@ class SprayScene:
         self.table.materials.append(Material("nozzle", 7800.0, 0.0))
         for other in ("mortar", "aggregate"):
             self.table.set_pair(other, "nozzle", self.table.pair(self.table.index(other), self.table.index("wall")))
+        apply_candidate_contacts(self.table, c)  # rolling resistance, cushion (issue 7; off by default)
         # simulation
         D = c.spray_distance_m
-        lo = (self.x_pipe - 0.01, -SIDE_M, -SIDE_M)
-        hi = (D + 0.05, SIDE_M, SIDE_M)
+        # the domain's ends and the capacity are rounded (to 0.1 m and to 64 particles) so that
+        # runs of different settings and seeds share field shapes, and with them compiled kernels
+        lo = (math.floor((self.x_pipe - 0.01) * 10) / 10, -SIDE_M, -SIDE_M)
+        hi = (math.ceil((D + 0.05) * 10) / 10, SIDE_M, SIDE_M)
         rmin = min(c.mortar_radius_mm[0], c.aggregate_range_mm[0] / 2) / 1e3
         rmax = max(c.mortar_radius_mm[1], c.aggregate_range_mm[1] / 2) / 1e3
-        self.sim = Simulation(self.table, (lo, hi), capacity=len(self.r), radius_range=(rmin, rmax),
-                              max_neighbors=48, max_walls=4, max_bonds=24, dt_safety=c.dt_safety)
+        self.sim = Simulation(self.table, (lo, hi), capacity=-(-len(self.r) // 64) * 64, radius_range=(rmin, rmax),
+                              max_neighbors=48, max_walls=4, max_bonds=40, dt_safety=c.dt_safety)
         self.sim.add_wall(Plane((self.x_pipe, 0, 0), (1, 0, 0), "nozzle", display_size=2 * r_in))
         self.sim.add_wall(Cone((self.x_pipe, 0, 0), (1, 0, 0), r_in, r_in, self.pipe_len, "nozzle"))
         self.sim.add_wall(Cone((self.x_cone, 0, 0), (1, 0, 0), r_in, r_out, self.cone_len, "nozzle"))
@@ -89,6 +95,8 @@ class SprayScene:
         self.wall_index = self.sim.add_wall(Plane((D, 0, 0), tuple(self.wall_normal), "wall", display_size=1.0))
         self.gravity = Gravity((0, 0, 0))
         self.sim.add_force(self.gravity)
+        self.air_jet = make_air_jet(c)  # always present, u0 = 0 until launch: no recompiling (issue 7)
+        self.sim.add_force(self.air_jet)
         names = ("mortar", "aggregate")
         for ph, name in enumerate(names):
             sel = self.phase == ph
@@ -152,12 +160,14 @@ class SprayScene:
         return self.relax_report
 
     def launch(self) -> None:
-        """Start the jet: uniform speed along the axis, gravity on, bonds forming."""
+        """Start the jet: uniform speed along the axis, gravity on, bonds forming; the
+        candidate effects of issue 7 (air jet, angle-coupled exit speed and divergence) switch
+        on here when set (``effect_settings.py``)."""
         n = len(self.r)
-        v = np.zeros((n, 3))
-        v[:, 0] = self.cfg.speed_m_s
+        v = launch_velocities(self.cfg, n, self.seed)  # speed_m_s along +x unless angle-coupled (issue 7)
         self.sim.state.v.from_numpy(np.vstack([v, np.zeros((self.sim.state.capacity - n, 3))]))
         self.gravity.set((0, 0, -9.8))
+        air_jet_on(self.air_jet, self.cfg)
         # PFC local damping is not Galilean invariant: in flight it brakes every particle
         # whose unbalanced force fluctuates (bonded clusters), so the jet uses its own value
         from ..materials import Material
@@ -224,12 +234,15 @@ class SprayScene:
             from .frames import draw_state
 
             os.makedirs(frames_dir, exist_ok=True)
+        last_stuck = None
         if resumed is not None:  # the loop state saved with the checkpoint
             arrived_at, next_frame = resumed["arrived_at"], resumed["next_frame"]
+            last_stuck = tuple(resumed["last_stuck"]) if resumed.get("last_stuck") is not None else None
             frames = [None] * resumed["n_frames"]
         while sim.time < c.max_time_s:
             if output is not None:  # a chunk boundary: checkpoints are taken here
-                output.chunk(self, {"arrived_at": arrived_at, "next_frame": next_frame, "n_frames": len(frames)})
+                output.chunk(self, {"arrived_at": arrived_at, "next_frame": next_frame, "n_frames": len(frames),
+                                    "last_stuck": last_stuck})
             sim.step(chunk)
             snap = sim.state.snapshot()
             self._update_bondable(snap)
@@ -259,11 +272,22 @@ class SprayScene:
             if arrived_at is None and self.mass[: len(in_flight)][in_flight].sum() < 0.005 * self.mass.sum():
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
+                # at rest: the deposit's mass-weighted median speed is below rest_speed_m_s and
+                # the stuck set is the one of the previous chunk.  (Not the largest speed: a
+                # bonded ball rattles undamped in the deposit for long after it has settled.)
                 stuck = measure.classify(self)["stuck"]
                 speed = np.linalg.norm(vs[stuck], axis=1)
-                if speed.size == 0 or speed.max() < c.rest_speed_m_s:
+                key = int(stuck.sum()), float(self.mass[stuck].sum())
+                if speed.size == 0:
                     stop_reason = "deposit at rest"
                     break
+                ms = self.mass[stuck]
+                o = np.argsort(speed)
+                median = speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(ms[o]) / ms.sum(), 0.5)))]
+                if median < c.rest_speed_m_s and key == last_stuck:
+                    stop_reason = "deposit at rest"
+                    break
+                last_stuck = key
         if bar is not None:
             bar.close()
         if output is not None:
@@ -280,6 +304,28 @@ class SprayScene:
             "wall_time_s": self.timings["total_s"], "timings": self.timings,
         })
         return out
+
+
+def scale_contact_table(table, c: SprayConfig) -> None:
+    """Apply the calibration scales (``bond_strength_scale``, ``friction_scale``,
+    ``damping_scale``) to every pair of the contact table, in place."""
+    import dataclasses
+
+    if (c.bond_strength_scale, c.friction_scale, c.damping_scale) == (1.0, 1.0, 1.0):
+        return
+    names = table.names
+    for a in range(len(names)):
+        for b in range(a, len(names)):
+            if not table.has_pair(a, b):
+                continue
+            lin = table.pair(a, b)
+            table.set_pair(names[a], names[b], dataclasses.replace(
+                lin, mu=lin.mu * c.friction_scale, beta=min(0.99, lin.beta * c.damping_scale),
+                beta_s=min(0.99, lin.beta_s * c.damping_scale)))
+            bp = table.bond(a, b)
+            if bp is not None:
+                table.set_bond(names[a], names[b], dataclasses.replace(
+                    bp, ten=bp.ten * c.bond_strength_scale, coh=bp.coh * c.bond_strength_scale))
 
 
 def run_one(cfg: SprayConfig, seed: int, progress: bool = False) -> dict:

@@ -60,8 +60,35 @@ class SprayConfig:
     dt_safety: float = 0.5
     # measurement
     range_mass_fraction: float = 0.95
+    # calibration scales (issue 6): multipliers on the Table 6 values, 1 = as published
+    bond_strength_scale: float = 1.0  # x every parallel-bond tensile strength and cohesion
+    friction_scale: float = 1.0  # x every friction coefficient (particle-particle and -wall)
+    damping_scale: float = 1.0  # x every critical damping ratio (capped at 0.99)
+    # candidate effects (issue 7), all off by default (PHYSICS.md §5; effect_settings.py says
+    # how each is applied, effects/candidates.py lists them for residual analysis)
+    air_jet_speed_m_s: float = 0.0  # carrier air exit speed u0 [m/s]; 0: no air jet
+    air_jet_core_B: float = 5.8  # decay constant B of u_c = u0 B D / x (Pope 2000, §5.1)
+    air_jet_spread: float = 0.094  # spreading rate S of r_1/2 = S x (Pope 2000, §5.1)
+    air_drag_still: bool = False  # with no air jet, drag against still air
+    rolling_friction: float = 0.0  # CDT rolling resistance mu_r, particle-particle and -wall pairs
+    cushion_wall_bond_scale: float = 1.0  # x mortar-wall bond strengths (bare wall vs fresh layer)
+    cushion_wall_damping_scale: float = 1.0  # x particle-wall damping ratios (capped at 0.99)
+    angle_speed_coeff_per_deg: float = 0.0  # exit speed = speed_m_s (1 + k (angle - angle_ref_deg))
+    angle_ref_deg: float = 6.0  # contraction angle at which the exit speed is speed_m_s
+    angle_divergence_coeff: float = 0.0  # divergence half angle = coeff x contraction angle
 
     # ----------------------------------------------------------------- derived
+    @property
+    def exit_speed_m_s(self) -> float:
+        """Axial launch speed [m/s]: speed_m_s (1 + k (contraction angle - angle_ref_deg))."""
+        return self.speed_m_s * (1.0 + self.angle_speed_coeff_per_deg
+                                 * (self.contraction_angle_deg - self.angle_ref_deg))
+
+    @property
+    def divergence_half_angle_deg(self) -> float:
+        """Half angle [deg] of the launch directions' cone: coeff x contraction angle."""
+        return self.angle_divergence_coeff * self.contraction_angle_deg
+
     @property
     def aggregate_range_mm(self) -> tuple[float, float]:
         """(min, max) aggregate *diameter* [mm]."""
@@ -115,6 +142,29 @@ class SprayConfig:
         rng("max_time_s", 0.01, 100.0, "s")
         rng("dt_safety", 0.01, 1.0)
         rng("range_mass_fraction", 0.5, 1.0)
+        rng("bond_strength_scale", 1e-3, 1e6, "(x Table 6 strengths)")
+        rng("friction_scale", 0.0, 10.0, "(x Table 6 friction)")
+        rng("damping_scale", 0.0, 1.98, "(x Table 6 damping ratios; 0.5 x 1.98 = 0.99)")
+        # candidate effects (issue 7)
+        rng("air_jet_speed_m_s", 0.0, 300.0, "m/s (0: no air jet)")
+        rng("air_jet_core_B", 3.0, 10.0, "(Pope 2000: 5.8)")
+        rng("air_jet_spread", 0.05, 0.2, "(r_1/2 per distance; Pope 2000: 0.094)")
+        if not isinstance(self.air_drag_still, bool):
+            raise SettingError("air_drag_still", self.air_drag_still, "true or false")
+        rng("rolling_friction", 0.0, 1.0, "(rolling resistance mu_r)")
+        rng("cushion_wall_bond_scale", 0.0, 100.0, "(x Table 6 mortar-wall bond strengths)")
+        rng("cushion_wall_damping_scale", 0.0, 1.98, "(x Table 6 particle-wall damping; 0.5 x 1.98 = 0.99)")
+        rng("angle_speed_coeff_per_deg", -0.2, 0.2, "per deg")
+        rng("angle_ref_deg", 1.0, 30.0, "deg")
+        rng("angle_divergence_coeff", 0.0, 3.0, "(divergence half angle / contraction angle)")
+        if not (1.0 <= self.exit_speed_m_s <= 100.0):
+            raise SettingError("angle_speed_coeff_per_deg", self.angle_speed_coeff_per_deg,
+                               "a value giving an exit speed within 1 .. 100 m/s",
+                               f"gives {self.exit_speed_m_s:.4g} m/s at {self.contraction_angle_deg} deg")
+        if not (self.divergence_half_angle_deg <= 45.0):
+            raise SettingError("angle_divergence_coeff", self.angle_divergence_coeff,
+                               "a value giving a divergence half angle <= 45 deg",
+                               f"gives {self.divergence_half_angle_deg:.4g} deg")
         from ..config import STIFFNESS_UNITS, STRENGTH_UNITS
 
         if self.stiffness_unit not in STIFFNESS_UNITS:
