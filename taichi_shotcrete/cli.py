@@ -5,6 +5,10 @@ Subcommands:
     run [spray] --set k=v --seeds N --out DIR [--quick]   spray one setting over N seeds
     field-test --seeds N --out DIR [--quick]             the paper's 8 field groups
     run ... --vtu --view --resume DIR; render RUN_DIR --movie   output (output/cli.py)
+    calibrate --data CSV --out DIR [--quick] [--dask ADDRESS]   fit to measured data (report.json)
+    sweep distance|angle --out DIR [--params fitted.toml]      the paper's Tables 7 and 8
+    loop --data CSV --out DIR [--quick]                  residual -> missing effect -> before/after
+    synth --effect NAME --set k=v --noise PP --out CSV   synthetic data with an undeclared effect
 """
 
 from __future__ import annotations
@@ -120,13 +124,13 @@ def cmd_field_test(args) -> int:
 
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
-    base = preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
+    base = _base_config(args)
     out = args.out or os.path.join("outputs", "field_test")
     os.makedirs(out, exist_ok=True)
-    print(f"shotcrete field-test: 8 groups x {args.seeds} seed(s), preset {'quick' if args.quick else 'default'}"
+    print(f"shotcrete field-test: {args.data or 'the 8 field groups'} x {args.seeds} seed(s), preset {'quick' if args.quick else 'default'}"
           f" -> {out}", file=sys.stderr, flush=True)
     rows = run_field_test(base, args.seeds, out, workers=args.workers, arch=args.arch,
-                          log=lambda m: print(m, file=sys.stderr, flush=True))
+                          log=lambda m: print(m, file=sys.stderr, flush=True), dask=_dask(args), data=args.data)
     print(f"{'group':>5} {'agg mm':>6} {'dist m':>6} {'angle':>5} | {'rebound %':>16} {'field':>6} {'paper':>6} |"
           f" {'range mm':>14} {'field':>6} {'paper':>6}", file=args.out_stream)
     for r in rows:
@@ -137,6 +141,171 @@ def cmd_field_test(args) -> int:
     print(f"written: {os.path.join(out, 'field_test.csv')}, {os.path.join(out, 'field_test.png')}",
           file=args.out_stream)
     return 0
+
+
+def _base_config(args):
+    """The preset, then ``--params FILE`` (a calibration's fitted.toml), then ``--set``."""
+    from .shotcrete.settings import preset
+
+    cfg = preset("quick" if args.quick else "default")
+    if getattr(args, "params", None):
+        from .shotcrete.calibrate import read_params_file
+
+        cfg = cfg.with_settings(read_params_file(args.params))
+    return cfg.with_settings(_parse_sets(args.set))
+
+
+def _dask(args):
+    addr = getattr(args, "dask", None)
+    if not addr:
+        return None
+    from .shotcrete.executor import connect_dask
+
+    client = connect_dask(addr)
+    print(f"shotcrete: runs go to the Dask cluster at {client.scheduler.address} "
+          f"({len(client.scheduler_info().get('workers', {}))} worker(s))", file=sys.stderr, flush=True)
+    return client
+
+
+def _log(m: str) -> None:
+    print(m, file=sys.stderr, flush=True)
+
+
+def cmd_calibrate(args) -> int:
+    """Fit the model to measured data: DIR/report.json, report.md, fitted.toml, trials.csv."""
+    import os
+
+    from .errors import SettingError
+    from .shotcrete.calibrate import DEFAULT_PARAMS, calibrate, parse_param
+    from .shotcrete.field import read_groups
+
+    groups = read_groups(args.data)
+    params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
+    names = [p.name for p in params]
+    if len(set(names)) != len(names):
+        raise SettingError("--param", ", ".join(names), "each setting once")
+    points = args.points or (len(params) + 3 if args.quick else 4 * len(params) + 4)
+    seeds = args.seeds or 1
+    check = args.check_seeds or (2 if args.quick else 3)
+    for name, v in (("--seeds", seeds), ("--check-seeds", check)):
+        if v < 1:
+            raise SettingError(name, v, "an integer >= 1")
+    if check < 2:
+        print("shotcrete calibrate: --check-seeds 1 gives no confidence interval", file=sys.stderr)
+    base = _base_config(args)
+    out = args.out or os.path.join("outputs", "calibrate")
+    dask = _dask(args)
+    rep = calibrate(groups, base, out, params=params, points=points, seeds=seeds, check_seeds=check,
+                    weights=(args.weight_rebound, args.weight_range), workers=args.workers, dask=dask,
+                    arch=args.arch, log=_log)
+    o = args.out_stream
+    print(f"fitted: {', '.join(f'{k} = {v:.4g}' for k, v in rep['fitted'].items())}", file=o)
+    print(f"in-sample MAE: rebound {rep['in_sample_mae_rebound_pp']:.2f} pp, range {rep['in_sample_mae_range_mm']:.1f} mm;"
+          f" leave-one-group-out: rebound {rep['loo_mae_rebound_pp']:.2f} pp, range {rep['loo_mae_range_mm']:.1f} mm",
+          file=o)
+    rg = rep["regression"]
+    print(f"linear regression leave-one-group-out: rebound {rg['loo_rebound_pp']:.2f} pp, range {rg['loo_range_mm']:.1f} mm"
+          + (f"; paper in sample: {rep['paper']['in_sample_rebound_pp']:.2f} pp, {rep['paper']['in_sample_range_mm']:.1f} mm"
+             if rep["paper"] else ""), file=o)
+    print(f"written: {os.path.join(out, 'report.json')}, report.md, fitted.toml, trials.csv, calibration.png", file=o)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    """The paper's Table 7 / Table 8 studies: DIR/sweep_<study>.csv, .json, .png."""
+    import os
+
+    from .shotcrete.sweep import CLASSES, run_sweep
+
+    base = _base_config(args)
+    out = args.out or os.path.join("outputs", f"sweep_{args.study}")
+    classes = [c.strip() for c in args.classes.split(",")] if args.classes else list(CLASSES)
+    for c in classes:
+        base.with_settings({"aggregate_mm": c})
+    values = [float(v) for v in args.values.split(",")] if args.values else None
+    dask = _dask(args)
+    summ = run_sweep(args.study, base, out, seeds=args.seeds, classes=classes, values=values,
+                     workers=args.workers, dask=dask, arch=args.arch, log=_log)
+    o = args.out_stream
+    unit = "m" if args.study == "distance" else "deg"
+    for cls, b in summ["best"].items():
+        extra = ""
+        if "shape" in b:
+            sh = b["shape"]
+            extra = (f"; U-shaped: {'yes' if sh['u_shaped'] else 'no'} (curvature {sh['curvature']:.3g}, 95 % CI "
+                     f"{sh['curvature_ci95'][0]:.3g} .. {sh['curvature_ci95'][1]:.3g}, vertex {sh['vertex']:.2f} {unit})")
+        print(f"{cls:>6} mm: best {b['best']:g} {unit} (rebound {b['rebound_pct']:.2f} % +- {b['rebound_pct_ci95']:.2f}; "
+              f"not distinguishable: {', '.join(f'{v:g}' for v in b['not_distinguishable_from_best'])}); "
+              f"paper {'/'.join(f'{v:g}' for v in b['paper_best'] or [])}{extra}", file=o)
+    print(f"written: {os.path.join(out, 'sweep_' + args.study + '.csv')}, .json, .png", file=o)
+    return 0
+
+
+def cmd_loop(args) -> int:
+    """Residual analysis: DIR/report.json, report.md, residuals.png, before_after.png."""
+    import os
+
+    from .errors import SettingError
+    from .shotcrete.calibrate import DEFAULT_PARAMS, parse_param
+    from .shotcrete.field import read_groups
+    from .shotcrete.loop import run_loop
+
+    groups = read_groups(args.data)
+    params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
+    try:
+        msd = tuple(float(v) for v in args.measurement_sd.split(","))
+        assert len(msd) == 2 and min(msd) >= 0
+    except (ValueError, AssertionError):
+        raise SettingError("--measurement-sd", args.measurement_sd, "PP,MM: two values >= 0, e.g. 0.3,3") from None
+    if args.max_effects < 0:
+        raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
+    base = _base_config(args)
+    out = args.out or os.path.join("outputs", "loop")
+    points = args.points or (len(params) + 6 if args.quick else 4 * len(params) + 4)
+    rep = run_loop(groups, base, out, params=params, points=points, seeds=args.seeds,
+                   check_seeds=args.check_seeds or (2 if args.quick else 3),
+                   max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
+                   workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store,
+                   measurement_sd=msd, signature_seeds=args.signature_seeds or (1 if args.quick else None))
+    o = args.out_stream
+    b, f = rep["base_error"], rep["final_error"]
+    print(f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}", file=o)
+    for lab, e in (("base ", b), ("final", f)):
+        print(f"{lab}: in sample {e['in_sample']['rebound_pp']:.2f} pp / {e['in_sample']['range_mm']:.1f} mm; "
+              f"leave one group out {e['loo']['rebound_pp']:.2f} pp / {e['loo']['range_mm']:.1f} mm", file=o)
+    print(f"written: {os.path.join(out, 'report.json')}, report.md, residuals.png, before_after.png", file=o)
+    return 0
+
+
+def cmd_synth(args) -> int:
+    """Synthetic measured data from the simulator with an effect on (field-data schema)."""
+    from .errors import SettingError
+    from .shotcrete.field import read_groups
+    from .shotcrete.loop import synthesize
+
+    if args.seeds < 1:
+        raise SettingError("--seeds", args.seeds, "an integer >= 1")
+    design = read_groups(args.design, measured=False)
+    from .shotcrete.settings import preset
+
+    base = preset("quick" if args.quick else "default")
+    if args.params:
+        from .shotcrete.calibrate import read_params_file
+
+        base = base.with_settings(read_params_file(args.params))
+    sets = _parse_sets(args.set)
+    base.with_settings(sets)  # every --set is a valid scene setting, before any run
+    rows = synthesize(design, base, args.out, effect=args.effect, settings=sets, noise_pp=args.noise,
+                      noise_range_mm=args.range_noise, seeds=args.seeds, workers=args.workers, dask=_dask(args),
+                      arch=args.arch, log=_log)
+    print(f"{len(rows)} design points written to {args.out}", file=args.out_stream)
+    return 0
+
+
+def _add_batch(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster: scheduler address (tcp://host:8786) or scheduler file")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -166,9 +335,73 @@ def build_parser() -> argparse.ArgumentParser:
     ft.add_argument("--out", default=None, help="output folder (default outputs/field_test)")
     ft.add_argument("--quick", action="store_true", help="small batch preset")
     ft.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all groups")
-    ft.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
+    ft.add_argument("--data", default=None, help="CSV of groups in the field-test schema (default: Table 3)")
+    ft.add_argument("--params", default=None, help="calibrated settings, e.g. outputs/calibrate/fitted.toml")
+    _add_batch(ft)
     _add_runtime(ft)
     ft.set_defaults(func=cmd_field_test)
+    ca = sub.add_parser("calibrate", help="fit model parameters to measured field data (with leave-one-group-out)")
+    ca.add_argument("--data", default=None, help="CSV in the field-test schema (default: the paper's Table 3)")
+    ca.add_argument("--out", default=None, help="output folder (default outputs/calibrate)")
+    ca.add_argument("--quick", action="store_true", help="quick preset and a small design (minutes)")
+    ca.add_argument("--param", action="append", metavar="NAME=LO:HI[:log|lin]",
+                    help="a parameter to fit (repeatable; default bond_strength_scale=3:1000, friction_scale=0.3:3)")
+    ca.add_argument("--points", type=int, default=None, help="design points (default 4 x parameters + 4; quick: + 3)")
+    ca.add_argument("--seeds", type=int, default=None, help="seeds per design point and group (default 1)")
+    ca.add_argument("--check-seeds", type=int, default=None, help="seeds of the check at the fit (default 3; quick 2)")
+    ca.add_argument("--weight-rebound", type=float, default=1.0, help="weight of (rebound error / 1 pp)^2")
+    ca.add_argument("--weight-range", type=float, default=1.0, help="weight of (range error / 10 mm)^2")
+    ca.add_argument("--params", default=None, help="TOML [settings] applied before the fit")
+    ca.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
+    _add_batch(ca)
+    _add_runtime(ca)
+    ca.set_defaults(func=cmd_calibrate)
+    sw = sub.add_parser("sweep", help="the paper's spray-distance (Table 7) or contraction-angle (Table 8) study")
+    sw.add_argument("study", choices=["distance", "angle"], help="which study")
+    sw.add_argument("--out", default=None, help="output folder (default outputs/sweep_<study>)")
+    sw.add_argument("--quick", action="store_true", help="small batch preset")
+    sw.add_argument("--seeds", type=int, default=3, help="replicates per point (default 3)")
+    sw.add_argument("--params", default=None, help="calibrated settings, e.g. outputs/calibrate/fitted.toml")
+    sw.add_argument("--classes", default=None, help="aggregate classes, comma separated (default 5-11,11-17,17-25)")
+    sw.add_argument("--values", default=None, help="the swept values, comma separated (default the paper's)")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
+    _add_batch(sw)
+    _add_runtime(sw)
+    sw.set_defaults(func=cmd_sweep)
+    lp = sub.add_parser("loop", help="residual analysis: trace the misfit to a missing effect, add it, report")
+    lp.add_argument("--data", default=None, help="CSV in the field-test schema (default: the paper's Table 3)")
+    lp.add_argument("--out", default=None, help="output folder (default outputs/loop)")
+    lp.add_argument("--quick", action="store_true", help="quick preset, small designs, at most one effect")
+    lp.add_argument("--param", action="append", metavar="NAME=LO:HI[:log|lin]", help="base parameters to fit")
+    lp.add_argument("--points", type=int, default=None, help="design points of the base calibration")
+    lp.add_argument("--seeds", type=int, default=1, help="seeds per design point (default 1)")
+    lp.add_argument("--check-seeds", type=int, default=None, help="seeds of the checks and signatures (3; quick 2)")
+    lp.add_argument("--signature-seeds", type=int, default=None,
+                    help="seeds of each candidate's signature runs, paired with the check runs (default all; quick 1)")
+    lp.add_argument("--max-effects", type=int, default=None, help="effects to add at most (default 2; quick 1)")
+    lp.add_argument("--measurement-sd", default="0.3,3", metavar="PP,MM",
+                    help="assumed sd of a measured rebound [pp] and range [mm] (default 0.3,3)")
+    lp.add_argument("--store", default=None, help="folder of stored runs (default OUT/runs; share it with calibrate)")
+    lp.add_argument("--params", default=None, help="TOML [settings] applied to every run")
+    lp.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
+    _add_batch(lp)
+    _add_runtime(lp)
+    lp.set_defaults(func=cmd_loop)
+    sy = sub.add_parser("synth", help="synthetic 'measured' data from the simulator with an effect switched on")
+    sy.add_argument("--effect", default="none", help="a candidate effect (air_jet, cushion, rolling_resistance, "
+                                                     "angle_coupling) or none")
+    sy.add_argument("--set", action="append", metavar="KEY=VALUE", help="the effect's settings (and any others)")
+    sy.add_argument("--noise", type=float, default=0.0, help="Gaussian noise on the rebound [pp] (default 0)")
+    sy.add_argument("--range-noise", type=float, default=None, help="noise on the range [mm] (default 10 x --noise)")
+    sy.add_argument("--design", default=None, help="CSV of design points (aggregate_mm, spray_distance_m, "
+                                                   "contraction_angle_deg); default the 8 field groups")
+    sy.add_argument("--out", required=True, help="CSV to write (field-data schema)")
+    sy.add_argument("--seeds", type=int, default=3, help="seeds averaged per design point (default 3)")
+    sy.add_argument("--quick", action="store_true", help="quick preset")
+    sy.add_argument("--params", default=None, help="TOML [settings] (e.g. a calibration's fitted.toml)")
+    _add_batch(sy)
+    _add_runtime(sy)
+    sy.set_defaults(func=cmd_synth)
     return p
 
 

@@ -4,14 +4,11 @@ the paper's own PFC3D values (Table 5)."""
 from __future__ import annotations
 
 import csv
-import json
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from ..config import package_data
 from ..errors import SettingError
-from .replicates import _worker, ci95, stamp_runs
+from .replicates import ci95
 from .settings import SprayConfig
 
 COLUMNS = ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "rebound_pct",
@@ -19,67 +16,84 @@ COLUMNS = ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg",
            "measured_spray_range_mm", "paper_rebound_pct", "paper_spray_range_mm"]
 
 
-def read_groups(path=None) -> list[dict]:
-    """Rows of a field-test CSV (group, aggregate_mm, spray_distance_m, contraction_angle_deg,
-    spray_range_mm, rebound_pct); the package's copy of Table 3 by default."""
+DESIGN_COLUMNS = ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")
+MEASURED_COLUMNS = ("spray_range_mm", "rebound_pct")
+# physical range of each column (inclusive); a value outside is refused with its row and column
+COLUMN_RANGES = {"group": (0, 10**9), "aggregate_mm": (2.0, 50.0), "spray_distance_m": (0.1, 3.0),
+                 "contraction_angle_deg": (1.0, 30.0), "spray_range_mm": (0.0, 5000.0),
+                 "rebound_pct": (0.0, 100.0)}
+
+
+def read_groups(path=None, measured: bool = True) -> list[dict]:
+    """Rows of a field-data CSV in the schema of the paper's Table 3: group, aggregate_mm,
+    spray_distance_m, contraction_angle_deg and (with ``measured``) spray_range_mm,
+    rebound_pct.  The package's copy of Table 3 by default.  Without a ``group`` column the
+    rows are numbered 1, 2, ...  A missing column, an empty or non-numeric value, a value out
+    of its physical range or a repeated group raises a SettingError naming the line and column.
+    """
     p = Path(path) if path else package_data("field_tests.csv")
-    need = ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "spray_range_mm", "rebound_pct"]
+    if not p.exists():
+        raise SettingError("--data", str(p), "an existing CSV file")
+    need = list(DESIGN_COLUMNS) + (list(MEASURED_COLUMNS) if measured else [])
     with open(p, newline="") as f:
-        rows = list(csv.DictReader(f))
+        reader = csv.DictReader(f)
+        header = [h.strip() for h in (reader.fieldnames or [])]
+        reader.fieldnames = header
+        rows = list(reader)
+    for c in need:
+        if c not in header:
+            raise SettingError(f"{p.name} column {c}", None, "a column of the header " + ", ".join(["group"] + need))
+    if not rows:
+        raise SettingError(f"{p.name}", "no rows", "at least one data row")
     out = []
     for k, row in enumerate(rows, start=2):
-        for c in need:
-            if c not in row or row[c] in (None, ""):
-                raise SettingError(f"{p.name} line {k} column {c}", row.get(c), "a value")
+        rec = {}
+        for c in ["group"] + need:
+            if c == "group" and "group" not in header:
+                rec["group"] = k - 1
+                continue
+            raw = (row.get(c) or "").strip()
+            if raw == "":
+                raise SettingError(f"{p.name} line {k} column {c}", None, "a value")
             try:
-                float(row[c])
+                v = float(raw)
             except ValueError:
-                raise SettingError(f"{p.name} line {k} column {c}", row[c], "a number") from None
-        out.append({c: float(row[c]) for c in need} | {"group": int(float(row["group"]))})
+                raise SettingError(f"{p.name} line {k} column {c}", raw, "a number") from None
+            lo, hi = COLUMN_RANGES[c]
+            if not (lo <= v <= hi):
+                raise SettingError(f"{p.name} line {k} column {c}", raw, f"{lo:g} .. {hi:g}")
+            rec[c] = int(v) if c == "group" else v
+        if any(r["group"] == rec["group"] for r in out):
+            raise SettingError(f"{p.name} line {k} column group", rec["group"], "a group number not used before")
+        out.append(rec)
     return out
 
 
 def run_field_test(base: SprayConfig, seeds: int, out_dir, workers: int = 2, arch: str = "cpu",
-                   log=print) -> list[dict]:
+                   log=print, dask=None, data=None) -> list[dict]:
+    """Every group of the field data (the package's Table 3 unless ``data``) x ``seeds``,
+    through the batch executor (stored runs in ``out_dir/runs`` are not run again)."""
+    from .executor import Job, run_jobs
+
     out_dir = Path(out_dir)
-    groups = read_groups()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    groups = read_groups(data)
     paper = {g["group"]: g for g in read_groups(package_data("paper_simulation.csv"))}
     jobs = []
-    cfgs = {}
     for g in groups:
         agg = g["aggregate_mm"]
         cfg = base.with_settings({"aggregate_mm": f"{agg:g}", "spray_distance_m": g["spray_distance_m"],
                                   "contraction_angle_deg": g["contraction_angle_deg"]})
-        cfgs[g["group"]] = cfg
-        gdir = out_dir / "groups" / f"group_{g['group']}" / "runs"
-        stamp_runs(gdir, cfg, arch, out_dir)
         for s in range(1, seeds + 1):
-            jobs.append((g["group"], s, gdir / f"seed_{s}.json"))
-    results: dict[tuple[int, int], dict] = {}
-    todo = []
-    for grp, s, p in jobs:
-        if p.exists():
-            results[(grp, s)] = json.loads(p.read_text())
-        else:
-            todo.append((grp, s, p))
-    t0 = time.perf_counter()
-    if todo:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=mp.get_context("spawn")) as ex:
-            futs = {ex.submit(_worker, cfgs[grp].as_dict(), s, arch, str(p)): (grp, s) for grp, s, p in todo}
-            for f in as_completed(futs):
-                grp, s = futs[f]
-                results[(grp, s)] = f.result()
-                running = sum(1 for x in futs if not x.done())
-                log(f"  runs done {len(results)}/{len(jobs)}, running or left {running}; group {grp} seed {s}: "
-                    f"rebound {results[(grp, s)]['rebound_pct']:.2f} %; {time.perf_counter() - t0:.0f} s elapsed")
+            jobs.append(Job(cfg.as_dict(), s, arch, tag={"group": g["group"]}))
+    res = run_jobs(jobs, out_dir / "runs", workers=workers, dask=dask, log=log, label="field-test runs")
+    results = {(j.tag["group"], j.seed): r for j, r in zip(jobs, res)}
     rows = []
     for g in groups:
         runs = [results[(g["group"], s)] for s in range(1, seeds + 1)]
         rb, rb_h = ci95([r["rebound_pct"] for r in runs])
         sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
-        pg = paper[g["group"]]
+        pg = paper.get(g["group"], {"rebound_pct": float("nan"), "spray_range_mm": float("nan")})
         rows.append({
             "group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
             "contraction_angle_deg": g["contraction_angle_deg"], "rebound_pct": rb, "rebound_pct_ci95": rb_h,

@@ -1,0 +1,440 @@
+"""Calibration of the spraying model against measured field data.
+
+Method (a design of experiments and a surrogate; the paper calibrated by hand):
+
+1. **Parameters.**  A documented set of scene settings, each with bounds and a scale (log
+   or linear); by default the two Table 6 multipliers the rebound is most sensitive to,
+   ``bond_strength_scale`` (all parallel-bond strengths) and ``friction_scale`` (all
+   friction coefficients); ``--param NAME=LO:HI[:log|lin]`` chooses others.
+2. **Design.**  ``points`` settings from a scrambled Sobol sequence over the unit box of the
+   parameters (``scipy.stats.qmc``), each run for every data group with the *same* seeds
+   1..S (common random numbers: the packings do not change between trials, so differences
+   between trials are the parameters' effect, not noise; and the field shapes, hence the
+   compiled kernels, are shared by all trials of a group).
+3. **Surrogate.**  Per group and output (rebound %, range mm) a smoothing thin-plate RBF
+   over the design (``scipy.interpolate.RBFInterpolator``, degree-1 tail), its smoothing
+   chosen by leave-one-point-out cross-validation.
+4. **Fit.**  Minimise on the surrogates the weighted sum of squares
+   ``J = sum_g w_r ((R_g - R_g^meas) / 1 pp)^2 + w_s ((S_g - S_g^meas) / 10 mm)^2`` (weights
+   ``w_r = w_s = 1`` by default: 1 pp of rebound counts as much as 10 mm of range) with
+   ``scipy.optimize.differential_evolution`` inside the bounds.
+5. **Check.**  Run the simulator at the fitted parameters for every group with
+   ``check_seeds`` seeds: the in-sample table (mean, 95 % CI) is measured, not predicted.
+6. **Leave one group out.**  For each group, refit on the other groups (surrogates) and
+   predict the held-out group with its surrogate at those parameters; the held-out group's
+   measured values are never used for its prediction.  The spread of these refits gives
+   the parameters' jackknife standard error.
+
+Every batch goes through :mod:`.executor` (local pool or Dask; finished runs are stored and
+skipped on restart).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..config import package_data
+from ..errors import SettingError
+from .executor import Job, run_jobs
+from .field import read_groups
+from .replicates import ci95
+from .settings import SprayConfig
+
+RANGE_SCALE_MM = 10.0  # 10 mm of range weigh as much as 1 pp of rebound
+REBOUND_SCALE_PP = 1.0
+
+
+@dataclass(frozen=True)
+class Param:
+    """A calibrated scene setting with its bounds and the scale it is searched on."""
+
+    name: str
+    lo: float
+    hi: float
+    log: bool = True
+
+    def to_unit(self, v: float) -> float:
+        if self.log:
+            return (math.log(v) - math.log(self.lo)) / (math.log(self.hi) - math.log(self.lo))
+        return (v - self.lo) / (self.hi - self.lo)
+
+    def from_unit(self, u: float) -> float:
+        u = min(max(float(u), 0.0), 1.0)
+        if self.log:
+            return float(math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo))))
+        return float(self.lo + u * (self.hi - self.lo))
+
+
+DEFAULT_PARAMS = (Param("bond_strength_scale", 3.0, 1000.0, True), Param("friction_scale", 0.3, 3.0, True))
+
+
+def parse_param(text: str) -> Param:
+    """``NAME=LO:HI`` or ``NAME=LO:HI:log|lin`` (log by default when LO > 0)."""
+    if "=" not in text or text.count(":") not in (1, 2):
+        raise SettingError("--param", text, "NAME=LO:HI[:log|lin], e.g. bond_strength_scale=3:1000:log")
+    name, rng = text.split("=", 1)
+    name = name.strip()
+    parts = rng.split(":")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise SettingError("--param", text, "numbers for LO and HI") from None
+    scale = parts[2].strip() if len(parts) == 3 else ("log" if lo > 0 else "lin")
+    if scale not in ("log", "lin"):
+        raise SettingError("--param", text, "scale log or lin")
+    fields = SprayConfig.__dataclass_fields__
+    if name not in fields or not isinstance(getattr(SprayConfig(), name), float):
+        from ..materials import did_you_mean
+
+        floats = [k for k in fields if isinstance(getattr(SprayConfig(), k), float)]
+        raise SettingError("--param", name, "a numeric scene setting: " + ", ".join(floats), did_you_mean(name, floats))
+    if not (lo < hi) or (scale == "log" and lo <= 0):
+        raise SettingError("--param", text, "LO < HI (and LO > 0 on a log scale)")
+    SprayConfig().with_settings({name: lo}), SprayConfig().with_settings({name: hi})  # both ends valid
+    return Param(name, lo, hi, scale == "log")
+
+
+# --------------------------------------------------------------------------- surrogates
+class Surrogate:
+    """Smoothing thin-plate RBF over the unit box; smoothing picked by leave-one-out CV."""
+
+    def __init__(self, u: np.ndarray, y: np.ndarray) -> None:
+        from scipy.interpolate import RBFInterpolator
+
+        self.u = np.atleast_2d(np.asarray(u, float))
+        self.y = np.asarray(y, float)
+        ok = np.isfinite(self.y)
+        self.u, self.y = self.u[ok], self.y[ok]
+        d = self.u.shape[1]
+        n = len(self.y)
+        if n < d + 2:
+            raise SettingError("points", n, f"at least {d + 2} design points with results for {d} parameter(s)")
+        best = (math.inf, 0.0)
+        for s in (0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
+            err = 0.0
+            for k in range(n):
+                m = np.arange(n) != k
+                try:
+                    f = RBFInterpolator(self.u[m], self.y[m], kernel="thin_plate_spline", degree=1, smoothing=s)
+                    err += float((f(self.u[k:k + 1])[0] - self.y[k]) ** 2)
+                except Exception:
+                    err = math.inf
+                    break
+            if err < best[0] - 1e-12:
+                best = (err, s)
+        self.smoothing = best[1]
+        self.cv_rmse = math.sqrt(best[0] / n) if math.isfinite(best[0]) else math.nan
+        self.f = RBFInterpolator(self.u, self.y, kernel="thin_plate_spline", degree=1, smoothing=self.smoothing)
+
+    def __call__(self, u) -> np.ndarray:
+        return self.f(np.atleast_2d(u))
+
+
+def fit_params(surr: dict, groups: list[dict], use: list[int], d: int, weights=(1.0, 1.0), seed: int = 0):
+    """Minimise J over the unit box on the surrogates of the groups ``use``."""
+    from scipy.optimize import differential_evolution
+
+    wr, ws = weights
+
+    def J(u):  # u: (d,) or (d, S) for a whole population at once
+        U = np.atleast_2d(np.asarray(u).T)  # (S, d)
+        tot = np.zeros(len(U))
+        for g in use:
+            gid = groups[g]["group"]
+            rb = surr[(gid, "rebound_pct")](U)
+            sr = surr[(gid, "spray_range_mm")](U)
+            tot += wr * ((rb - groups[g]["rebound_pct"]) / REBOUND_SCALE_PP) ** 2
+            tot += ws * ((sr - groups[g]["spray_range_mm"]) / RANGE_SCALE_MM) ** 2
+        return tot if np.ndim(u) == 2 else float(tot[0])
+
+    res = differential_evolution(J, [(0.0, 1.0)] * d, seed=seed, tol=1e-8, polish=True, maxiter=300,
+                                 vectorized=True, updating="deferred")
+    return np.clip(res.x, 0, 1), float(J(res.x))
+
+
+# --------------------------------------------------------------------------- baselines
+def regression_mae(groups: list[dict]) -> dict:
+    """The 4-parameter linear regression (intercept, aggregate, distance, angle) fitted to
+    the measured data: in-sample and leave-one-group-out MAE of rebound and range."""
+    X = np.array([[1.0, g["aggregate_mm"], g["spray_distance_m"], g["contraction_angle_deg"]] for g in groups])
+    out = {}
+    for key, name in (("rebound_pct", "rebound_pp"), ("spray_range_mm", "range_mm")):
+        y = np.array([g[key] for g in groups])
+        coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+        out[f"in_sample_{name}"] = float(np.abs(X @ coef - y).mean())
+        loo = []
+        for k in range(len(y)):
+            m = np.arange(len(y)) != k
+            c, *_ = np.linalg.lstsq(X[m], y[m], rcond=None)
+            loo.append(abs(X[k] @ c - y[k]))
+        out[f"loo_{name}"] = float(np.mean(loo))
+    return out
+
+
+def paper_mae(groups: list[dict]) -> dict | None:
+    """MAE of the paper's own PFC3D values (Table 5) against the data, where the data's
+    design points are the paper's groups (None otherwise)."""
+    paper = read_groups(package_data("paper_simulation.csv"))
+    key = lambda g: (round(g["aggregate_mm"], 6), round(g["spray_distance_m"], 6), round(g["contraction_angle_deg"], 6))
+    pmap = {key(p): p for p in paper}
+    if not all(key(g) in pmap for g in groups):
+        return None
+    return {"in_sample_rebound_pp": float(np.mean([abs(pmap[key(g)]["rebound_pct"] - g["rebound_pct"]) for g in groups])),
+            "in_sample_range_mm": float(np.mean([abs(pmap[key(g)]["spray_range_mm"] - g["spray_range_mm"]) for g in groups])),
+            "per_group": {g["group"]: pmap[key(g)] for g in groups}}
+
+
+# --------------------------------------------------------------------------- the calibration
+def group_config(base: SprayConfig, g: dict) -> SprayConfig:
+    return base.with_settings({"aggregate_mm": f"{g['aggregate_mm']:g}", "spray_distance_m": g["spray_distance_m"],
+                               "contraction_angle_deg": g["contraction_angle_deg"]})
+
+
+def design_points(params, points: int, seed: int = 0) -> np.ndarray:
+    from scipy.stats import qmc
+
+    d = len(params)
+    m = max(1, math.ceil(math.log2(max(points, 2))))
+    u = qmc.Sobol(d, scramble=True, seed=seed).random_base2(m)[:points]
+    return u
+
+
+def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, points: int = 12,
+              seeds: int = 1, check_seeds: int = 3, weights=(1.0, 1.0), workers: int = 2, dask=None,
+              arch: str = "cpu", log=print, store=None, fn=None, keep_surrogates: bool = False) -> dict:
+    """Run the calibration; writes ``out_dir``/report.json, report.md, fitted.toml,
+    trials.csv and plots; returns the report.  ``fn(cfg, seed, arch) -> dict`` replaces
+    the spraying run (tests use closed-form stand-ins)."""
+    from .executor import run_spray
+
+    fn = fn or run_spray
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    store = Path(store) if store else out_dir / "runs"
+    if len(groups) < 2:
+        raise SettingError("--data", f"{len(groups)} group(s)", "at least 2 groups (leave-one-group-out needs them)")
+    if points < len(params) + 2:
+        raise SettingError("--points", points, f"at least {len(params) + 2} for {len(params)} parameter(s)")
+    t0 = time.perf_counter()
+    params = list(params)
+    d = len(params)
+    U = design_points(params, points)
+    trial_settings = [{p.name: p.from_unit(u[i]) for i, p in enumerate(params)} for u in U]
+    # 1. the design: every trial x group x seed (common random numbers: seeds 1..S)
+    jobs = []
+    for t, ts in enumerate(trial_settings):
+        for g in groups:
+            cfg = group_config(base, g).with_settings(ts)
+            for s in range(1, seeds + 1):
+                jobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "design", "trial": t, "group": g["group"]}))
+    log(f"calibrate: {d} parameter(s) {', '.join(p.name for p in params)}; {points} trials x {len(groups)} groups "
+        f"x {seeds} seed(s) = {len(jobs)} runs")
+    res = run_jobs(jobs, store, workers=workers, dask=dask, log=log, label="design runs", fn=fn,
+                   allow_failures=True)
+    # trial history
+    table: dict[tuple[int, int], list[dict]] = {}
+    for j, r in zip(jobs, res):
+        table.setdefault((j.tag["trial"], j.tag["group"]), []).append(r)
+    with open(out_dir / "trials.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["trial"] + [p.name for p in params] + ["group", "seed", "rebound_pct", "spray_range_mm",
+                                                            "particles", "wall_time_s"])
+        for j, r in zip(jobs, res):
+            t = j.tag["trial"]
+            w.writerow([t] + [f"{trial_settings[t][p.name]:.6g}" for p in params]
+                       + [j.tag["group"], j.seed, f"{r['rebound_pct']:.4f}", f"{r['spray_range_mm']:.2f}",
+                          r["particles"], f"{r['wall_time_s']:.1f}"] + ([r["failed"]] if "failed" in r else []))
+    # 2. surrogates
+    surr = {}
+    for g in groups:
+        for key in ("rebound_pct", "spray_range_mm"):
+            y = [np.nanmean([r[key] for r in table[(t, g["group"])]]) if any(np.isfinite(r[key]) for r in
+                 table[(t, g["group"])]) else np.nan for t in range(points)]
+            surr[(g["group"], key)] = Surrogate(U, y)
+    # 3. fit on all groups, and leave one group out
+    all_idx = list(range(len(groups)))
+    u_star, j_star = fit_params(surr, groups, all_idx, d, weights)
+    fitted = {p.name: p.from_unit(u_star[i]) for i, p in enumerate(params)}
+    loo = []
+    for k in all_idx:
+        u_k, _ = fit_params(surr, groups, [i for i in all_idx if i != k], d, weights)
+        gid = groups[k]["group"]
+        loo.append({"group": gid, "params": {p.name: p.from_unit(u_k[i]) for i, p in enumerate(params)},
+                    "rebound_pct": float(surr[(gid, "rebound_pct")](u_k)[0]),
+                    "spray_range_mm": float(surr[(gid, "spray_range_mm")](u_k)[0])})
+    n = len(groups)
+    jack = {}
+    for p in params:
+        vals = np.array([p.to_unit(l["params"][p.name]) for l in loo])
+        se_u = math.sqrt((n - 1) / n * ((vals - vals.mean()) ** 2).sum())
+        # on the parameter's own scale: a factor for log parameters, +- for linear ones
+        if p.log:
+            jack[p.name] = {"value": fitted[p.name], "factor_1se": float(math.exp(se_u * (math.log(p.hi) - math.log(p.lo))))}
+        else:
+            jack[p.name] = {"value": fitted[p.name], "se": float(se_u * (p.hi - p.lo))}
+    # 4. check runs at the fitted parameters
+    cjobs = []
+    for g in groups:
+        cfg = group_config(base, g).with_settings(fitted)
+        for s in range(1, check_seeds + 1):
+            cjobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "check", "group": g["group"]}))
+    log(f"calibrate: fitted {', '.join(f'{k} = {v:.4g}' for k, v in fitted.items())}; "
+        f"checking with {check_seeds} seed(s) per group")
+    cres = run_jobs(cjobs, store, workers=workers, dask=dask, log=log, label="check runs", fn=fn,
+                    allow_failures=True)
+    by_group: dict[int, list[dict]] = {}
+    for j, r in zip(cjobs, cres):
+        by_group.setdefault(j.tag["group"], []).append(r)
+    paper = paper_mae(groups)
+    rows = []
+    for g, l in zip(groups, loo):
+        runs = by_group[g["group"]]
+        rb, rb_h = ci95([r["rebound_pct"] for r in runs])
+        sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
+        row = {"group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
+               "contraction_angle_deg": g["contraction_angle_deg"],
+               "measured_rebound_pct": g["rebound_pct"], "measured_spray_range_mm": g["spray_range_mm"],
+               "rebound_pct": rb, "rebound_pct_ci95": rb_h, "spray_range_mm": sr, "spray_range_mm_ci95": sr_h,
+               "error_rebound_pp": rb - g["rebound_pct"], "error_range_mm": sr - g["spray_range_mm"],
+               "error_rebound_beyond_ci": bool(np.isfinite(rb_h) and abs(rb - g["rebound_pct"]) > rb_h),
+               "error_range_beyond_ci": bool(np.isfinite(sr_h) and abs(sr - g["spray_range_mm"]) > sr_h),
+               "surrogate_rebound_pct": float(surr[(g["group"], "rebound_pct")](u_star)[0]),
+               "surrogate_spray_range_mm": float(surr[(g["group"], "spray_range_mm")](u_star)[0]),
+               "loo_rebound_pct": l["rebound_pct"], "loo_spray_range_mm": l["spray_range_mm"],
+               "loo_error_rebound_pp": l["rebound_pct"] - g["rebound_pct"],
+               "loo_error_range_mm": l["spray_range_mm"] - g["spray_range_mm"]}
+        if paper:
+            pg = paper["per_group"][g["group"]]
+            row["paper_rebound_pct"], row["paper_spray_range_mm"] = pg["rebound_pct"], pg["spray_range_mm"]
+        rows.append(row)
+    mae = lambda k: float(np.mean([abs(r[k]) for r in rows]))
+    report = {
+        "in_sample_mae_rebound_pp": mae("error_rebound_pp"),
+        "in_sample_mae_range_mm": mae("error_range_mm"),
+        "loo_mae_rebound_pp": mae("loo_error_rebound_pp"),
+        "loo_mae_range_mm": mae("loo_error_range_mm"),
+        "fitted": fitted,
+        "fitted_uncertainty": jack,
+        "parameters": [asdict(p) for p in params],
+        "weights": {"rebound": weights[0], "range": weights[1], "rebound_scale_pp": REBOUND_SCALE_PP,
+                    "range_scale_mm": RANGE_SCALE_MM},
+        "objective_at_fit": j_star,
+        "design": {"points": points, "seeds": seeds, "check_seeds": check_seeds, "sampler": "scrambled Sobol (seed 0)",
+                   "surrogate": "thin-plate RBF, smoothing by leave-one-point-out CV",
+                   "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()}},
+        "loo_source": "surrogate of the held-out group at the parameters refitted without it",
+        "paper": None if paper is None else {k: paper[k] for k in ("in_sample_rebound_pp", "in_sample_range_mm")},
+        "regression": regression_mae(groups),
+        "groups": rows,
+        "runs": len(jobs) + len(cjobs),
+        "wall_time_s": time.perf_counter() - t0,
+        "preset_settings": {k: v for k, v in base.as_dict().items()},
+    }
+    _write_outputs(report, out_dir, surr, U, params, groups)
+    if keep_surrogates:  # for the residual analysis (loop.py); not written to report.json
+        report["_surrogates"] = surr
+        report["_u_star"] = u_star.tolist()
+    return report
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    return json.dumps(v)
+
+
+def _write_outputs(report: dict, out_dir: Path, surr, U, params, groups) -> None:
+    with open(out_dir / "report.json.tmp", "w") as f:
+        json.dump(report, f, indent=1, default=float)
+    (out_dir / "report.json.tmp").replace(out_dir / "report.json")
+    lines = ["# Calibrated scene settings (shotcrete calibrate); use with --params FILE",
+             "[settings]"] + [f"{k} = {_toml_value(v)}" for k, v in report["fitted"].items()]
+    (out_dir / "fitted.toml").write_text("\n".join(lines) + "\n")
+    with open(out_dir / "calibrated.csv", "w", newline="") as f:
+        keys = [k for k in report["groups"][0]]
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for r in report["groups"]:
+            w.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in r.items()})
+    (out_dir / "report.md").write_text(report_markdown(report))
+    plot_report(report, out_dir / "calibration.png")
+
+
+def report_markdown(rep: dict) -> str:
+    fmt = lambda x: "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.2f}"
+    L = ["# Calibration report", "",
+         "Fitted: " + ", ".join(f"`{k}` = {v:.4g}" for k, v in rep["fitted"].items()), "",
+         "| figure | rebound MAE [pp] | range MAE [mm] |", "|---|---|---|",
+         f"| this model, in sample (check runs) | {fmt(rep['in_sample_mae_rebound_pp'])} | {fmt(rep['in_sample_mae_range_mm'])} |",
+         f"| this model, leave one group out | {fmt(rep['loo_mae_rebound_pp'])} | {fmt(rep['loo_mae_range_mm'])} |"]
+    if rep.get("paper"):
+        L.append(f"| paper's PFC3D, in sample | {fmt(rep['paper']['in_sample_rebound_pp'])} | {fmt(rep['paper']['in_sample_range_mm'])} |")
+    rg = rep["regression"]
+    L += [f"| linear regression (4 parameters), in sample | {fmt(rg['in_sample_rebound_pp'])} | {fmt(rg['in_sample_range_mm'])} |",
+          f"| linear regression, leave one group out | {fmt(rg['loo_rebound_pp'])} | {fmt(rg['loo_range_mm'])} |", "",
+          "| group | agg mm | dist m | angle | measured rebound | ours | LOO | measured range | ours | LOO |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rep["groups"]:
+        L.append(f"| {r['group']} | {r['aggregate_mm']:g} | {r['spray_distance_m']:g} | {r['contraction_angle_deg']:g} | "
+                 f"{r['measured_rebound_pct']:.2f} | {r['rebound_pct']:.2f} ± {fmt(r['rebound_pct_ci95'])} | "
+                 f"{r['loo_rebound_pct']:.2f} | {r['measured_spray_range_mm']:.0f} | {r['spray_range_mm']:.0f} ± "
+                 f"{fmt(r['spray_range_mm_ci95'])} | {r['loo_spray_range_mm']:.0f} |")
+    L += ["", f"{rep['runs']} runs, {rep['wall_time_s']:.0f} s. LOO predictions: {rep['loo_source']}.", ""]
+    return "\n".join(L)
+
+
+def plot_report(rep: dict, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = rep["groups"]
+    g = np.arange(len(rows))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for ax, key, meas, unit in ((axes[0], "rebound_pct", "measured_rebound_pct", "rebound rate [%]"),
+                                (axes[1], "spray_range_mm", "measured_spray_range_mm", "spray range [mm]")):
+        w = 0.2
+        ax.bar(g - 1.5 * w, [r[meas] for r in rows], w, label="measured (field)")
+        if "paper_" + key in rows[0]:
+            ax.bar(g - 0.5 * w, [r["paper_" + key] for r in rows], w, label="paper's PFC3D")
+        ax.bar(g + 0.5 * w, [r[key] for r in rows], w,
+               yerr=[r[key + "_ci95"] if np.isfinite(r[key + "_ci95"]) else 0 for r in rows], capsize=2,
+               label="this model, calibrated (95 % CI)")
+        ax.bar(g + 1.5 * w, [r["loo_" + key] for r in rows], w, label="this model, group left out")
+        ax.set_xticks(g, [str(r["group"]) for r in rows])
+        ax.set_xlabel("group")
+        ax.set_ylabel(unit)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Calibration: in-sample MAE {rep['in_sample_mae_rebound_pp']:.2f} pp / {rep['in_sample_mae_range_mm']:.1f} mm;"
+                 f" leave-one-group-out {rep['loo_mae_rebound_pp']:.2f} pp / {rep['loo_mae_range_mm']:.1f} mm", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def read_params_file(path) -> dict:
+    """Settings from a ``fitted.toml`` ([settings] table) for --params."""
+    import tomllib
+
+    p = Path(path)
+    if not p.exists():
+        raise SettingError("--params", str(p), "an existing TOML file (e.g. a calibration's fitted.toml)")
+    with open(p, "rb") as f:
+        data = tomllib.load(f)
+    if "settings" not in data or not isinstance(data["settings"], dict):
+        raise SettingError("--params", str(p), "a TOML file with a [settings] table")
+    return dict(data["settings"])
+
+
+__all__ = ["DEFAULT_PARAMS", "Param", "Surrogate", "calibrate", "parse_param", "read_params_file", "regression_mae"]

@@ -1,0 +1,445 @@
+"""Close the loop with measured data: residual, trace it to a missing effect, add it.
+
+``shotcrete loop --data CSV --out DIR`` does, in order:
+
+1. **Base calibration** of the paper's physics (:func:`.calibrate.calibrate`, default
+   parameters) and the residual per group and output, r = measured - model (model: the
+   check runs' mean at the fitted parameters, with its 95 % CI over seeds).
+2. **Structure.**  Per output, the residuals regressed on the design factors (aggregate
+   size, distance, angle) with an F test, and the residuals against the seed spread
+   (chi-square of r / standard error of the model mean).  The model's seed spread is the
+   only noise known; the measurement's own scatter is not in the data.
+3. **Signatures.**  For each candidate effect (:data:`taichi_shotcrete.effects.CANDIDATES`)
+   and each of its settings, every group is run at the base fit with that setting at the
+   end of its plausible range farthest from "off", with the check runs' seeds (common
+   random numbers: the same packings), so signature = with - without, per group.
+4. **Ranking.**  Linearised around the base fit, a candidate explains the residual as
+   ``r ~ J dp + sum_s a_s * signature_s`` (J: the base parameters' sensitivities from the
+   calibration surrogates, so a candidate is not credited with what re-tuning the base
+   parameters does).  Rebound in pp and range per 10 mm are stacked (the calibration's
+   weights).  Each candidate's score is the leave-one-group-out MAE of this fit; its gain
+   is the base model's LOO error (J dp only) minus its own; a penalty of
+   ``penalty`` x (base error) per extra parameter is subtracted; its p value is the share
+   of 400 random permutations of its signatures over the groups that gain at least as
+   much (a structured signature must beat the same numbers in random places).
+5. **Add the best** candidate whose penalised gain is > 0 and p < ``alpha``: recalibrate
+   with the base parameters and the candidate's settings (their plausible ranges as
+   bounds), report the error before and after (in sample and LOO, both outputs), whether
+   the gain exceeds the seed spread, and the fitted effect parameters with jackknife
+   uncertainty.  Repeat while a candidate still helps (``max_effects``).
+
+Verdict: ``"explained"`` when the final residual has no structure left (F test and
+chi-square not significant) — including when the base model had none to begin with —
+``"partly explained"`` when an effect was added but structure remains, ``"unexplained"``
+when the residual has structure and no candidate explains it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SettingError
+from .calibrate import DEFAULT_PARAMS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, calibrate, group_config
+from .executor import Job, run_jobs
+from .settings import SprayConfig
+
+OUTPUTS = (("rebound_pct", "rebound_pp", REBOUND_SCALE_PP), ("spray_range_mm", "range_mm", RANGE_SCALE_MM))
+FACTORS = ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")
+
+
+def _errors(rep: dict) -> dict:
+    return {"in_sample": {"rebound_pp": rep["in_sample_mae_rebound_pp"], "range_mm": rep["in_sample_mae_range_mm"]},
+            "loo": {"rebound_pp": rep["loo_mae_rebound_pp"], "range_mm": rep["loo_mae_range_mm"]}}
+
+
+MEASUREMENT_SD = (0.3, 3.0)  # assumed sd of a measured group value: rebound [pp], range [mm]
+
+
+def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> dict:
+    """Is there structure in the residuals beyond noise?
+
+    The residual r (measured - model, per group and output) is first cleared of what
+    re-tuning the fitted parameters could still remove (its least-squares projection on
+    their sensitivities J), leaving r_perp.  Then per output: an F test of r_perp on the
+    three design factors, and a chi-square of r_perp / sigma with n - d/2 degrees of
+    freedom, sigma^2 = (standard error of the model's mean over seeds, pooled over the
+    groups)^2 + (``measurement_sd``)^2.  The data do not carry their own scatter, so the
+    measurement's sd is an assumption (default 0.3 pp and 3 mm for a mean of 10 field
+    tests; ``--measurement-sd``).  Beyond noise: F p < 0.05 or chi-square p < 0.01 for
+    either output."""
+    from scipy import stats
+
+    n = len(groups)
+    r = np.array([[g[k] - row[k] for k, _, _ in OUTPUTS] for g, row in zip(groups, rep["groups"])])
+    rs = _stack(r)
+    d = 0
+    if "_surrogates" in rep:
+        J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
+        d = J.shape[1]
+        x, *_ = np.linalg.lstsq(J, rs, rcond=None)
+        rs = rs - J @ x
+    r_perp = np.column_stack([rs[:n] * REBOUND_SCALE_PP, rs[n:] * RANGE_SCALE_MM])
+    seeds = rep["design"]["check_seeds"]
+    out = {"projected_out_parameters": d}
+    for oi, (key, name, _) in enumerate(OUTPUTS):
+        rr = r_perp[:, oi]
+        h = np.array([row[key + "_ci95"] for row in rep["groups"]])
+        se = h / stats.t.ppf(0.975, seeds - 1) if seeds > 1 else np.zeros(n)
+        se = np.sqrt(np.nanmean(se ** 2) + measurement_sd[oi] ** 2) * np.ones(n)
+        res = {"sigma": float(se[0]), "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
+               "mae": float(np.abs(r[:, oi]).mean())}
+        X = np.column_stack([np.ones(n)] + [[g[f] for g in groups] for f in FACTORS])
+        Xs = X[:, [0] + [k for k in range(1, 4) if np.ptp(X[:, k]) > 0]]
+        p = Xs.shape[1] - 1
+        if n - p - 1 >= 1 and p >= 1:
+            coef, *_ = np.linalg.lstsq(Xs, rr, rcond=None)
+            sse = float(((Xs @ coef - rr) ** 2).sum())
+            sst = float(((rr - rr.mean()) ** 2).sum())
+            F = ((sst - sse) / p) / (sse / (n - p - 1)) if sse > 0 else math.inf
+            res["factor_r2"] = 1 - sse / sst if sst > 0 else 0.0
+            res["factor_p"] = float(stats.f.sf(F, p, n - p - 1)) if math.isfinite(F) else 0.0
+        else:
+            res["factor_r2"], res["factor_p"] = float("nan"), 1.0
+        dof = max(1.0, n - d / 2)
+        if np.all(np.isfinite(se)) and np.all(se > 0):
+            chi2 = float(((rr / se) ** 2).sum())
+            res["chi2"], res["chi2_dof"], res["chi2_p"] = chi2, dof, float(stats.chi2.sf(chi2, dof))
+        else:
+            res["chi2"], res["chi2_dof"], res["chi2_p"] = float("nan"), dof, float("nan")
+        res["beyond_noise"] = bool(res["factor_p"] < 0.05 or (np.isfinite(res["chi2_p"]) and res["chi2_p"] < 0.01))
+        out[name] = res
+    out["beyond_noise"] = any(out[nm]["beyond_noise"] for _, nm, _ in OUTPUTS)
+    return out
+
+
+def _stack(per_group: np.ndarray) -> np.ndarray:
+    """(groups, 2 outputs) -> weighted vector (rebound / 1 pp, range / 10 mm)."""
+    return np.concatenate([per_group[:, 0] / REBOUND_SCALE_PP, per_group[:, 1] / RANGE_SCALE_MM])
+
+
+def _loo(r: np.ndarray, A: np.ndarray, n: int) -> tuple[float, np.ndarray]:
+    """Leave-one-group-out fit of r ~ A x (both outputs of a group left out together);
+    returns the weighted MAE and the per-group, per-output absolute errors."""
+    err = np.zeros((n, 2))
+    for k in range(n):
+        test = np.array([k, k + n])
+        train = np.setdiff1d(np.arange(2 * n), test)
+        if A.shape[1]:
+            x, *_ = np.linalg.lstsq(A[train], r[train], rcond=None)
+            pred = A[test] @ x
+        else:
+            pred = np.zeros(2)
+        err[k] = np.abs(r[test] - pred)
+    return float(err.mean()), err
+
+
+def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, signatures: dict,
+                    penalty: float = 0.1, alpha: float = 0.05, permutations: int = 400, seed: int = 0) -> list[dict]:
+    """Score every candidate (see the module docstring, step 4).  ``signatures``: name ->
+    {setting: array (groups, 2)}; ``J``: array (2 groups, base parameters)."""
+    n = len(groups)
+    r = _stack(np.array([[g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
+                         for g, b in zip(groups, base_rows)]))
+    base_score, _ = _loo(r, J, n)
+    rng = np.random.default_rng(seed)
+    out = []
+    for name, sig in signatures.items():
+        S = np.column_stack([_stack(np.asarray(s)) for s in sig.values()])
+        A = np.column_stack([J, S])
+        score, err = _loo(r, A, n)
+        x, *_ = np.linalg.lstsq(A, r, rcond=None)
+        gain = base_score - score
+        pen = penalty * base_score * S.shape[1]
+        count = 0
+        for _ in range(permutations):
+            perm = rng.permutation(n)
+            Sp = np.concatenate([S[:n][perm], S[n:][perm]])
+            sp, _ = _loo(r, np.column_stack([J, Sp]), n)
+            count += (base_score - sp) >= gain
+        p = (count + 1) / (permutations + 1)
+        amps = {s: float(a) for s, a in zip(sig, x[J.shape[1]:])}
+        out.append({"name": name, "loo_score": score, "base_loo_score": base_score, "gain": gain, "penalty": pen,
+                    "penalised_gain": gain - pen, "p_value": float(p), "amplitudes": amps,
+                    "helps": bool(gain - pen > 0 and p < alpha)})
+    out.sort(key=lambda c: -c["penalised_gain"])
+    return out
+
+
+def surrogate_jacobian(surr: dict, groups: list[dict], u_star: np.ndarray, h: float = 0.05) -> np.ndarray:
+    d = len(u_star)
+    J = np.zeros((2 * len(groups), d))
+    for k in range(d):
+        up, dn = u_star.copy(), u_star.copy()
+        up[k] = min(1.0, up[k] + h)
+        dn[k] = max(0.0, dn[k] - h)
+        for gi, g in enumerate(groups):
+            for oi, (key, _, scale) in enumerate(OUTPUTS):
+                s = surr[(g["group"], key)]
+                J[oi * len(groups) + gi, k] = (s(up)[0] - s(dn)[0]) / (up[k] - dn[k]) / scale
+    return J
+
+
+def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, candidates=None,
+             points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
+             alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
+             fn=None, measurement_sd=MEASUREMENT_SD, signature_seeds: int | None = None) -> dict:
+    from ..effects import CANDIDATES
+    from .executor import run_spray
+
+    fn = fn or run_spray
+    n_sig = check_seeds if signature_seeds is None else max(1, min(signature_seeds, check_seeds))
+    candidates = dict(CANDIDATES if candidates is None else candidates)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    store = Path(store) if store else out_dir / "runs"
+    if len(groups) < 4:
+        raise SettingError("--data", f"{len(groups)} group(s)", "at least 4 design points for the residual analysis")
+    params = list(params)
+    common = dict(points=points, seeds=seeds, check_seeds=check_seeds, workers=workers, dask=dask, arch=arch,
+                  log=log, store=store, fn=fn)
+    log(f"loop: base calibration ({', '.join(p.name for p in params)})")
+    rep = calibrate(groups, base, out_dir / "base", params=params, keep_surrogates=True, **common)
+    base_rep = rep
+    history = [{"step": 0, "added": None, "params": [p.name for p in params], "error": _errors(rep),
+                "structure": structure(groups, rep, measurement_sd), "fitted": rep["fitted"]}]
+    selected: list[str] = []
+    all_candidates: list[dict] = []
+    current = base
+    while len(selected) < max_effects:
+        st = history[-1]["structure"]
+        if not st["beyond_noise"]:
+            log("loop: the residual shows no structure beyond the seed spread; nothing to add")
+            break
+        left = {k: c for k, c in candidates.items() if k not in selected}
+        if not left:
+            break
+        fitted_cfgs = {g["group"]: group_config(current, g).with_settings(rep["fitted"]) for g in groups}
+        base_rows = rep["groups"]
+        sig_jobs, sig_index = [], []
+        for name, c in left.items():
+            for s, (lo, hi) in c.ranges.items():
+                off = c.off[s]
+                v = hi if abs(hi - off) >= abs(lo - off) else lo
+                for g in groups:
+                    for sd in range(1, n_sig + 1):
+                        sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
+                                            tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]}))
+                        sig_index.append((name, s, v, g["group"], sd))
+        log(f"loop: signatures of {', '.join(left)}: {len(sig_jobs)} runs")
+        sres = run_jobs(sig_jobs, store, workers=workers, dask=dask, log=log, label="signature runs", fn=fn)
+        # the signature is paired with the check runs of the same seeds (same packings)
+        pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "check", "group": g["group"]})
+                 for g in groups for sd in range(1, n_sig + 1)]
+        pres = run_jobs(pjobs, store, workers=workers, dask=dask, log=log, label="check runs", fn=fn)
+        paired = {}
+        for g in groups:
+            rr = [r for j, r in zip(pjobs, pres) if j.tag["group"] == g["group"]]
+            paired[g["group"]] = (np.mean([x["rebound_pct"] for x in rr]), np.mean([x["spray_range_mm"] for x in rr]))
+        acc: dict = {}
+        for (name, s, v, gid, sd), r in zip(sig_index, sres):
+            acc.setdefault((name, s, gid), []).append(r)
+        signatures, sig_values = {}, {}
+        for name, c in left.items():
+            signatures[name] = {}
+            for s in c.ranges:
+                arr = []
+                for g, row in zip(groups, base_rows):
+                    rr = acc[(name, s, g["group"])]
+                    b0 = paired[g["group"]]
+                    arr.append([np.mean([x["rebound_pct"] for x in rr]) - b0[0],
+                                np.mean([x["spray_range_mm"] for x in rr]) - b0[1]])
+                signatures[name][s] = np.array(arr)
+            sig_values[name] = {s: (hi if abs(hi - c.off[s]) >= abs(lo - c.off[s]) else lo)
+                                for s, (lo, hi) in c.ranges.items()}
+        J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
+        ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha)
+        for c in ranked:
+            c["step"] = len(selected) + 1
+            c["signature"] = {s: {"value": sig_values[c["name"]][s],
+                                  "per_group": {str(g["group"]): {"rebound_pp": float(a[0]), "range_mm": float(a[1])}
+                                                for g, a in zip(groups, signatures[c["name"]][s])}}
+                              for s in signatures[c["name"]]}
+        all_candidates += ranked
+        best = next((c for c in ranked if c["helps"]), None)
+        log("loop: candidates " + "; ".join(f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
+                                             f" p {c['p_value']:.3f}" for c in ranked))
+        if best is None:
+            log("loop: no candidate explains the residual")
+            break
+        name = best["name"]
+        new_params = params + [Param(s, *_bounds(candidates[name], s)) for s in candidates[name].ranges]
+        log(f"loop: adding {name}; recalibrating {', '.join(p.name for p in new_params)}")
+        rep = calibrate(groups, base, out_dir / f"step_{len(selected) + 1}_{name}", params=new_params,
+                        keep_surrogates=True, **(common | {"points": points + 4 * len(candidates[name].ranges)}))
+        selected.append(name)
+        params = new_params
+        best["selected"] = True
+        history.append({"step": len(selected), "added": name, "params": [p.name for p in params],
+                        "error": _errors(rep), "structure": structure(groups, rep, measurement_sd), "fitted": rep["fitted"],
+                        "fitted_uncertainty": rep["fitted_uncertainty"]})
+    final = history[-1]
+    if not history[0]["structure"]["beyond_noise"]:
+        verdict = "explained"
+    elif not selected:
+        verdict = "unexplained"
+    elif final["structure"]["beyond_noise"]:
+        verdict = "partly explained"
+    else:
+        verdict = "explained"
+    b_err, f_err = history[0]["error"], final["error"]
+    spread = {"rebound_pp": float(np.nanmean([r["rebound_pct_ci95"] for r in rep["groups"]])),
+              "range_mm": float(np.nanmean([r["spray_range_mm_ci95"] for r in rep["groups"]]))}
+    report = {
+        "base_error": b_err, "final_error": f_err, "selected_effects": selected, "verdict": verdict,
+        "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
+        "gain_exceeds_seed_spread": {k: bool(b_err["in_sample"][k] - f_err["in_sample"][k] > spread[k]) for k in spread},
+        "seed_spread_ci95": spread, "history": history, "groups": [dict(g) for g in groups],
+        "base_residuals": {g["group"]: {"rebound_pp": g["rebound_pct"] - r["rebound_pct"],
+                                        "range_mm": g["spray_range_mm"] - r["spray_range_mm"]}
+                           for g, r in zip(groups, base_rep["groups"])},
+        "final_fitted": final["fitted"], "final_fitted_uncertainty": final.get("fitted_uncertainty", rep["fitted_uncertainty"]),
+        "settings": {"points": points, "seeds": seeds, "check_seeds": check_seeds, "max_effects": max_effects,
+                     "penalty": penalty, "alpha": alpha, "measurement_sd": list(measurement_sd),
+                     "signature_seeds": n_sig},
+    }
+    (out_dir / "report.json").write_text(json.dumps(report, indent=1, default=float))
+    (out_dir / "report.md").write_text(_markdown(report))
+    _plots(report, base_rep, rep, groups, out_dir)
+    return report
+
+
+def _bounds(c, s: str) -> tuple[float, float, bool]:
+    lo, hi = c.ranges[s]
+    return float(lo), float(hi), False
+
+
+def _markdown(rep: dict) -> str:
+    b, f = rep["base_error"], rep["final_error"]
+    L = ["# Residual analysis (shotcrete loop)", "", f"Verdict: **{rep['verdict']}**; effects added: "
+         + (", ".join(rep["selected_effects"]) or "none"), "",
+         "| | in-sample rebound [pp] | in-sample range [mm] | LOO rebound [pp] | LOO range [mm] |", "|---|---|---|---|---|",
+         f"| base model | {b['in_sample']['rebound_pp']:.2f} | {b['in_sample']['range_mm']:.1f} | {b['loo']['rebound_pp']:.2f} | {b['loo']['range_mm']:.1f} |",
+         f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | {f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
+         "", f"Seed spread (mean 95 % CI half-width of a group's mean): rebound {rep['seed_spread_ci95']['rebound_pp']:.2f} pp, "
+         f"range {rep['seed_spread_ci95']['range_mm']:.1f} mm; in-sample gain beyond it: {rep['gain_exceeds_seed_spread']}", "",
+         "| step | candidate | LOO score | gain | penalised | p | amplitudes | helps |", "|---|---|---|---|---|---|---|---|"]
+    for c in rep["candidates"]:
+        amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
+        L.append(f"| {c['step']} | {c['name']} | {c['loo_score']:.3f} | {c['gain']:.3f} | {c['penalised_gain']:.3f} | "
+                 f"{c['p_value']:.3f} | {amps} | {c['helps']} |")
+    L += ["", "Structure of the residual at each step (F test on the factors, chi-square against the seed spread):", ""]
+    for h in rep["history"]:
+        s = h["structure"]
+        L.append(f"- step {h['step']} ({h['added'] or 'base'}): rebound factor p {s['rebound_pp']['factor_p']:.3f}, "
+                 f"chi2 p {s['rebound_pp']['chi2_p']:.3g}; range factor p {s['range_mm']['factor_p']:.3f}, "
+                 f"chi2 p {s['range_mm']['chi2_p']:.3g}; beyond noise: {s['beyond_noise']}")
+    L += ["", "Fitted: " + ", ".join(f"`{k}` = {v:.4g}" for k, v in rep["final_fitted"].items()), ""]
+    return "\n".join(L)
+
+
+def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_dir: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    for oi, (key, name, _) in enumerate(OUTPUTS):
+        for fi, f in enumerate(FACTORS):
+            ax = axes[oi, fi]
+            for lab, r_ in (("base", base_rep), ("final", final_rep)):
+                x = [g[f] for g in groups]
+                y = [g[key] - row[key] for g, row in zip(groups, r_["groups"])]
+                e = [row[key + "_ci95"] if np.isfinite(row[key + "_ci95"]) else 0 for row in r_["groups"]]
+                ax.errorbar(np.array(x) + (0.01 * np.ptp(x) if lab == "final" else 0), y, yerr=e, fmt="o",
+                            capsize=2, label=f"{lab} model")
+            ax.axhline(0, color="k", lw=0.8)
+            ax.set_xlabel(f)
+            ax.set_ylabel(f"residual {name} (measured - model)")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Residuals vs design factors; effects added: {', '.join(rep['selected_effects']) or 'none'} "
+                 f"(verdict: {rep['verdict']})", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out_dir / "residuals.png", dpi=100)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    gi = np.arange(len(groups))
+    for ax, (key, name, _) in zip(axes, OUTPUTS):
+        ax.bar(gi - 0.27, [g[key] for g in groups], 0.27, label="measured")
+        for k, (lab, r_) in enumerate((("before", base_rep), ("after", final_rep))):
+            ax.bar(gi + 0.27 * k, [row[key] for row in r_["groups"]], 0.27,
+                   yerr=[row[key + "_ci95"] if np.isfinite(row[key + "_ci95"]) else 0 for row in r_["groups"]],
+                   capsize=2, label=f"model {lab}")
+        ax.set_xticks(gi, [str(g["group"]) for g in groups])
+        ax.set_xlabel("group")
+        ax.set_ylabel(key)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_dir / "before_after.png", dpi=100)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------- synthetic data
+def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | None = None, settings: dict | None = None,
+               noise_pp: float = 0.0, noise_range_mm: float | None = None, seeds: int = 3, noise_seed: int = 12345,
+               workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None, fn=None) -> list[dict]:
+    """Simulated "measured" data in the field-data schema: every design point run with the
+    effect's settings (``settings``; an effect name only checks they belong to it) over
+    ``seeds`` seeds (1000+k, not the calibration's), plus Gaussian noise (``noise_pp`` on the
+    rebound, ``noise_range_mm`` on the range: 10 mm per pp unless given).  The file does not
+    say which effect made it."""
+    import csv
+
+    from ..effects import CANDIDATES
+    from .executor import run_spray
+
+    fn = fn or run_spray
+    settings = dict(settings or {})
+    if effect not in (None, "none"):
+        if effect not in CANDIDATES:
+            from ..materials import did_you_mean
+
+            raise SettingError("--effect", effect, "none or one of " + ", ".join(CANDIDATES), did_you_mean(effect, CANDIDATES))
+        c = CANDIDATES[effect]
+        own = set(c.ranges) | set(c.fixed)
+        if not any(k in c.ranges for k in settings):
+            raise SettingError("--set", settings, f"a value for one of {', '.join(c.ranges)} (the effect is off otherwise)")
+        foreign = [k for k in settings if k not in own and k not in base.as_dict()]
+        if foreign:
+            raise SettingError("--set", foreign, "scene settings")
+    if noise_pp < 0:
+        raise SettingError("--noise", noise_pp, "a value >= 0 [pp]")
+    noise_range_mm = 10.0 * noise_pp if noise_range_mm is None else noise_range_mm
+    jobs = []
+    for g in design:
+        cfg = group_config(base, g).with_settings(settings)
+        for s in range(1, seeds + 1):
+            jobs.append(Job(cfg.as_dict(), 1000 + s, arch, tag={"phase": "synth", "group": g["group"]}))
+    res = run_jobs(jobs, store or Path(out_csv).with_suffix(".runs"), workers=workers, dask=dask, log=log,
+                   label="synthetic runs", fn=fn)
+    rng = np.random.default_rng(noise_seed)
+    rows = []
+    for g in design:
+        rr = [r for j, r in zip(jobs, res) if j.tag["group"] == g["group"]]
+        rb = float(np.mean([r["rebound_pct"] for r in rr])) + rng.normal(0, noise_pp) if noise_pp else \
+            float(np.mean([r["rebound_pct"] for r in rr]))
+        sr = float(np.mean([r["spray_range_mm"] for r in rr])) + (rng.normal(0, noise_range_mm) if noise_range_mm else 0)
+        rows.append({"group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
+                     "contraction_angle_deg": g["contraction_angle_deg"], "spray_range_mm": round(max(sr, 0.0), 3),
+                     "rebound_pct": round(min(max(rb, 0.0), 100.0), 4)})
+    Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
+    with open(out_csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg",
+                                          "spray_range_mm", "rebound_pct"])
+        w.writeheader()
+        w.writerows(rows)
+    return rows
+
+
+__all__ = ["rank_candidates", "run_loop", "structure", "synthesize"]

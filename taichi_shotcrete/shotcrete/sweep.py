@@ -1,0 +1,163 @@
+"""The paper's parameter studies (Tables 7 and 8, Figures 11 and 12).
+
+* ``distance``: spray distance 0.6, 0.7, ..., 1.2 m at a contraction angle of 6 deg;
+* ``angle``: contraction angle 4, 5, 6, 7, 8 deg at a spray distance of 1.0 m;
+
+each for the aggregate classes 5-11, 11-17 and 17-25 mm, 90 deg spray angle, 20 m/s, with the
+calibrated settings (``--params fitted.toml``).  Per class, the best setting is the one with
+the lowest mean rebound; its uncertainty is the bootstrap over seeds: the seeds of every
+point are resampled 2000 times and the share of resamples in which each setting is the best
+is reported (``p_best``), with the settings whose rebound is not distinguishable from the
+best (95 % CI of the difference, Welch, contains 0).  Whether the rebound has a U shape over
+the distance is judged by the curvature of a quadratic fit and its bootstrap 95 % interval.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SettingError
+from .executor import Job, run_jobs
+from .replicates import ci95
+from .settings import SprayConfig
+
+CLASSES = ("5-11", "11-17", "17-25")
+STUDIES = {
+    "distance": {"setting": "spray_distance_m", "values": [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2],
+                 "fixed": {"contraction_angle_deg": 6.0}, "unit": "m", "label": "spray distance [m]",
+                 "paper_best": {"5-11": [0.9], "11-17": [1.0], "17-25": [1.0]}, "table": "Table 7, Figure 11"},
+    "angle": {"setting": "contraction_angle_deg", "values": [4.0, 5.0, 6.0, 7.0, 8.0],
+              "fixed": {"spray_distance_m": 1.0}, "unit": "deg", "label": "contraction angle [deg]",
+              "paper_best": {"5-11": [7.0, 8.0], "11-17": [7.0, 8.0], "17-25": [5.0]}, "table": "Table 8, Figure 12"},
+}
+
+
+def _bootstrap_best(vals: list[np.ndarray], rng: np.random.Generator, n: int = 2000) -> np.ndarray:
+    counts = np.zeros(len(vals))
+    for _ in range(n):
+        means = [v[rng.integers(0, len(v), len(v))].mean() for v in vals]
+        counts[int(np.argmin(means))] += 1
+    return counts / n
+
+
+def _curvature(x: np.ndarray, vals: list[np.ndarray], rng: np.random.Generator, n: int = 2000) -> dict:
+    """Quadratic fit of the mean rebound over x; curvature (coefficient of x^2), its
+    bootstrap 95 % interval and the vertex."""
+    means = np.array([v.mean() for v in vals])
+    c = np.polyfit(x, means, 2)
+    boots = []
+    for _ in range(n):
+        m = np.array([v[rng.integers(0, len(v), len(v))].mean() for v in vals])
+        boots.append(np.polyfit(x, m, 2)[0])
+    lo, hi = np.percentile(boots, [2.5, 97.5])
+    vertex = float(-c[1] / (2 * c[0])) if c[0] != 0 else math.nan
+    return {"curvature": float(c[0]), "curvature_ci95": [float(lo), float(hi)], "vertex": vertex,
+            "u_shaped": bool(lo > 0 and x.min() < vertex < x.max())}
+
+
+def run_sweep(study: str, base: SprayConfig, out_dir, seeds: int = 3, classes=CLASSES, values=None,
+              workers: int = 2, dask=None, arch: str = "cpu", log=print) -> dict:
+    if study not in STUDIES:
+        from ..materials import did_you_mean
+
+        raise SettingError("STUDY", study, " or ".join(STUDIES), did_you_mean(study, STUDIES))
+    if seeds < 2:
+        raise SettingError("--seeds", seeds, "an integer >= 2 (the best setting's uncertainty needs replicates)")
+    spec = STUDIES[study]
+    values = [float(v) for v in (values or spec["values"])]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cfgs = {}
+    for cls in classes:
+        for v in values:
+            cfgs[(cls, v)] = base.with_settings({"aggregate_mm": cls, spec["setting"]: v} | spec["fixed"])
+    jobs = [Job(cfgs[(cls, v)].as_dict(), s, arch, tag={"class": cls, spec["setting"]: v})
+            for cls in classes for v in values for s in range(1, seeds + 1)]
+    log(f"sweep {study}: {len(classes)} classes x {len(values)} values x {seeds} seeds = {len(jobs)} runs -> {out_dir}")
+    res = run_jobs(jobs, out_dir / "runs", workers=workers, dask=dask, log=log, label=f"sweep {study}")
+    runs: dict = {}
+    for j, r in zip(jobs, res):
+        runs.setdefault((j.tag["class"], j.tag[spec["setting"]]), []).append(r)
+    rows, best = [], {}
+    rng = np.random.default_rng(0)
+    for cls in classes:
+        rb_vals = []
+        for v in values:
+            rr = runs[(cls, v)]
+            rb, rb_h = ci95([r["rebound_pct"] for r in rr])
+            sr, sr_h = ci95([r["spray_range_mm"] for r in rr])
+            rows.append({"aggregate_class_mm": cls, spec["setting"]: v, **{k: v2 for k, v2 in spec["fixed"].items()},
+                         "rebound_pct": rb, "rebound_pct_ci95": rb_h, "spray_range_mm": sr, "spray_range_mm_ci95": sr_h,
+                         "seeds": len(rr), "particles": int(np.mean([r["particles"] for r in rr]))})
+            rb_vals.append(np.array([r["rebound_pct"] for r in rr]))
+        means = np.array([v.mean() for v in rb_vals])
+        k = int(np.argmin(means))
+        p_best = _bootstrap_best(rb_vals, rng)
+        from scipy import stats
+
+        near = []
+        for i, v in enumerate(values):
+            if i == k:
+                near.append(v)
+                continue
+            a, b = rb_vals[i], rb_vals[k]
+            t = stats.ttest_ind(a, b, equal_var=False)
+            if not (t.pvalue < 0.05):
+                near.append(v)
+        paper = spec["paper_best"].get(cls)
+        best[cls] = {"best": values[k], "rebound_pct": float(means[k]),
+                     "rebound_pct_ci95": ci95(rb_vals[k])[1],
+                     "p_best": {f"{v:g}": float(p) for v, p in zip(values, p_best)},
+                     "not_distinguishable_from_best": near, "paper_best": paper,
+                     "agrees_with_paper": bool(paper is not None and any(abs(v - p) < 1e-9 for v in near for p in paper))}
+        if study == "distance":
+            best[cls]["shape"] = _curvature(np.array(values), rb_vals, rng)
+    summary = {"study": study, "table": spec["table"], "setting": spec["setting"], "values": values,
+               "fixed": spec["fixed"], "seeds": seeds, "classes": list(classes), "best": best, "rows": rows,
+               "settings": {k: v for k, v in base.as_dict().items()}}
+    name = f"sweep_{study}"
+    with open(out_dir / f"{name}.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in r.items()})
+    (out_dir / f"{name}.json").write_text(json.dumps(summary, indent=1, default=float))
+    plot_sweep(summary, out_dir / f"{name}.png")
+    return summary
+
+
+def plot_sweep(summary: dict, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    spec = STUDIES[summary["study"]]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for cls in summary["classes"]:
+        rr = [r for r in summary["rows"] if r["aggregate_class_mm"] == cls]
+        x = [r[summary["setting"]] for r in rr]
+        for ax, key in ((axes[0], "rebound_pct"), (axes[1], "spray_range_mm")):
+            ax.errorbar(x, [r[key] for r in rr], yerr=[r[key + "_ci95"] if np.isfinite(r[key + "_ci95"]) else 0
+                                                     for r in rr], fmt="o-", capsize=3, label=f"{cls} mm")
+        b = summary["best"][cls]
+        axes[0].plot([b["best"]], [b["rebound_pct"]], "k*", ms=12)
+    axes[0].set_ylabel("rebound rate [%]")
+    axes[1].set_ylabel("spray range [mm]")
+    for ax in axes:
+        ax.set_xlabel(spec["label"])
+        ax.grid(alpha=0.3)
+    axes[0].legend(title="aggregate class (star: lowest mean)", fontsize=8)
+    fixed = ", ".join(f"{k} = {v:g}" for k, v in summary["fixed"].items())
+    fig.suptitle(f"{spec['table']} study ({fixed}; mean and 95 % CI over {summary['seeds']} seeds)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+__all__ = ["CLASSES", "STUDIES", "run_sweep"]

@@ -1,0 +1,145 @@
+"""Calibration machinery: data validation, the baselines' MAE, and recovery of known
+parameters from data made by a closed-form stand-in for the simulator."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from taichi_shotcrete.errors import SettingError
+from taichi_shotcrete.shotcrete.calibrate import (Param, Surrogate, calibrate, paper_mae, parse_param,
+                                                   regression_mae)
+from taichi_shotcrete.shotcrete.field import read_groups
+from taichi_shotcrete.shotcrete.settings import preset
+
+HEADER = "group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"
+
+
+def _csv(tmp_path, body, header=HEADER):
+    p = tmp_path / "data.csv"
+    p.write_text(header + body)
+    return p
+
+
+def test_data_validation_names_line_and_column(tmp_path):
+    with pytest.raises(SettingError, match="column rebound_pct"):
+        read_groups(_csv(tmp_path, "1,15,0.6,6,225\n", header=HEADER.replace(",rebound_pct", "")))
+    with pytest.raises(SettingError, match=r"line 3 column spray_distance_m.*a number"):
+        read_groups(_csv(tmp_path, "1,15,0.6,6,225,12\n2,15,far,6,225,12\n"))
+    with pytest.raises(SettingError, match=r"line 2 column rebound_pct.*0 \.\. 100"):
+        read_groups(_csv(tmp_path, "1,15,0.6,6,225,120\n"))
+    with pytest.raises(SettingError, match=r"line 2 column aggregate_mm.*a value"):
+        read_groups(_csv(tmp_path, "1,,0.6,6,225,12\n"))
+    with pytest.raises(SettingError, match="group number not used before"):
+        read_groups(_csv(tmp_path, "1,15,0.6,6,225,12\n1,5,0.6,6,225,12\n"))
+    rows = read_groups(_csv(tmp_path, "1,15,0.6,6,225,12\n"))
+    assert rows == [{"group": 1, "aggregate_mm": 15.0, "spray_distance_m": 0.6, "contraction_angle_deg": 6.0,
+                     "spray_range_mm": 225.0, "rebound_pct": 12.0}]
+
+
+def test_baselines_on_the_field_data():
+    """The bars the issue quotes, recomputed from Table 3 and Table 5."""
+    g = read_groups()
+    rg = regression_mae(g)
+    assert rg["loo_rebound_pp"] == pytest.approx(0.80, abs=0.005)
+    assert rg["loo_range_mm"] == pytest.approx(11.5, abs=0.05)
+    assert rg["in_sample_rebound_pp"] < rg["loo_rebound_pp"]
+    pm = paper_mae(g)
+    assert pm["in_sample_rebound_pp"] == pytest.approx(0.32, abs=0.005)
+    assert pm["in_sample_range_mm"] == pytest.approx(11.9, abs=0.05)
+
+
+def test_param_parsing_errors():
+    assert parse_param("bond_strength_scale=3:1000") == Param("bond_strength_scale", 3.0, 1000.0, True)
+    assert parse_param("friction_scale=0.5:2:lin").log is False
+    for bad in ("bond_strength_scale", "bond_strength_scale=3", "bond_strength_scale=9:3", "nosuch=1:2",
+                "bond_strength_scale=0:10:log", "aggregate_mm=5:10"):
+        with pytest.raises(SettingError):
+            parse_param(bad)
+
+
+def test_surrogate_reproduces_a_smooth_function():
+    rng = np.random.default_rng(1)
+    u = rng.random((16, 2))
+    f = lambda u: 10 + 5 * np.sin(2 * u[:, 0]) + 3 * u[:, 1] ** 2
+    s = Surrogate(u, f(u))
+    q = rng.random((50, 2)) * 0.8 + 0.1
+    assert np.abs(s(q) - f(q)).max() < 0.35  # 4 % of the range of f from 16 random points
+
+
+# a closed-form stand-in for the spraying run: rebound falls with bond strength and rises
+# with distance; the range grows with friction and size; seeds add +-0.2 pp / 2 mm noise
+def fake_run(cfg, seed, arch):
+    b = math.log(cfg["bond_strength_scale"])
+    fr = cfg["friction_scale"]
+    a = cfg["aggregate_diameter_range_mm"][0]
+    d = cfg["spray_distance_m"]
+    noise = np.random.default_rng(int(seed) + int(1000 * d) + int(a)).normal(size=2)
+    rb = 60.0 * math.exp(-0.6 * b) + 4.0 * d + 0.2 * a + 0.2 * noise[0]
+    sr = 150.0 + 40.0 * fr + 3.0 * a - 20.0 * d + 2.0 * noise[1]
+    return {"rebound_pct": rb, "spray_range_mm": sr, "particles": 100, "wall_time_s": 0.0}
+
+
+def test_calibration_recovers_known_parameters(tmp_path):
+    truth = {"bond_strength_scale": 20.0, "friction_scale": 1.5}
+    design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8), (10, 0.8, 7)]
+    rows = []
+    base = preset("quick")
+    for k, (a, d, ang) in enumerate(design, start=1):
+        cfg = base.with_settings({"aggregate_mm": str(a), "spray_distance_m": d, "contraction_angle_deg": ang}
+                                 | truth).as_dict()
+        r = [fake_run(cfg, s, "cpu") for s in (101, 102, 103)]
+        rows.append({"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
+                     "rebound_pct": float(np.mean([x["rebound_pct"] for x in r])),
+                     "spray_range_mm": float(np.mean([x["spray_range_mm"] for x in r]))})
+    rep = calibrate(rows, base, tmp_path, points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None,
+                    fn=fake_run)
+    assert rep["fitted"]["bond_strength_scale"] == pytest.approx(20.0, rel=0.15)
+    assert rep["fitted"]["friction_scale"] == pytest.approx(1.5, rel=0.1)
+    assert rep["in_sample_mae_rebound_pp"] < 0.4
+    assert rep["in_sample_mae_range_mm"] < 4.0
+    assert rep["loo_mae_rebound_pp"] < 0.6
+    assert rep["loo_mae_range_mm"] < 6.0
+    assert rep["paper"] is None  # these are not the paper's groups
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    for key in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp", "loo_mae_range_mm",
+                "groups"):
+        assert key in on_disk
+    assert len(on_disk["groups"]) == len(rows)
+    assert (tmp_path / "fitted.toml").read_text().count("=") == 2
+    assert (tmp_path / "calibration.png").stat().st_size > 10_000
+    # a second call finds every run stored and does none again
+    calls = []
+
+    def counting(cfg, seed, arch):
+        calls.append(seed)
+        return fake_run(cfg, seed, arch)
+
+    rep2 = calibrate(rows, base, tmp_path, points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None,
+                     fn=counting)
+    assert calls == []
+    assert rep2["fitted"] == rep["fitted"]
+
+
+def test_quick_calibration_cli_with_real_runs(tmp_path):
+    """``shotcrete calibrate --quick`` end to end on two groups with a tiny batch (real
+    spraying runs through the local pool)."""
+    import subprocess
+    import sys
+
+    data = tmp_path / "two.csv"
+    data.write_text(HEADER + "1,15,0.6,6,225,12.52\n2,15,0.6,8,231,11.41\n")
+    tiny = ["--set", "batch_length_m=0.01", "--set", "relax_cycles=300", "--set", "settle_s=0.005",
+            "--set", "max_time_s=0.06"]
+    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "calibrate", "--quick", "--data", str(data),
+                        "--out", str(tmp_path / "cal"), "--param", "bond_strength_scale=10:60", "--points", "3",
+                        "--check-seeds", "2"] + tiny, capture_output=True, text=True, timeout=1200)
+    assert p.returncode == 0, p.stderr[-3000:]
+    rep = json.loads((tmp_path / "cal" / "report.json").read_text())
+    for key in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp", "loo_mae_range_mm"):
+        assert np.isfinite(rep[key]) and rep[key] >= 0
+    assert 10 <= rep["fitted"]["bond_strength_scale"] <= 60
+    assert rep["runs"] == 3 * 2 + 2 * 2
+    assert len(rep["groups"]) == 2 and all(np.isfinite(g["rebound_pct_ci95"]) for g in rep["groups"])
+    assert "leave-one-group-out" in p.stdout

@@ -1,0 +1,129 @@
+"""The residual analysis on data made by a closed-form stand-in for the simulator whose
+candidate effects have distinct signatures: data made with an effect is traced back to it
+and the error falls; pure noise selects nothing; a distortion no candidate can make is
+reported as unexplained.  (The same code runs the real simulator in ``shotcrete loop``.)"""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from taichi_shotcrete.errors import SettingError
+from taichi_shotcrete.shotcrete.field import read_groups
+from taichi_shotcrete.shotcrete.loop import rank_candidates, run_loop, synthesize
+from taichi_shotcrete.shotcrete.settings import preset
+
+
+def fake_run(cfg, seed, arch):
+    """Rebound and range of a design point: base physics (bond strength, friction) plus each
+    candidate's own pattern over size a, distance d and angle t; seed noise 0.1 pp / 1 mm,
+    the same for every setting at a design point and seed (common random numbers)."""
+    a = cfg["aggregate_diameter_range_mm"][0]
+    d = cfg["spray_distance_m"]
+    t = cfg["contraction_angle_deg"]
+    b = math.log(cfg["bond_strength_scale"])
+    fr = cfg["friction_scale"]
+    rb = 40.0 * math.exp(-0.5 * b) + 3.0 * d + 0.15 * a
+    sr = 140.0 + 40.0 * fr + 2.0 * a + 30.0 * d
+    u0 = cfg["air_jet_speed_m_s"]  # fines follow the air: more rebound for small aggregate far away
+    rb += 0.12 * u0 * d * (5.0 / a)
+    sr -= 0.3 * u0 * d
+    cw = cfg["cushion_wall_bond_scale"] - 1.0  # stronger wall bond: less rebound close up
+    rb -= 3.0 * cw / d
+    sr += 10.0 * (cfg["cushion_wall_damping_scale"] - 1.0)
+    mur = cfg["rolling_friction"]  # rolling resistance: narrower deposit, more for big aggregate
+    sr -= 150.0 * mur * a / 10.0
+    rb -= 4.0 * mur
+    ks = cfg["angle_speed_coeff_per_deg"]  # exit speed with the angle
+    rb += 60.0 * ks * (t - 6.0) * (1.0 + a / 10.0)
+    sr += 25.0 * cfg["angle_divergence_coeff"] * t * d
+    nz = np.random.default_rng([int(seed), int(round(100 * a)), int(round(100 * d)), int(round(100 * t))]).normal(size=2)
+    return {"rebound_pct": rb + 0.1 * nz[0], "spray_range_mm": sr + 1.0 * nz[1], "particles": 1, "wall_time_s": 0.0}
+
+
+BASE_TRUTH = {"bond_strength_scale": 15.0, "friction_scale": 1.2}
+DESIGN = read_groups()
+
+
+def make_data(tmp_path, effect=None, settings=None, distort=None, noise=0.0):
+    out = tmp_path / "data.csv"
+    synthesize(DESIGN, preset("quick").with_settings(BASE_TRUTH), out, effect=effect,
+               settings=(settings or {}) | BASE_TRUTH, noise_pp=noise, noise_range_mm=10 * noise, seeds=3,
+               workers=0, log=lambda m: None, fn=fake_run, store=tmp_path / "synth_runs")
+    if distort:
+        rows = list(csv.DictReader(open(out)))
+        for r in rows:
+            r["rebound_pct"] = f"{float(r['rebound_pct']) + distort.get(int(r['group']), 0.0):.4f}"
+        with open(out, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    return read_groups(out)
+
+
+def loop(tmp_path, data, **kw):
+    return run_loop(data, preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=3, workers=0,
+                    log=lambda m: None, fn=fake_run, store=tmp_path / "runs",
+                    **({"max_effects": 1, "measurement_sd": (0.08, 0.8)} | kw))  # synth: 3 seeds + 0.05 pp noise
+
+
+def _total(err):
+    return err["loo"]["rebound_pp"] + err["loo"]["range_mm"] / 10
+
+
+@pytest.mark.parametrize("effect,settings", [
+    ("air_jet", {"air_jet_speed_m_s": 40.0}),
+    ("cushion", {"cushion_wall_bond_scale": 1.8}),
+    ("rolling_resistance", {"rolling_friction": 0.2}),
+    ("angle_coupling", {"angle_speed_coeff_per_deg": 0.04}),
+])
+def test_each_effect_is_traced_back(tmp_path, effect, settings):
+    data = make_data(tmp_path, effect, settings, noise=0.05)
+    rep = loop(tmp_path, data)
+    assert rep["selected_effects"] == [effect]
+    assert rep["verdict"] in ("explained", "partly explained")
+    assert _total(rep["final_error"]) < 0.6 * _total(rep["base_error"])
+    on_disk = json.loads((tmp_path / "loop" / "report.json").read_text())
+    for k in ("base_error", "final_error", "selected_effects", "verdict", "candidates"):
+        assert k in on_disk
+    assert set(on_disk["base_error"]) == {"in_sample", "loo"}
+    assert set(on_disk["base_error"]["loo"]) == {"rebound_pp", "range_mm"}
+
+
+def test_pure_noise_selects_nothing(tmp_path):
+    rep = loop(tmp_path, make_data(tmp_path, None, noise=0.05))
+    assert rep["selected_effects"] == []
+    assert rep["verdict"] == "explained"  # the base model is consistent with the data within noise
+
+
+def test_distortion_no_candidate_makes_is_unexplained(tmp_path):
+    data = make_data(tmp_path, None, distort={2: 3.0, 7: -3.0, 4: 2.0}, noise=0.05)
+    rep = loop(tmp_path, data)
+    assert rep["selected_effects"] == []
+    assert rep["verdict"] == "unexplained"
+    assert (tmp_path / "loop" / "residuals.png").stat().st_size > 10_000
+    assert (tmp_path / "loop" / "before_after.png").stat().st_size > 10_000
+
+
+def test_ranking_prefers_the_signature_that_matches():
+    groups = [{"group": k, "rebound_pct": 0.0, "spray_range_mm": 0.0} for k in range(8)]
+    rng = np.random.default_rng(3)
+    sig_a = rng.normal(size=(8, 2))
+    sig_b = rng.normal(size=(8, 2))
+    base_rows = [{"rebound_pct": -0.7 * sig_a[k, 0], "spray_range_mm": -7.0 * sig_a[k, 1]} for k in range(8)]
+    J = np.zeros((16, 0))
+    ranked = rank_candidates(groups, base_rows, J, {"a": {"s": sig_a * np.array([1, 10])},
+                                                     "b": {"s": sig_b * np.array([1, 10])}})
+    assert ranked[0]["name"] == "a" and ranked[0]["helps"] and ranked[0]["amplitudes"]["s"] == pytest.approx(0.7)
+    assert not next(c for c in ranked if c["name"] == "b")["helps"]
+
+
+def test_synth_bad_input(tmp_path):
+    with pytest.raises(SettingError, match="--effect"):
+        synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", effect="magic", workers=0, fn=fake_run)
+    with pytest.raises(SettingError, match="--set"):
+        synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", effect="air_jet", settings={}, workers=0, fn=fake_run)
+    with pytest.raises(SettingError, match="--noise"):
+        synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", noise_pp=-1, workers=0, fn=fake_run)
