@@ -257,7 +257,7 @@ def cmd_loop(args) -> int:
         assert len(msd) == 2 and min(msd) >= 0
     except (ValueError, AssertionError):
         raise SettingError("--measurement-sd", args.measurement_sd, "PP,MM: two values >= 0, e.g. 0.3,3") from None
-    if args.max_effects < 0:
+    if args.max_effects is not None and args.max_effects < 0:
         raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
     base = _base_config(args)
     out = args.out or os.path.join("outputs", "loop")
@@ -266,10 +266,12 @@ def cmd_loop(args) -> int:
                    check_seeds=args.check_seeds or (2 if args.quick else 3),
                    max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
                    workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store,
-                   measurement_sd=msd, signature_seeds=args.signature_seeds or (1 if args.quick else None))
+                   measurement_sd=msd, signature_seeds=args.signature_seeds or (1 if args.quick else None),
+                   recalibrate=not args.rank_only)
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]
-    print(f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}", file=o)
+    print(f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}"
+          + (f"; traced to (not added): {', '.join(rep['traced_to'])}" if rep["traced_to"] else ""), file=o)
     for lab, e in (("base ", b), ("final", f)):
         print(f"{lab}: in sample {e['in_sample']['rebound_pp']:.2f} pp / {e['in_sample']['range_mm']:.1f} mm; "
               f"leave one group out {e['loo']['rebound_pp']:.2f} pp / {e['loo']['range_mm']:.1f} mm", file=o)
@@ -376,6 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--points", type=int, default=None, help="design points of the base calibration")
     lp.add_argument("--seeds", type=int, default=1, help="seeds per design point (default 1)")
     lp.add_argument("--check-seeds", type=int, default=None, help="seeds of the checks and signatures (3; quick 2)")
+    lp.add_argument("--rank-only", action="store_true",
+                    help="stop after ranking the candidates (no recalibration with the best one)")
     lp.add_argument("--signature-seeds", type=int, default=None,
                     help="seeds of each candidate's signature runs, paired with the check runs (default all; quick 1)")
     lp.add_argument("--max-effects", type=int, default=None, help="effects to add at most (default 2; quick 1)")

@@ -127,3 +127,10 @@ def test_synth_bad_input(tmp_path):
         synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", effect="air_jet", settings={}, workers=0, fn=fake_run)
     with pytest.raises(SettingError, match="--noise"):
         synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", noise_pp=-1, workers=0, fn=fake_run)
+
+
+def test_rank_only_traces_without_recalibrating(tmp_path):
+    data = make_data(tmp_path, "rolling_resistance", {"rolling_friction": 0.2}, noise=0.05)
+    rep = loop(tmp_path, data, recalibrate=False)
+    assert rep["traced_to"] == ["rolling_resistance"] and rep["selected_effects"] == []
+    assert rep["verdict"] == "partly explained" and rep["final_error"] == rep["base_error"]

@@ -41,6 +41,7 @@ def test_best_setting_statistics():
     assert p.sum() == pytest.approx(1.0) and int(np.argmax(p)) == 3
 
 
+@pytest.mark.slow  # 1.5 min; the executor's own kill-and-restart test runs by default
 def test_sweep_killed_and_restarted(tmp_path):
     cmd = [sys.executable, "-m", "taichi_shotcrete.cli", "sweep", "angle", "--quick", "--classes", "5-11",
            "--values", "5,7", "--seeds", "2", "--workers", "1", "--out", str(tmp_path)] + TINY

@@ -186,7 +186,8 @@ def surrogate_jacobian(surr: dict, groups: list[dict], u_star: np.ndarray, h: fl
 def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, candidates=None,
              points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
              alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
-             fn=None, measurement_sd=MEASUREMENT_SD, signature_seeds: int | None = None) -> dict:
+             fn=None, measurement_sd=MEASUREMENT_SD, signature_seeds: int | None = None,
+             recalibrate: bool = True) -> dict:
     from ..effects import CANDIDATES
     from .executor import run_spray
 
@@ -207,6 +208,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     history = [{"step": 0, "added": None, "params": [p.name for p in params], "error": _errors(rep),
                 "structure": structure(groups, rep, measurement_sd), "fitted": rep["fitted"]}]
     selected: list[str] = []
+    traced: list[str] = []
     all_candidates: list[dict] = []
     current = base
     while len(selected) < max_effects:
@@ -271,6 +273,10 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             log("loop: no candidate explains the residual")
             break
         name = best["name"]
+        if not recalibrate:  # rank only: the residual is traced, the effect not yet added
+            traced.append(name)
+            log(f"loop: the residual is traced to {name}; not recalibrated (--rank-only)")
+            break
         new_params = params + [Param(s, *_bounds(candidates[name], s)) for s in candidates[name].ranges]
         log(f"loop: adding {name}; recalibrating {', '.join(p.name for p in new_params)}")
         rep = calibrate(groups, base, out_dir / f"step_{len(selected) + 1}_{name}", params=new_params,
@@ -284,8 +290,10 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     final = history[-1]
     if not history[0]["structure"]["beyond_noise"]:
         verdict = "explained"
-    elif not selected:
+    elif not selected and not traced:
         verdict = "unexplained"
+    elif not selected:
+        verdict = "partly explained"  # traced to a candidate, not confirmed by recalibration
     elif final["structure"]["beyond_noise"]:
         verdict = "partly explained"
     else:
@@ -295,6 +303,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
               "range_mm": float(np.nanmean([r["spray_range_mm_ci95"] for r in rep["groups"]]))}
     report = {
         "base_error": b_err, "final_error": f_err, "selected_effects": selected, "verdict": verdict,
+        "traced_to": traced, "recalibrated": bool(recalibrate),
         "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
         "gain_exceeds_seed_spread": {k: bool(b_err["in_sample"][k] - f_err["in_sample"][k] > spread[k]) for k in spread},
         "seed_spread_ci95": spread, "history": history, "groups": [dict(g) for g in groups],
