@@ -91,7 +91,7 @@ def cmd_run(args) -> int:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
     cfg = getattr(args, "resume_cfg", None)  # set by --resume
     if cfg is None:
-        cfg = preset("quick" if args.quick else "default").with_settings(_parse_sets(args.set))
+        cfg = _base_config(args)
     out = args.out or os.path.join("outputs", "run")
     from .output.cli import run_options, stored
 
@@ -151,7 +151,12 @@ def _base_config(args):
     if getattr(args, "params", None):
         from .shotcrete.calibrate import read_params_file
 
-        cfg = cfg.with_settings(read_params_file(args.params))
+        path = args.params
+        if path == "calibrated-quick":
+            from .config import package_data
+
+            path = package_data("calibrated_quick.toml")
+        cfg = cfg.with_settings(read_params_file(path))
     return cfg.with_settings(_parse_sets(args.set))
 
 
@@ -321,6 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="spray one setting over N seeds (rebound rate, spray range)")
     r.add_argument("scene", nargs="?", default="spray", help="scene (default spray)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting (repeatable)")
+    r.add_argument("--params", default=None,
+                   help="TOML [settings] applied before --set: a calibration's fitted.toml, or 'calibrated-quick' "
+                        "for the package's first calibration (quick preset)")
     r.add_argument("--seeds", type=int, default=3, help="replicates with different packings (default 3)")
     r.add_argument("--out", default=None, help="output folder (default outputs/run)")
     r.add_argument("--quick", action="store_true", help="small batch preset for tests and first tries")

@@ -143,3 +143,15 @@ def test_quick_calibration_cli_with_real_runs(tmp_path):
     assert rep["runs"] == 3 * 2 + 2 * 2
     assert len(rep["groups"]) == 2 and all(np.isfinite(g["rebound_pct_ci95"]) for g in rep["groups"])
     assert "leave-one-group-out" in p.stdout
+
+
+def test_packaged_calibration_is_read_by_params():
+    from taichi_shotcrete.cli import _base_config, build_parser
+
+    args = build_parser().parse_args(["run", "--quick", "--params", "calibrated-quick", "--set", "friction_scale=1.1"])
+    cfg = _base_config(args)
+    assert cfg.bond_strength_scale == pytest.approx(18.3508, rel=1e-4)
+    assert cfg.friction_scale == 1.1  # --set comes after --params
+    args = build_parser().parse_args(["run", "--params", "/no/such.toml"])
+    with pytest.raises(SettingError, match="--params"):
+        _base_config(args)
