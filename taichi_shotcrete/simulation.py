@@ -64,6 +64,9 @@ class Simulation:
         max_bonds: parallel-bond slots per owner particle (0: bonds compiled out).
         serial: run the per-step loops in the calling thread (no thread-pool launch);
             ``None``: when the runtime has one thread or capacity <= 4000.
+        rolling: compile in rolling resistance; ``None``: when a pair of the table has
+            ``rolling_friction`` > 0 (then its value may change at run time; without it the
+            pair loop is ~20 % faster).
     """
 
     def __init__(
@@ -81,6 +84,7 @@ class Simulation:
         dt_safety: float = 0.2,
         max_bonds: int = 0,
         serial: bool | None = None,
+        rolling: bool | None = None,
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
@@ -146,6 +150,12 @@ class Simulation:
         self.rebuild = ti.field(ti.i32, ())
         self.n_builds = ti.field(ti.i32, ())
         self.fused = True  # serial mode: many steps per launch (False: a launch per phase)
+        # rolling resistance is compiled in only when a pair has it (it costs ~20 % of the
+        # pair loop even when zero); its value can still change at run time
+        self.rolling = bool(rolling) if rolling is not None else any(
+            materials.pair(i, j).rolling_friction > 0
+            for i in range(len(materials.materials)) for j in range(i, len(materials.materials))
+            if materials.has_pair(i, j))
         self.removed_n = ti.field(ti.i32, ())
         self.removed_m = ti.field(r, ())
         self.bad = ti.field(ti.i32, ())
@@ -262,6 +272,10 @@ class Simulation:
         self.p_bs.from_numpy(arrays["beta_s"].astype(f))
         self.p_em.from_numpy(arrays["emod"].astype(f))
         self.p_kr.from_numpy(arrays["kratio"].astype(f))
+        if arrays["rolling_friction"].max() > 0 and not getattr(self, "rolling", True):
+            raise SettingError("rolling_friction", float(arrays["rolling_friction"].max()),
+                               "0 here: this simulation was built without rolling resistance (it is compiled in only "
+                               "when a pair has rolling_friction > 0 before the Simulation is built)")
         self.p_mur.from_numpy(arrays["rolling_friction"].astype(f))
         self.p_nt.from_numpy(nt)
         al = np.zeros(M, dtype=f)
@@ -596,7 +610,7 @@ class Simulation:
                     ti_ += arm_i.cross(F)
                     self.state.t[j] -= arm_j.cross(F)
                 mur = self.p_mur[ai, aj]
-                if mur > 0.0:
+                if ti.static(self.rolling) and mur > 0.0:
                     rj = self.state.r[j]
                     mr = rolling_torque(n, self.state.w[i] - self.state.w[j], mur, ri * rj / (ri + rj),
                                         kn * (-gap), 1.0 / self.state.inertia[i] + 1.0 / self.state.inertia[j], dt)
@@ -638,7 +652,7 @@ class Simulation:
                 ti_ += arm.cross(F)
                 self.wall_acc[w] -= F
                 mur = self.p_mur[ai, aw]
-                if mur > 0.0:
+                if ti.static(self.rolling) and mur > 0.0:
                     ti_ += rolling_torque(n, self.state.w[i], mur, self.state.r[i], kn * (-gap),
                                           1.0 / self.state.inertia[i], dt)
             elif self.hist_w[i, w].norm_sqr() > 0.0:

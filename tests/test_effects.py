@@ -188,7 +188,7 @@ class RollRig:
     def __init__(self, R=5e-3, dt=2e-5, kn=1e5, g=9.81):
         self.R, self.dt, self.kn, self.g = R, dt, kn, g
         self.table = ball_table(kn=kn, ks=kn * 2 / 7, beta=0.3, beta_s=0.3)
-        self.sim = Simulation(self.table, BOX, capacity=2, dt=dt)
+        self.sim = Simulation(self.table, BOX, capacity=2, dt=dt, rolling=True)  # mu_r set per test
         self.sim.add_wall(ts.Plane((0, 0, 0), (0, 0, 1), "wall"))
         self.sim.add_force(Gravity((0, 0, -g)))
         self.sim.add_particles([[0.0, 0.0, R]], R, "ball")
