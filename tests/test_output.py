@@ -18,7 +18,8 @@ import pytest
 
 from taichi_shotcrete.errors import SettingError
 
-TINY = {"batch_length_m": "0.01", "max_time_s": "0.03", "spray_distance_m": "0.3", "relax_cycles": "500"}
+TINY = {"batch_length_m": "0.01", "max_time_s": "0.03", "spray_distance_m": "0.3", "relax_cycles": "500",
+        "bond_strength_scale": "20"}  # calibrated strength: a deposit forms (uncalibrated, ~99 % rebounds)
 VTU_EVERY = 0.004
 CKPT_EVERY = 0.01
 FIGURES = ("rebound_pct", "spray_range_mm", "rebound_mortar_pct", "rebound_aggregate_pct",
