@@ -440,14 +440,22 @@ class Simulation:
             self._integrate()
             self.steps += 1
             self.time += dt
-            if self.steps % self.check_every == 0:
-                self.check()
-                if self.max_bonds > 0:
-                    self._check_bond_capacity()
-            for wr in self.writers:
-                if self.time >= wr.next_time - 1e-12 * max(1.0, self.time):
-                    wr.fn(self)
-                    wr.next_time = self.time + wr.every if wr.every > 0 else self.time
+            self._after_step()
+
+    @staticmethod
+    def _writer_due(wr: _Writer, t: float) -> bool:
+        return t >= wr.next_time - 1e-12 * max(1.0, t)
+
+    def _after_step(self) -> None:
+        """Host checks every ``check_every`` steps, then the writers that are due."""
+        if self.steps % self.check_every == 0:
+            self.check()
+            if self.max_bonds > 0:
+                self._check_bond_capacity()
+        for wr in self.writers:
+            if self._writer_due(wr, self.time):
+                wr.fn(self)
+                wr.next_time = self.time + wr.every if wr.every > 0 else self.time
 
     def _step_fused(self, n: int) -> None:
         """Serial mode: many steps per kernel launch, the same arithmetic in the same order
@@ -463,7 +471,7 @@ class Simulation:
                 while q < k:
                     tt += dt
                     q += 1
-                    if tt >= wr.next_time - 1e-12 * max(1.0, tt):
+                    if self._writer_due(wr, tt):
                         break
                 k = min(k, q)
             done = int(self._steps_serial(k))
@@ -474,14 +482,7 @@ class Simulation:
             left -= done
             if done < k:  # a rebuild found more candidates than slots
                 self._build()  # raises with the particle and the size needed
-            if self.steps % self.check_every == 0:
-                self.check()
-                if self.max_bonds > 0:
-                    self._check_bond_capacity()
-            for wr in self.writers:
-                if self.time >= wr.next_time - 1e-12 * max(1.0, self.time):
-                    wr.fn(self)
-                    wr.next_time = self.time + wr.every if wr.every > 0 else self.time
+            self._after_step()
 
     @ti.kernel
     def _steps_serial(self, n: ti.i32) -> ti.i32:
