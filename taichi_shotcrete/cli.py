@@ -145,6 +145,23 @@ def cmd_field_test(args) -> int:
 
 def _base_config(args):
     """The preset, then ``--params FILE`` (a calibration's fitted.toml), then ``--set``."""
+    return _preset_with_params(args).with_settings(_parse_sets(args.set))
+
+
+def _fit_params(args) -> list:
+    """``--param`` specs (each setting once), or the calibration's default parameters."""
+    from .errors import SettingError
+    from .shotcrete.calibrate import DEFAULT_PARAMS, parse_param
+
+    params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
+    names = [p.name for p in params]
+    if len(set(names)) != len(names):
+        raise SettingError("--param", ", ".join(names), "each setting once")
+    return params
+
+
+def _preset_with_params(args):
+    """The preset, then ``--params FILE`` ('calibrated-quick': the package's first fit)."""
     from .shotcrete.settings import preset
 
     cfg = preset("quick" if args.quick else "default")
@@ -157,7 +174,7 @@ def _base_config(args):
 
             path = package_data("calibrated_quick.toml")
         cfg = cfg.with_settings(read_params_file(path))
-    return cfg.with_settings(_parse_sets(args.set))
+    return cfg
 
 
 def _dask(args):
@@ -181,14 +198,11 @@ def cmd_calibrate(args) -> int:
     import os
 
     from .errors import SettingError
-    from .shotcrete.calibrate import DEFAULT_PARAMS, calibrate, parse_param
+    from .shotcrete.calibrate import calibrate
     from .shotcrete.field import read_groups
 
     groups = read_groups(args.data)
-    params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
-    names = [p.name for p in params]
-    if len(set(names)) != len(names):
-        raise SettingError("--param", ", ".join(names), "each setting once")
+    params = _fit_params(args)
     points = args.points or (len(params) + 3 if args.quick else 4 * len(params) + 4)
     seeds = args.seeds or 1
     check = args.check_seeds or (2 if args.quick else 3)
@@ -251,12 +265,11 @@ def cmd_loop(args) -> int:
     import os
 
     from .errors import SettingError
-    from .shotcrete.calibrate import DEFAULT_PARAMS, parse_param
     from .shotcrete.field import read_groups
     from .shotcrete.loop import run_loop
 
     groups = read_groups(args.data)
-    params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
+    params = _fit_params(args)
     try:
         msd = tuple(float(v) for v in args.measurement_sd.split(","))
         assert len(msd) == 2 and min(msd) >= 0
@@ -293,13 +306,7 @@ def cmd_synth(args) -> int:
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
     design = read_groups(args.design, measured=False)
-    from .shotcrete.settings import preset
-
-    base = preset("quick" if args.quick else "default")
-    if args.params:
-        from .shotcrete.calibrate import read_params_file
-
-        base = base.with_settings(read_params_file(args.params))
+    base = _preset_with_params(args)
     sets = _parse_sets(args.set)
     base.with_settings(sets)  # every --set is a valid scene setting, before any run
     rows = synthesize(design, base, args.out, effect=args.effect, settings=sets, noise_pp=args.noise,
