@@ -118,7 +118,8 @@ def test_cli_run_quick(tmp_path):
     p2 = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
                          "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",
                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
-    assert p2.returncode == 0 and "run 1/2 done" not in p2.stderr
+    assert "runs done 1/2" in p.stderr  # the executor's progress line
+    assert p2.returncode == 0 and "runs done" not in p2.stderr
     assert json.loads((tmp_path / "summary.json").read_text())["rebound_pct"] == s["rebound_pct"]
 
 
@@ -155,7 +156,17 @@ def test_quick_field_test_cli(tmp_path):
     with open(tmp_path / "field_test.csv") as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0].keys()) == COLUMNS and len(rows) == 8
+    # the issue's columns come first, in its order (a contract with users' scripts)
+    assert COLUMNS[:12] == ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "rebound_pct",
+                            "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "measured_rebound_pct",
+                            "measured_spray_range_mm", "paper_rebound_pct", "paper_spray_range_mm"]
     for r in rows:
+        sd = float(r["rebound_pct_sd"])
+        # 2 seeds: the 95 % half-width is t(0.975, 1) sd / sqrt(2) = 12.706 sd / sqrt(2)
+        assert float(r["rebound_pct_ci95"]) == pytest.approx(12.706 * sd / 2 ** 0.5, rel=2e-3, abs=1e-3)
+        # (sd is written to 4 digits, so the ceiling may differ by one)
+        assert abs(int(r["seeds_for_ci95_0p5pp"]) - math.ceil((1.96 * sd / 0.5) ** 2)) <= 1
+        assert float(r["wall_time_s"]) > 0
         assert 0 <= float(r["rebound_pct"]) <= 100
         assert float(r["measured_rebound_pct"]) > 0 and float(r["paper_rebound_pct"]) > 0
     assert (tmp_path / "field_test.png").stat().st_size > 10_000

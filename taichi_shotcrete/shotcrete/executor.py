@@ -40,6 +40,9 @@ class Job:
     seed: int
     arch: str = "cpu"
     tag: dict = field(default_factory=dict, compare=False, hash=False)
+    #: keyword arguments for the run function beyond (cfg, seed, arch), e.g. where a run writes
+    #: its frames; not part of the key (they change what is written, not the result)
+    extra: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
     def key(self) -> str:
@@ -48,8 +51,10 @@ class Job:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def run_spray(cfg: dict, seed: int, arch: str) -> dict:
-    """Run one spraying simulation in this process (the unit of work of every batch)."""
+def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, output: dict | None = None) -> dict:
+    """Run one spraying simulation in this process (the unit of work of every batch), with
+    its optional outputs: side/front frames into ``frames_dir``; ``output``: VTU series,
+    checkpoints, live view (``output/run.py``)."""
     from .. import runtime
 
     runtime.init(arch=arch, threads=1)
@@ -58,10 +63,15 @@ def run_spray(cfg: dict, seed: int, arch: str) -> dict:
 
     names = SprayConfig.__dataclass_fields__
     conf = SprayConfig(**{k: (tuple(v) if k == "mortar_radius_mm" else v) for k, v in cfg.items() if k in names})
-    return SprayScene(conf, seed).run(progress=False)
+    outputs = None
+    if output is not None:
+        from ..output.run import RunOutputs
+
+        outputs = RunOutputs(output)
+    return SprayScene(conf, seed).run(progress=False, frames_dir=frames_dir, output=outputs)
 
 
-def run_spray_subprocess(cfg: dict, seed: int, arch: str) -> dict:
+def run_spray_subprocess(cfg: dict, seed: int, arch: str, **extra) -> dict:
     """:func:`run_spray` in a fresh Python process.
 
     A second simulation built in the same process compiles its kernels again (about 10 s),
@@ -75,7 +85,7 @@ def run_spray_subprocess(cfg: dict, seed: int, arch: str) -> dict:
 
     with tempfile.TemporaryDirectory(prefix="shotcrete_job_") as d:
         job, out = Path(d) / "job.json", Path(d) / "result.json"
-        job.write_text(json.dumps({"cfg": cfg, "seed": int(seed), "arch": arch}, default=float))
+        job.write_text(json.dumps({"cfg": cfg, "seed": int(seed), "arch": arch, "extra": extra}, default=float))
         p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.shotcrete.executor", str(job), str(out)],
                            capture_output=True, text=True)
         if p.returncode != 0 or not out.exists():
@@ -110,14 +120,18 @@ def connect_dask(address):
 
 
 def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, log=print,
-             fn=run_spray, label: str = "runs", allow_failures: bool = False) -> list[dict]:
+             fn=run_spray, label: str = "runs", allow_failures: bool = False, name=None) -> list[dict]:
     """Run every job not yet in ``store``; return the results in the order of ``jobs``.
+
+    ``name(job)``: the stored file's stem (default the content key, ``STORE/<key>.json``;
+    ``shotcrete run`` stores ``seed_<k>.json``).
 
     ``workers`` local processes (0: in this process, one run after another), or the Dask
     cluster ``dask`` (an address, a scheduler file or a Client).
 
     ``fn(cfg, seed, arch)`` does one run (a module-level function, so it can be sent to
-    worker processes).  Each result gets ``key`` and ``tag`` added.
+    worker processes); it gets ``job.extra`` as keyword arguments.  Each result gets ``key``
+    and ``tag`` added.
 
     A run that raises does not stop the batch: its error goes to ``STORE/<key>.failed.txt``
     and the others go on.  At the end, failed runs raise a SimulationError naming them
@@ -132,11 +146,12 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
     results: dict[str, dict] = {}
     todo: list[Job] = []
     seen = set()
+    stem = name if name is not None else (lambda job: job.key)
     for j in jobs:
         if j.key in seen:
             continue
         seen.add(j.key)
-        p = store / f"{j.key}.json"
+        p = store / f"{stem(j)}.json"
         if p.exists():
             try:
                 results[j.key] = json.loads(p.read_text())
@@ -154,14 +169,14 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
         def failed(job: Job, err: BaseException) -> None:
             msg = f"{type(err).__name__}: {err}"
             failures[job.key] = msg
-            (store / f"{job.key}.failed.txt").write_text(json.dumps({"cfg": job.cfg, "seed": job.seed, "tag": job.tag},
-                                                                    default=float) + "\n" + msg + "\n")
+            (store / f"{stem(job)}.failed.txt").write_text(json.dumps({"cfg": job.cfg, "seed": job.seed, "tag": job.tag},
+                                                                      default=float) + "\n" + msg + "\n")
             log(f"  {label}: run {' '.join(f'{k}={v}' for k, v in job.tag.items())} seed {job.seed} FAILED ({msg[:300]});"
-                f" details in {store / (job.key + '.failed.txt')}")
+                f" details in {store / (stem(job) + '.failed.txt')}")
 
         def finished(job: Job, res: dict, running: int) -> None:
             res = dict(res) | {"key": job.key, "tag": job.tag, "seed": job.seed}
-            _write_json(store / f"{job.key}.json", res)
+            _write_json(store / f"{stem(job)}.json", res)
             results[job.key] = res
             done = len(results)
             el = time.perf_counter() - t0
@@ -176,7 +191,7 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
         if dask is None and workers == 0:  # in this process, one after another (debugging, tests)
             for j in todo:
                 try:
-                    res = fn(j.cfg, j.seed, j.arch)
+                    res = fn(j.cfg, j.seed, j.arch, **j.extra)
                 except Exception as e:  # noqa: BLE001 - recorded, reported at the end
                     failed(j, e)
                     continue
@@ -186,7 +201,8 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
 
             client = connect_dask(dask)
             task = run_spray_subprocess if fn is run_spray else fn
-            futs = {client.submit(task, j.cfg, j.seed, j.arch, pure=False, key=f"spray-{j.key}"): j for j in todo}
+            futs = {client.submit(task, j.cfg, j.seed, j.arch, pure=False, key=f"spray-{j.key}", **j.extra): j
+                    for j in todo}
             for fut in das_completed(list(futs)):
                 try:
                     res = fut.result()
@@ -203,7 +219,7 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
             # compiled again for a second simulation in the same process
             with ProcessPoolExecutor(max_workers=nw, mp_context=mp.get_context("spawn"),
                                      max_tasks_per_child=1) as ex:
-                futs = {ex.submit(fn, j.cfg, j.seed, j.arch): j for j in todo}
+                futs = {ex.submit(fn, j.cfg, j.seed, j.arch, **j.extra): j for j in todo}
                 for fut in as_completed(futs):
                     running = min(nw, sum(1 for f in futs if not f.done()))
                     try:
@@ -231,4 +247,4 @@ if __name__ == "__main__":  # python -m taichi_shotcrete.shotcrete.executor JOB.
     import sys
 
     spec = json.loads(Path(sys.argv[1]).read_text())
-    _write_json(Path(sys.argv[2]), run_spray(spec["cfg"], spec["seed"], spec["arch"]))
+    _write_json(Path(sys.argv[2]), run_spray(spec["cfg"], spec["seed"], spec["arch"], **spec.get("extra", {})))

@@ -4,6 +4,8 @@ the paper's own PFC3D values (Table 5)."""
 from __future__ import annotations
 
 import csv
+import math
+import statistics
 from pathlib import Path
 
 from ..config import package_data
@@ -13,7 +15,10 @@ from .settings import SprayConfig
 
 COLUMNS = ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "rebound_pct",
            "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "measured_rebound_pct",
-           "measured_spray_range_mm", "paper_rebound_pct", "paper_spray_range_mm"]
+           "measured_spray_range_mm", "paper_rebound_pct", "paper_spray_range_mm",
+           # added after the issue's columns: the seed-to-seed standard deviation, the seeds a
+           # 0.5 pp rebound half-width would need (1.96 sd / 0.5)^2, and the mean wall time
+           "rebound_pct_sd", "seeds_for_ci95_0p5pp", "wall_time_s"]
 
 
 DESIGN_COLUMNS = ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")
@@ -92,6 +97,7 @@ def run_field_test(base: SprayConfig, seeds: int, out_dir, workers: int = 2, arc
     for g in groups:
         runs = [results[(g["group"], s)] for s in range(1, seeds + 1)]
         rb, rb_h = ci95([r["rebound_pct"] for r in runs])
+        sd = statistics.stdev([r["rebound_pct"] for r in runs]) if len(runs) > 1 else float("nan")
         sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
         pg = paper.get(g["group"], {"rebound_pct": float("nan"), "spray_range_mm": float("nan")})
         rows.append({
@@ -100,6 +106,8 @@ def run_field_test(base: SprayConfig, seeds: int, out_dir, workers: int = 2, arc
             "spray_range_mm": sr, "spray_range_mm_ci95": sr_h, "measured_rebound_pct": g["rebound_pct"],
             "measured_spray_range_mm": g["spray_range_mm"], "paper_rebound_pct": pg["rebound_pct"],
             "paper_spray_range_mm": pg["spray_range_mm"],
+            "rebound_pct_sd": sd,
+            "seeds_for_ci95_0p5pp": (math.ceil((1.96 * sd / 0.5) ** 2) if math.isfinite(sd) else ""),
             "wall_time_s": sum(r["wall_time_s"] for r in runs) / len(runs),
         })
     with open(out_dir / "field_test.csv", "w", newline="") as f:

@@ -1,18 +1,16 @@
 """Replicates over seeds: one run per seed (a different random packing), mean and 95 %
 confidence interval of every figure.
 
-Runs go through a local process pool (one Taichi runtime per worker, one thread each).  Each
-finished run is written to ``DIR/runs/seed_<k>.json`` at once, and a restarted batch skips
-the seeds already there, so killing a batch loses only the runs in flight.
+Runs go through the batch executor (``executor.py``: a local process pool, one Taichi
+runtime per worker, one thread each).  Each finished run is written to
+``DIR/runs/seed_<k>.json`` at once, and a restarted batch skips the seeds already there, so
+killing a batch loses only the runs in flight.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -34,28 +32,6 @@ def ci95(values) -> tuple[float, float]:
         return float(v[0]), float("nan")
     h = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v))
     return float(v.mean()), float(h)
-
-
-def _worker(cfg_dict: dict, seed: int, arch: str, path: str, frames_dir: str | None = None,
-            output: dict | None = None) -> dict:
-    from .. import runtime
-
-    runtime.init(arch=arch, threads=1)
-    from .scene import SprayScene
-
-    cfg = SprayConfig(**{k: (tuple(v) if k == "mortar_radius_mm" else v) for k, v in cfg_dict.items()
-                         if k in SprayConfig.__dataclass_fields__})
-    outputs = None
-    if output is not None:  # VTU series, checkpoints, live view (output/run.py)
-        from ..output.run import RunOutputs
-
-        outputs = RunOutputs(output)
-    out = SprayScene(cfg, seed).run(progress=False, frames_dir=frames_dir, output=outputs)
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, default=float)
-    os.replace(tmp, path)
-    return out
 
 
 def stamp_runs(runs_dir: Path, cfg: SprayConfig, arch: str, out_dir) -> None:
@@ -85,39 +61,19 @@ def stamp_runs(runs_dir: Path, cfg: SprayConfig, arch: str, out_dir) -> None:
 
 def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
               log=print, frames: bool = False, output: dict | None = None) -> list[dict]:
-    """Run ``seeds`` replicates (seeds 1..N), skipping those already stored in out_dir.
-    With ``frames``, seed 1 draws side/front views into ``out_dir/frames``."""
+    """Run ``seeds`` replicates (seeds 1..N) through the batch executor, each stored as
+    ``out_dir/runs/seed_<k>.json``; seeds already stored are not run again.  With ``frames``,
+    seed 1 draws side/front views into ``out_dir/frames``."""
+    from .executor import Job, run_jobs, run_spray
+
     runs_dir = Path(out_dir) / "runs"
     stamp_runs(runs_dir, cfg, arch, out_dir)
-    results: dict[int, dict] = {}
-    todo = []
-    for k in range(1, seeds + 1):
-        p = runs_dir / f"seed_{k}.json"
-        if p.exists():
-            results[k] = json.loads(p.read_text())
-        else:
-            todo.append(k)
-    if todo:
-        import multiprocessing as mp
-
-        t0 = time.perf_counter()
-        ctx = mp.get_context("spawn")
-        # a fresh process per run: its kernels load from Taichi's offline cache, while a second
-        # simulation in the same process would compile them again
-        with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo))), mp_context=ctx,
-                                 max_tasks_per_child=1) as ex:
-            fdir = str(Path(out_dir) / "frames") if frames else None
-            futs = {ex.submit(_worker, cfg.as_dict(), k, arch, str(runs_dir / f"seed_{k}.json"),
-                              fdir if k == 1 else None, _seed_output(output, k)): k for k in todo}
-            for f in as_completed(futs):
-                k = futs[f]
-                results[k] = f.result()
-                done = len(results)
-                log(f"  run {done}/{seeds} done (seed {k}: rebound {results[k]['rebound_pct']:.2f} %, "
-                    f"range {results[k]['spray_range_mm']:.0f} mm, {results[k]['wall_time_s']:.0f} s); "
-                    f"{len(futs) - sum(1 for x in futs if x.done())} running or left; "
-                    f"{time.perf_counter() - t0:.0f} s elapsed")
-    return [results[k] for k in sorted(results)]
+    fdir = str(Path(out_dir) / "frames") if frames else None
+    jobs = [Job(cfg.as_dict(), k, arch, tag={"seed": k},
+                extra={"frames_dir": fdir if k == 1 else None, "output": _seed_output(output, k)})
+            for k in range(1, seeds + 1)]
+    return run_jobs(jobs, runs_dir, workers=workers, log=log, fn=run_spray, label="runs",
+                    name=lambda j: f"seed_{j.seed}")
 
 
 def _seed_output(output: dict | None, seed: int) -> dict | None:
