@@ -75,7 +75,6 @@ def cmd_run(args) -> int:
     import os
 
     from .shotcrete.replicates import run_seeds, summarize
-    from .shotcrete.settings import preset
 
     if args.scene not in ("spray",):
         from .errors import SettingError
@@ -120,7 +119,6 @@ def cmd_field_test(args) -> int:
 
     from .errors import SettingError
     from .shotcrete.field import run_field_test
-    from .shotcrete.settings import preset
 
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
@@ -316,6 +314,50 @@ def cmd_synth(args) -> int:
     return 0
 
 
+def cmd_proof(args) -> int:
+    """Synthetic proof of the residual analysis: the confusion table (true effect vs traced)."""
+    import os
+
+    from .errors import SettingError
+    from .shotcrete.field import read_groups
+    from .shotcrete.loop import synthetic_proof
+
+    groups = read_groups(args.data)
+    params = _fit_params(args)
+    try:
+        seeds = tuple(int(v) for v in args.synth_seeds.split(","))
+        assert seeds and min(seeds) >= 1
+    except (ValueError, AssertionError):
+        raise SettingError("--synth-seeds", args.synth_seeds, "seeds >= 1, comma separated, e.g. 1001,1002") from None
+    if args.noise < 0:
+        raise SettingError("--noise", args.noise, "a value >= 0 [pp]")
+    if args.noise_draws < 1:
+        raise SettingError("--noise-draws", args.noise_draws, "an integer >= 1")
+    base = _base_config(args)
+    out = args.out or os.path.join("outputs", "proof")
+    points = args.points or (len(params) + 4 if args.quick else 4 * len(params) + 4)
+    rep = synthetic_proof(groups, base, out, params=params, points=points,
+                          check_seeds=args.check_seeds or (2 if args.quick else 3), signature_seeds=1,
+                          synth_seeds=seeds, noise_pp=args.noise, noise_draws=args.noise_draws,
+                          workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store)
+    print((open(os.path.join(out, "confusion.md")).read()), file=args.out_stream)
+    det = rep["detected_in_half_or_more"]
+    print("detected in half the trials or more: " + ("; ".join(f"{k} at {', '.join(v)}" for k, v in det.items())
+                                                      or "none"), file=args.out_stream)
+    print(f"written: {os.path.join(out, 'confusion.csv')}, confusion.md, confusion.png, proof.json", file=args.out_stream)
+    return 0
+
+
+def _add_base_fit(p: argparse.ArgumentParser) -> None:
+    """Options of the commands that calibrate a base model first (loop, proof)."""
+    p.add_argument("--data", default=None, help="CSV in the field-test schema (default: the paper's Table 3)")
+    p.add_argument("--param", action="append", metavar="NAME=LO:HI[:log|lin]", help="base parameters to fit")
+    p.add_argument("--points", type=int, default=None, help="design points of the base calibration")
+    p.add_argument("--store", default=None, help="folder of stored runs (default OUT/runs; share it with calibrate)")
+    p.add_argument("--params", default=None, help="TOML [settings] applied to every run")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
+
+
 def _add_batch(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
@@ -386,11 +428,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_runtime(sw)
     sw.set_defaults(func=cmd_sweep)
     lp = sub.add_parser("loop", help="residual analysis: trace the misfit to a missing effect, add it, report")
-    lp.add_argument("--data", default=None, help="CSV in the field-test schema (default: the paper's Table 3)")
+    _add_base_fit(lp)
     lp.add_argument("--out", default=None, help="output folder (default outputs/loop)")
     lp.add_argument("--quick", action="store_true", help="quick preset, small designs, at most one effect")
-    lp.add_argument("--param", action="append", metavar="NAME=LO:HI[:log|lin]", help="base parameters to fit")
-    lp.add_argument("--points", type=int, default=None, help="design points of the base calibration")
     lp.add_argument("--seeds", type=int, default=1, help="seeds per design point (default 1)")
     lp.add_argument("--check-seeds", type=int, default=None, help="seeds of the checks and signatures (3; quick 2)")
     lp.add_argument("--rank-only", action="store_true",
@@ -400,9 +440,6 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--max-effects", type=int, default=None, help="effects to add at most (default 2; quick 1)")
     lp.add_argument("--measurement-sd", default="0.3,3", metavar="PP,MM",
                     help="assumed sd of a measured rebound [pp] and range [mm] (default 0.3,3)")
-    lp.add_argument("--store", default=None, help="folder of stored runs (default OUT/runs; share it with calibrate)")
-    lp.add_argument("--params", default=None, help="TOML [settings] applied to every run")
-    lp.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
     _add_batch(lp)
     _add_runtime(lp)
     lp.set_defaults(func=cmd_loop)
@@ -421,6 +458,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_batch(sy)
     _add_runtime(sy)
     sy.set_defaults(func=cmd_synth)
+    pr = sub.add_parser("proof", help="synthetic proof of the residual analysis: data made with a known effect "
+                                      "(or none) at several strengths and seeds, traced; the confusion table")
+    _add_base_fit(pr)
+    pr.add_argument("--out", default=None, help="output folder (default outputs/proof)")
+    pr.add_argument("--quick", action="store_true", help="quick preset")
+    pr.add_argument("--check-seeds", type=int, default=None, help="seeds of the check runs (3; quick 2)")
+    pr.add_argument("--synth-seeds", default="1001,1002", help="simulator seeds, one synthetic data set each")
+    pr.add_argument("--noise", type=float, default=0.3, help="measurement noise on the rebound [pp] (x10 mm on range)")
+    pr.add_argument("--noise-draws", type=int, default=3, help="noise draws per synthetic data set (default 3)")
+    _add_batch(pr)
+    _add_runtime(pr)
+    pr.set_defaults(func=cmd_proof)
     return p
 
 

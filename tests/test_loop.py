@@ -12,7 +12,7 @@ import pytest
 
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete.field import read_groups
-from taichi_shotcrete.shotcrete.loop import rank_candidates, run_loop, synthesize
+from taichi_shotcrete.shotcrete.loop import rank_candidates, run_loop, synthesize, synthetic_proof
 from taichi_shotcrete.shotcrete.settings import preset
 
 
@@ -134,3 +134,20 @@ def test_rank_only_traces_without_recalibrating(tmp_path):
     rep = loop(tmp_path, data, recalibrate=False)
     assert rep["traced_to"] == ["rolling_resistance"] and rep["selected_effects"] == []
     assert rep["verdict"] == "partly explained" and rep["final_error"] == rep["base_error"]
+
+
+def test_synthetic_proof_confusion_table(tmp_path):
+    """The confusion table: each effect's data traced to it, plain data to none."""
+    cases = (("none", {}), ("air_jet", {"air_jet_speed_m_s": 60.0}), ("cushion", {"cushion_wall_bond_scale": 0.2}),
+             ("rolling_resistance", {"rolling_friction": 0.3}), ("angle_coupling", {"angle_speed_coeff_per_deg": 0.05}))
+    rep = synthetic_proof(DESIGN, preset("quick"), tmp_path / "proof", cases=cases, points=10, check_seeds=3,
+                          signature_seeds=3, synth_seeds=(1001, 1002), noise_pp=0.1, noise_draws=2,
+                          measurement_sd=(0.1, 1.0), workers=0, log=lambda m: None, fn=fake_run)
+    rows = {r["true"]: r for r in rep["confusion"]}
+    assert all(r["trials"] == 4 for r in rows.values())
+    for name, r in rows.items():
+        assert r[name] >= 3, (name, r)  # at least 3 of 4 trials traced to the true effect (or to none)
+    assert rep["detected_in_half_or_more"].keys() == {"air_jet", "cushion", "rolling_resistance", "angle_coupling"}
+    lines = (tmp_path / "proof" / "confusion.csv").read_text().splitlines()
+    assert lines[0].startswith("true,strength,trials,none,air_jet") and len(lines) == 6
+    assert (tmp_path / "proof" / "confusion.png").stat().st_size > 10_000

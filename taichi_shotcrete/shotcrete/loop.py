@@ -183,6 +183,55 @@ def surrogate_jacobian(surr: dict, groups: list[dict], u_star: np.ndarray, h: fl
     return J
 
 
+def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, candidates: dict, n_sig: int,
+                         arch: str, store, workers: int = 2, dask=None, log=print, fn=None) -> tuple[dict, dict]:
+    """Step 3: every candidate's signature at the base fit (module docstring).
+
+    Each setting of each candidate is run, per group, at the end of its plausible range
+    farthest from "off" with seeds 1..``n_sig``, and paired with runs at the fit with the same
+    seeds (the calibration's check runs: same packings).  Returns (signatures: name ->
+    {setting: array (groups, 2) of with - without, rebound pp and range mm}, values: name ->
+    {setting: the value run})."""
+    from .executor import run_spray
+
+    fn = fn or run_spray
+    fitted_cfgs = {g["group"]: group_config(base, g).with_settings(fitted) for g in groups}
+    sig_values = {name: {s: (hi if abs(hi - c.off[s]) >= abs(lo - c.off[s]) else lo) for s, (lo, hi) in c.ranges.items()}
+                  for name, c in candidates.items()}
+    sig_jobs, sig_index = [], []
+    for name, c in candidates.items():
+        for s in c.ranges:
+            v = sig_values[name][s]
+            for g in groups:
+                for sd in range(1, n_sig + 1):
+                    sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
+                                        tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]}))
+                    sig_index.append((name, s, g["group"]))
+    sres = run_jobs(sig_jobs, store, workers=workers, dask=dask, log=log, label="signature runs", fn=fn)
+    pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "check", "group": g["group"]})
+             for g in groups for sd in range(1, n_sig + 1)]
+    pres = run_jobs(pjobs, store, workers=workers, dask=dask, log=log, label="check runs", fn=fn)
+    paired = {}
+    for g in groups:
+        rr = [r for j, r in zip(pjobs, pres) if j.tag["group"] == g["group"]]
+        paired[g["group"]] = (np.mean([x["rebound_pct"] for x in rr]), np.mean([x["spray_range_mm"] for x in rr]))
+    acc: dict = {}
+    for key, r in zip(sig_index, sres):
+        acc.setdefault(key, []).append(r)
+    signatures = {}
+    for name, c in candidates.items():
+        signatures[name] = {}
+        for s in c.ranges:
+            arr = []
+            for g in groups:
+                rr = acc[(name, s, g["group"])]
+                b0 = paired[g["group"]]
+                arr.append([np.mean([x["rebound_pct"] for x in rr]) - b0[0],
+                            np.mean([x["spray_range_mm"] for x in rr]) - b0[1]])
+            signatures[name][s] = np.array(arr)
+    return signatures, sig_values
+
+
 def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, candidates=None,
              points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
              alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
@@ -219,44 +268,10 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         left = {k: c for k, c in candidates.items() if k not in selected}
         if not left:
             break
-        fitted_cfgs = {g["group"]: group_config(current, g).with_settings(rep["fitted"]) for g in groups}
         base_rows = rep["groups"]
-        sig_jobs, sig_index = [], []
-        for name, c in left.items():
-            for s, (lo, hi) in c.ranges.items():
-                off = c.off[s]
-                v = hi if abs(hi - off) >= abs(lo - off) else lo
-                for g in groups:
-                    for sd in range(1, n_sig + 1):
-                        sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
-                                            tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]}))
-                        sig_index.append((name, s, v, g["group"], sd))
-        log(f"loop: signatures of {', '.join(left)}: {len(sig_jobs)} runs")
-        sres = run_jobs(sig_jobs, store, workers=workers, dask=dask, log=log, label="signature runs", fn=fn)
-        # the signature is paired with the check runs of the same seeds (same packings)
-        pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "check", "group": g["group"]})
-                 for g in groups for sd in range(1, n_sig + 1)]
-        pres = run_jobs(pjobs, store, workers=workers, dask=dask, log=log, label="check runs", fn=fn)
-        paired = {}
-        for g in groups:
-            rr = [r for j, r in zip(pjobs, pres) if j.tag["group"] == g["group"]]
-            paired[g["group"]] = (np.mean([x["rebound_pct"] for x in rr]), np.mean([x["spray_range_mm"] for x in rr]))
-        acc: dict = {}
-        for (name, s, v, gid, sd), r in zip(sig_index, sres):
-            acc.setdefault((name, s, gid), []).append(r)
-        signatures, sig_values = {}, {}
-        for name, c in left.items():
-            signatures[name] = {}
-            for s in c.ranges:
-                arr = []
-                for g, row in zip(groups, base_rows):
-                    rr = acc[(name, s, g["group"])]
-                    b0 = paired[g["group"]]
-                    arr.append([np.mean([x["rebound_pct"] for x in rr]) - b0[0],
-                                np.mean([x["spray_range_mm"] for x in rr]) - b0[1]])
-                signatures[name][s] = np.array(arr)
-            sig_values[name] = {s: (hi if abs(hi - c.off[s]) >= abs(lo - c.off[s]) else lo)
-                                for s, (lo, hi) in c.ranges.items()}
+        log(f"loop: signatures of {', '.join(left)}")
+        signatures, sig_values = candidate_signatures(groups, current, rep["fitted"], left, n_sig, arch, store,
+                                                      workers=workers, dask=dask, log=log, fn=fn)
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
         ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha)
         for c in ranked:
@@ -397,10 +412,11 @@ def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_d
 # --------------------------------------------------------------------------- synthetic data
 def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | None = None, settings: dict | None = None,
                noise_pp: float = 0.0, noise_range_mm: float | None = None, seeds: int = 3, noise_seed: int = 12345,
-               workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None, fn=None) -> list[dict]:
+               workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None, fn=None,
+               first_seed: int = 1001) -> list[dict]:
     """Simulated "measured" data in the field-data schema: every design point run with the
     effect's settings (``settings``; an effect name only checks they belong to it) over
-    ``seeds`` seeds (1000+k, not the calibration's), plus Gaussian noise (``noise_pp`` on the
+    ``seeds`` seeds (``first_seed`` + k, k = 0.., not the calibration's), plus Gaussian noise (``noise_pp`` on the
     rebound, ``noise_range_mm`` on the range: 10 mm per pp unless given).  The file does not
     say which effect made it."""
     import csv
@@ -428,8 +444,8 @@ def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | Non
     jobs = []
     for g in design:
         cfg = group_config(base, g).with_settings(settings)
-        for s in range(1, seeds + 1):
-            jobs.append(Job(cfg.as_dict(), 1000 + s, arch, tag={"phase": "synth", "group": g["group"]}))
+        for s in range(first_seed, first_seed + seeds):
+            jobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "synth", "group": g["group"]}))
     res = run_jobs(jobs, store or Path(out_csv).with_suffix(".runs"), workers=workers, dask=dask, log=log,
                    label="synthetic runs", fn=fn)
     rng = np.random.default_rng(noise_seed)
@@ -451,4 +467,131 @@ def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | Non
     return rows
 
 
-__all__ = ["rank_candidates", "run_loop", "structure", "synthesize"]
+DEFAULT_CASES = (
+    ("none", {}),
+    ("air_jet", {"air_jet_speed_m_s": 60.0}),
+    ("cushion", {"cushion_wall_bond_scale": 0.2}),
+    ("cushion", {"cushion_wall_bond_scale": 0.5}),
+    ("rolling_resistance", {"rolling_friction": 0.3}),
+    ("rolling_resistance", {"rolling_friction": 0.1}),
+    ("angle_coupling", {"angle_speed_coeff_per_deg": 0.05}),
+    ("angle_coupling", {"angle_divergence_coeff": 1.0}),
+    ("angle_coupling", {"angle_divergence_coeff": 0.5}),
+)
+
+
+def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, cases=DEFAULT_CASES,
+                    points: int = 8, check_seeds: int = 2, signature_seeds: int = 1, synth_seeds=(1001, 1002),
+                    noise_pp: float = 0.3, noise_draws: int = 3, penalty: float = 0.1, alpha: float = 0.05,
+                    measurement_sd=MEASUREMENT_SD, workers: int = 2, dask=None, arch: str = "cpu", log=print,
+                    store=None, fn=None) -> dict:
+    """The confusion table of the residual analysis: synthetic data made by the simulator with
+    a known effect (or none) at known strengths, traced by steps 2-4 of the loop.
+
+    The base model is calibrated once to ``groups`` (the field data); every synthetic data
+    set is then made at that fit with one case's settings, from one simulator seed of
+    ``synth_seeds`` (packings the calibration never saw), plus ``noise_draws`` draws of
+    Gaussian noise (``noise_pp`` on the rebound, 10 x that in mm on the range).  Each data
+    set gets the structure test and the ranking against the base fit's check runs, the
+    candidates' signatures and the base parameters' sensitivities, all computed once (the
+    calibration's design runs do not depend on the data).  What is left out: refitting the
+    base parameters to each synthetic set (the ranking's J projection stands in for it), so
+    this measures the tracing, not the recalibration.  Writes ``out_dir``/confusion.csv,
+    confusion.md, confusion.png and proof.json; returns the report."""
+    import csv
+
+    from ..effects import CANDIDATES
+    from .executor import run_spray
+
+    fn = fn or run_spray
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    store = Path(store) if store else out_dir / "runs"
+    common = dict(workers=workers, dask=dask, arch=arch, log=log, store=store, fn=fn)
+    log("synthetic proof: base calibration")
+    rep = calibrate(groups, base, out_dir / "base", params=list(params), points=points, seeds=1,
+                    check_seeds=check_seeds, keep_surrogates=True, **common)
+    fit_base = base.with_settings(rep["fitted"])
+    signatures, _ = candidate_signatures(groups, base, rep["fitted"], CANDIDATES, signature_seeds, arch, store,
+                                         workers=workers, dask=dask, log=log, fn=fn)
+    J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
+    # every synthetic run in one batch, so the pool stays full
+    jobs = [Job(group_config(fit_base, g).with_settings(st).as_dict(), sd, arch, tag={"phase": "synth", "group": g["group"]})
+            for _, st in cases for g in groups for sd in synth_seeds]
+    run_jobs(jobs, store, workers=workers, dask=dask, log=log, label="synthetic runs", fn=fn)
+    rng = np.random.default_rng(2026)
+    trials = []
+    for case, st in cases:
+        for sd in synth_seeds:
+            clean = synthesize(groups, fit_base, out_dir / "data" / f"{case}_{_label(st)}_seed{sd}.csv",
+                               effect=case, settings=st, seeds=1, first_seed=sd, **(common | {"log": lambda m: None}))
+            for d in range(noise_draws):
+                data = [dict(g) | {"rebound_pct": r["rebound_pct"] + rng.normal(0, noise_pp),
+                                   "spray_range_mm": r["spray_range_mm"] + rng.normal(0, 10 * noise_pp)}
+                        for g, r in zip(groups, clean)]
+                st_res = structure(data, rep, measurement_sd)
+                ranked = rank_candidates(data, rep["groups"], J, signatures, penalty=penalty, alpha=alpha, seed=d)
+                best = next((c["name"] for c in ranked if c["helps"]), None) if st_res["beyond_noise"] else None
+                trials.append({"true": case, "settings": st, "strength": _label(st), "seed": sd, "noise_draw": d,
+                               "beyond_noise": st_res["beyond_noise"], "selected": best or "none",
+                               "scores": {c["name"]: {"penalised_gain": c["penalised_gain"], "p_value": c["p_value"]}
+                                          for c in ranked}})
+    names = ["none"] + list(CANDIDATES)
+    rows = []
+    for case, st in cases:
+        sel = [t["selected"] for t in trials if t["true"] == case and t["settings"] == st]
+        rows.append({"true": case, "strength": _label(st), "trials": len(sel)} | {n: sel.count(n) for n in names}
+                    | {"correct_share": sel.count(case) / len(sel) if sel else float("nan")})
+    with open(out_dir / "confusion.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    detected = {}
+    for case, st in cases:
+        if case == "none":
+            continue
+        row = next(r for r in rows if r["true"] == case and r["strength"] == _label(st))
+        if row["correct_share"] >= 0.5:
+            detected.setdefault(case, []).append(_label(st))
+    report = {"base_fitted": rep["fitted"], "cases": [{"effect": c, "settings": st} for c, st in cases],
+              "synth_seeds": list(synth_seeds), "noise_pp": noise_pp, "noise_draws": noise_draws, "confusion": rows,
+              "detected_in_half_or_more": detected, "trials": trials,
+              "left_out": "the base parameters are not refitted to each synthetic set (J projection instead)"}
+    (out_dir / "proof.json").write_text(json.dumps(report, indent=1, default=float))
+    lines = ["| true effect | strength | trials | " + " | ".join(names) + " | correct |",
+             "|---|---|---|" + "---|" * len(names) + "---|"]
+    for r in rows:
+        lines.append(f"| {r['true']} | {r['strength']} | {r['trials']} | " + " | ".join(str(r[n]) for n in names)
+                     + f" | {r['correct_share']:.0%} |")
+    (out_dir / "confusion.md").write_text("\n".join(lines) + "\n")
+    _confusion_plot(rows, names, out_dir / "confusion.png")
+    return report
+
+
+def _label(st: dict) -> str:
+    return ",".join(f"{k}={v:g}" for k, v in st.items()) or "-"
+
+
+def _confusion_plot(rows: list[dict], names: list[str], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    M = np.array([[r[n] / max(1, r["trials"]) for n in names] for r in rows])
+    fig, ax = plt.subplots(figsize=(1.3 * len(names) + 3, 0.5 * len(rows) + 1.8))
+    im = ax.imshow(M, cmap="Blues", vmin=0, vmax=1)
+    for i, r in enumerate(rows):
+        for j, n in enumerate(names):
+            ax.text(j, i, str(r[n]), ha="center", va="center", color="white" if M[i, j] > 0.6 else "black")
+    ax.set_xticks(range(len(names)), names, rotation=20)
+    ax.set_yticks(range(len(rows)), [f"{r['true']} ({r['strength']})" for r in rows], fontsize=8)
+    ax.set_xlabel("selected by the residual analysis")
+    ax.set_ylabel("effect in the synthetic data")
+    fig.colorbar(im, ax=ax, label="share of trials")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+__all__ = ["candidate_signatures", "rank_candidates", "run_loop", "structure", "synthesize", "synthetic_proof"]
