@@ -436,7 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--rank-only", action="store_true",
                     help="stop after ranking the candidates (no recalibration with the best one)")
     lp.add_argument("--signature-seeds", type=int, default=None,
-                    help="seeds of each candidate's signature runs, paired with the check runs (default all; quick 1)")
+                    help="seeds of each candidate's signature runs and their pairs without it, after the check "
+                         "runs' seeds (default as many as check seeds; quick 1)")
     lp.add_argument("--max-effects", type=int, default=None, help="effects to add at most (default 2; quick 1)")
     lp.add_argument("--measurement-sd", default="0.3,3", metavar="PP,MM",
                     help="assumed sd of a measured rebound [pp] and range [mm] (default 0.3,3)")

@@ -11,8 +11,12 @@
    only noise known; the measurement's own scatter is not in the data.
 3. **Signatures.**  For each candidate effect (:data:`taichi_shotcrete.effects.CANDIDATES`)
    and each of its settings, every group is run at the base fit with that setting at the
-   end of its plausible range farthest from "off", with the check runs' seeds (common
-   random numbers: the same packings), so signature = with - without, per group.
+   end of its plausible range farthest from "off", and without it, with the same seeds
+   (common random numbers: the same packings), so signature = with - without, per group.
+   These seeds follow the check runs' (check_seeds + 1, ...): a signature paired with the
+   very runs the residual is measured from would share their seed noise with the residual
+   and fit it (measured with the real simulator: pure-noise synthetic data were traced to
+   a candidate in 4 of 4 trials, permutation p 0.002).
 4. **Ranking.**  Linearised around the base fit, a candidate explains the residual as
    ``r ~ J dp + sum_s a_s * signature_s`` (J: the base parameters' sensitivities from the
    calibration surrogates, so a candidate is not credited with what re-tuning the base
@@ -184,12 +188,14 @@ def surrogate_jacobian(surr: dict, groups: list[dict], u_star: np.ndarray, h: fl
 
 
 def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, candidates: dict, n_sig: int,
-                         arch: str, store, workers: int = 2, dask=None, log=print, fn=None) -> tuple[dict, dict]:
+                         arch: str, store, workers: int = 2, dask=None, log=print, fn=None,
+                         first_seed: int = 1) -> tuple[dict, dict]:
     """Step 3: every candidate's signature at the base fit (module docstring).
 
     Each setting of each candidate is run, per group, at the end of its plausible range
-    farthest from "off" with seeds 1..``n_sig``, and paired with runs at the fit with the same
-    seeds (the calibration's check runs: same packings).  Returns (signatures: name ->
+    farthest from "off" with seeds ``first_seed`` .. ``first_seed + n_sig - 1``, and paired
+    with runs at the fit with the same seeds (same packings); callers start after the check
+    runs' seeds, so no run is both in a signature and in the residual.  Returns (signatures: name ->
     {setting: array (groups, 2) of with - without, rebound pp and range mm}, values: name ->
     {setting: the value run})."""
     from .executor import run_spray
@@ -203,14 +209,14 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
         for s in c.ranges:
             v = sig_values[name][s]
             for g in groups:
-                for sd in range(1, n_sig + 1):
+                for sd in range(first_seed, first_seed + n_sig):
                     sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
                                         tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]}))
                     sig_index.append((name, s, g["group"]))
     sres = run_jobs(sig_jobs, store, workers=workers, dask=dask, log=log, label="signature runs", fn=fn)
-    pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "check", "group": g["group"]})
-             for g in groups for sd in range(1, n_sig + 1)]
-    pres = run_jobs(pjobs, store, workers=workers, dask=dask, log=log, label="check runs", fn=fn)
+    pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "signature-off", "group": g["group"]})
+             for g in groups for sd in range(first_seed, first_seed + n_sig)]
+    pres = run_jobs(pjobs, store, workers=workers, dask=dask, log=log, label="signature runs without the effect", fn=fn)
     paired = {}
     for g in groups:
         rr = [r for j, r in zip(pjobs, pres) if j.tag["group"] == g["group"]]
@@ -271,7 +277,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         base_rows = rep["groups"]
         log(f"loop: signatures of {', '.join(left)}")
         signatures, sig_values = candidate_signatures(groups, current, rep["fitted"], left, n_sig, arch, store,
-                                                      workers=workers, dask=dask, log=log, fn=fn)
+                                                      workers=workers, dask=dask, log=log, fn=fn,
+                                                      first_seed=check_seeds + 1)
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
         ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha)
         for c in ranked:
@@ -483,7 +490,7 @@ DEFAULT_CASES = (
 def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, cases=DEFAULT_CASES,
                     points: int = 8, check_seeds: int = 2, signature_seeds: int = 1, synth_seeds=(1001, 1002),
                     noise_pp: float = 0.3, noise_draws: int = 3, penalty: float = 0.1, alpha: float = 0.05,
-                    measurement_sd=MEASUREMENT_SD, workers: int = 2, dask=None, arch: str = "cpu", log=print,
+                    measurement_sd=None, workers: int = 2, dask=None, arch: str = "cpu", log=print,
                     store=None, fn=None) -> dict:
     """The confusion table of the residual analysis: synthetic data made by the simulator with
     a known effect (or none) at known strengths, traced by steps 2-4 of the loop.
@@ -492,7 +499,9 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     set is then made at that fit with one case's settings, from one simulator seed of
     ``synth_seeds`` (packings the calibration never saw), plus ``noise_draws`` draws of
     Gaussian noise (``noise_pp`` on the rebound, 10 x that in mm on the range).  Each data
-    set gets the structure test and the ranking against the base fit's check runs, the
+    set gets the structure test (its data's sd, ``measurement_sd`` = None: what it is by
+    construction, one run's seed sd from the check runs and the added noise) and the
+    ranking against the base fit's check runs, the
     candidates' signatures and the base parameters' sensitivities, all computed once (the
     calibration's design runs do not depend on the data).  What is left out: refitting the
     base parameters to each synthetic set (the ranking's J projection stands in for it), so
@@ -513,8 +522,16 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
                     check_seeds=check_seeds, keep_surrogates=True, **common)
     fit_base = base.with_settings(rep["fitted"])
     signatures, _ = candidate_signatures(groups, base, rep["fitted"], CANDIDATES, signature_seeds, arch, store,
-                                         workers=workers, dask=dask, log=log, fn=fn)
+                                         workers=workers, dask=dask, log=log, fn=fn, first_seed=check_seeds + 1)
     J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
+    if measurement_sd is None:  # one simulator run per data set: its sd is one run's seed sd + the noise
+        from scipy import stats
+
+        n = check_seeds
+        one = [math.sqrt(np.nanmean([(row[k + "_ci95"] / stats.t.ppf(0.975, n - 1) * math.sqrt(n)) ** 2
+                                     for row in rep["groups"]])) if n > 1 else 0.0 for k, _, _ in OUTPUTS]
+        measurement_sd = (math.hypot(one[0], noise_pp), math.hypot(one[1], 10 * noise_pp))
+        log(f"synthetic proof: data sd {measurement_sd[0]:.2f} pp, {measurement_sd[1]:.1f} mm (one run + noise)")
     # every synthetic run in one batch, so the pool stays full
     jobs = [Job(group_config(fit_base, g).with_settings(st).as_dict(), sd, arch, tag={"phase": "synth", "group": g["group"]})
             for _, st in cases for g in groups for sd in synth_seeds]
@@ -553,7 +570,7 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
         row = next(r for r in rows if r["true"] == case and r["strength"] == _label(st))
         if row["correct_share"] >= 0.5:
             detected.setdefault(case, []).append(_label(st))
-    report = {"base_fitted": rep["fitted"], "cases": [{"effect": c, "settings": st} for c, st in cases],
+    report = {"base_fitted": rep["fitted"], "measurement_sd": list(measurement_sd), "cases": [{"effect": c, "settings": st} for c, st in cases],
               "synth_seeds": list(synth_seeds), "noise_pp": noise_pp, "noise_draws": noise_draws, "confusion": rows,
               "detected_in_half_or_more": detected, "trials": trials,
               "left_out": "the base parameters are not refitted to each synthetic set (J projection instead)"}
