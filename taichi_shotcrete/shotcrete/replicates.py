@@ -69,7 +69,7 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
     runs_dir = Path(out_dir) / "runs"
     stamp_runs(runs_dir, cfg, arch, out_dir)
     fdir = str(Path(out_dir) / "frames") if frames else None
-    jobs = [Job(cfg.as_dict(), k, arch, tag={"seed": k},
+    jobs = [Job(cfg.as_dict(), k, arch,
                 extra={"frames_dir": fdir if k == 1 else None, "output": _seed_output(output, k)})
             for k in range(1, seeds + 1)]
     return run_jobs(jobs, runs_dir, workers=workers, log=log, fn=run_spray, label="runs",
