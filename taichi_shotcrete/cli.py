@@ -158,6 +158,12 @@ def _fit_params(args) -> list:
     return params
 
 
+def _base_points(args, params) -> int:
+    """Design points of a base calibration run by ``loop`` and ``proof`` (the same design, so
+    a proof tests the loop's own procedure and shares its stored runs)."""
+    return args.points or (len(params) + 6 if args.quick else 4 * len(params) + 4)
+
+
 def _preset_with_params(args):
     """The preset, then ``--params FILE`` ('calibrated-quick': the package's first fit)."""
     from .shotcrete.settings import preset
@@ -277,7 +283,7 @@ def cmd_loop(args) -> int:
         raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
     base = _base_config(args)
     out = args.out or os.path.join("outputs", "loop")
-    points = args.points or (len(params) + 6 if args.quick else 4 * len(params) + 4)
+    points = _base_points(args, params)
     rep = run_loop(groups, base, out, params=params, points=points, seeds=args.seeds,
                    check_seeds=args.check_seeds or (2 if args.quick else 3),
                    max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
@@ -317,6 +323,7 @@ def cmd_synth(args) -> int:
 def cmd_proof(args) -> int:
     """Synthetic proof of the residual analysis: the confusion table (true effect vs traced)."""
     import os
+    from pathlib import Path
 
     from .errors import SettingError
     from .shotcrete.field import read_groups
@@ -335,12 +342,12 @@ def cmd_proof(args) -> int:
         raise SettingError("--noise-draws", args.noise_draws, "an integer >= 1")
     base = _base_config(args)
     out = args.out or os.path.join("outputs", "proof")
-    points = args.points or (len(params) + 4 if args.quick else 4 * len(params) + 4)
+    points = _base_points(args, params)
     rep = synthetic_proof(groups, base, out, params=params, points=points,
                           check_seeds=args.check_seeds or (2 if args.quick else 3), signature_seeds=1,
                           synth_seeds=seeds, noise_pp=args.noise, noise_draws=args.noise_draws,
                           workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store)
-    print((open(os.path.join(out, "confusion.md")).read()), file=args.out_stream)
+    print(Path(out, "confusion.md").read_text(), file=args.out_stream)
     det = rep["detected_in_half_or_more"]
     print("detected in half the trials or more: " + ("; ".join(f"{k} at {', '.join(v)}" for k, v in det.items())
                                                       or "none"), file=args.out_stream)

@@ -63,6 +63,18 @@ def _errors(rep: dict) -> dict:
 MEASUREMENT_SD = (0.3, 3.0)  # assumed sd of a measured group value: rebound [pp], range [mm]
 
 
+def pooled_seed_se(rep: dict, key: str) -> float:
+    """Standard error of the check runs' mean of output ``key``, from their 95 % half-widths
+    (Student t), pooled over the groups (root mean square); 0 with one check seed."""
+    from scipy import stats
+
+    n = rep["design"]["check_seeds"]
+    if n < 2:
+        return 0.0
+    h = np.array([row[key + "_ci95"] for row in rep["groups"]])
+    return float(np.sqrt(np.nanmean((h / stats.t.ppf(0.975, n - 1)) ** 2)))
+
+
 def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> dict:
     """Is there structure in the residuals beyond noise?
 
@@ -87,13 +99,10 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> d
         x, *_ = np.linalg.lstsq(J, rs, rcond=None)
         rs = rs - J @ x
     r_perp = np.column_stack([rs[:n] * REBOUND_SCALE_PP, rs[n:] * RANGE_SCALE_MM])
-    seeds = rep["design"]["check_seeds"]
     out = {"projected_out_parameters": d}
     for oi, (key, name, _) in enumerate(OUTPUTS):
         rr = r_perp[:, oi]
-        h = np.array([row[key + "_ci95"] for row in rep["groups"]])
-        se = h / stats.t.ppf(0.975, seeds - 1) if seeds > 1 else np.zeros(n)
-        se = np.sqrt(np.nanmean(se ** 2) + measurement_sd[oi] ** 2) * np.ones(n)
+        se = math.hypot(pooled_seed_se(rep, key), measurement_sd[oi]) * np.ones(n)
         res = {"sigma": float(se[0]), "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
                "mae": float(np.abs(r[:, oi]).mean())}
         X = np.column_stack([np.ones(n)] + [[g[f] for g in groups] for f in FACTORS])
@@ -525,23 +534,15 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
                                          workers=workers, dask=dask, log=log, fn=fn, first_seed=check_seeds + 1)
     J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
     if measurement_sd is None:  # one simulator run per data set: its sd is one run's seed sd + the noise
-        from scipy import stats
-
-        n = check_seeds
-        one = [math.sqrt(np.nanmean([(row[k + "_ci95"] / stats.t.ppf(0.975, n - 1) * math.sqrt(n)) ** 2
-                                     for row in rep["groups"]])) if n > 1 else 0.0 for k, _, _ in OUTPUTS]
+        one = [pooled_seed_se(rep, k) * math.sqrt(check_seeds) for k, _, _ in OUTPUTS]
         measurement_sd = (math.hypot(one[0], noise_pp), math.hypot(one[1], 10 * noise_pp))
         log(f"synthetic proof: data sd {measurement_sd[0]:.2f} pp, {measurement_sd[1]:.1f} mm (one run + noise)")
-    # every synthetic run in one batch, so the pool stays full
-    jobs = [Job(group_config(fit_base, g).with_settings(st).as_dict(), sd, arch, tag={"phase": "synth", "group": g["group"]})
-            for _, st in cases for g in groups for sd in synth_seeds]
-    run_jobs(jobs, store, workers=workers, dask=dask, log=log, label="synthetic runs", fn=fn)
     rng = np.random.default_rng(2026)
     trials = []
     for case, st in cases:
         for sd in synth_seeds:
             clean = synthesize(groups, fit_base, out_dir / "data" / f"{case}_{_label(st)}_seed{sd}.csv",
-                               effect=case, settings=st, seeds=1, first_seed=sd, **(common | {"log": lambda m: None}))
+                               effect=case, settings=st, seeds=1, first_seed=sd, **common)
             for d in range(noise_draws):
                 data = [dict(g) | {"rebound_pct": r["rebound_pct"] + rng.normal(0, noise_pp),
                                    "spray_range_mm": r["spray_range_mm"] + rng.normal(0, 10 * noise_pp)}
@@ -564,12 +565,9 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
         w.writeheader()
         w.writerows(rows)
     detected = {}
-    for case, st in cases:
-        if case == "none":
-            continue
-        row = next(r for r in rows if r["true"] == case and r["strength"] == _label(st))
-        if row["correct_share"] >= 0.5:
-            detected.setdefault(case, []).append(_label(st))
+    for (case, _), row in zip(cases, rows):
+        if case != "none" and row["correct_share"] >= 0.5:
+            detected.setdefault(case, []).append(row["strength"])
     report = {"base_fitted": rep["fitted"], "measurement_sd": list(measurement_sd), "cases": [{"effect": c, "settings": st} for c, st in cases],
               "synth_seeds": list(synth_seeds), "noise_pp": noise_pp, "noise_draws": noise_draws, "confusion": rows,
               "detected_in_half_or_more": detected, "trials": trials,
