@@ -41,6 +41,8 @@ def parser(desc: str) -> argparse.ArgumentParser:
     p.add_argument("--init", default=None, help="read the initial state from an x y z r file")
     p.add_argument("--serial", default="auto", choices=["auto", "on", "off"],
                    help="per-step loops in the calling thread (on), in the thread pool (off), or chosen by size")
+    p.add_argument("--ranks", type=int, default=1,
+                   help="processes, one slab of the box and one serial CPU runtime each (default 1: one process)")
     return p
 
 
@@ -92,6 +94,53 @@ def run_timed(sim, steps: int, args, scene: str, extra: dict | None = None) -> d
     if args.dump:
         s = sim.state.snapshot()
         np.savetxt(args.dump, np.hstack([s["x"], s["v"]]), fmt="%.17g")
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in out.items():
+            print(f"{k:24s} {v}")
+    sys.stdout.flush()
+    return out
+
+
+def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None = None) -> dict:
+    """The same figures as :func:`run_timed` for a run over ``args.ranks`` processes."""
+    from taichi_shotcrete.slabs import run_slabs
+
+    if args.arch != "cpu":
+        raise SystemExit(f"setting '--ranks' = {args.ranks}: runs over slabs use the CPU (got --arch {args.arch})")
+    if args.threads not in (None, 1):
+        raise SystemExit(f"setting '--threads' = {args.threads}: each rank runs one thread (leave --threads out)")
+    t0 = time.perf_counter()
+    res = run_slabs(build, [{"x": x, "r": R, "material": "ball"}], steps, ranks=args.ranks,
+                    warmup=WARMUP, precision=args.precision)
+    total_s = time.perf_counter() - t0
+    n = len(x)
+    a = res["active"] != 0
+    m = RHO * 4.0 / 3.0 * math.pi * R**3
+    out = {
+        "scene": scene,
+        "serial": True,
+        "n_particles": n,
+        "steps": steps,
+        "seconds": res["seconds"],
+        "particle_steps_per_s": n * steps / res["seconds"],
+        "contacts_per_particle": (2 * res["pairs"] + res["wall_contacts"]) / n,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0,
+        "peak_rss_mb_note": "the largest rank process",
+        "start_compile_and_warmup_s": total_s - res["seconds"],
+        "regroups": res["regroups"],
+        "ghosts_per_rank": [d["ghosts"] for d in res["ranks"]],
+        "removed": int((~a).sum()),
+        "kinetic_energy_j": 0.5 * m * float((res["v"][a] ** 2).sum()),
+        "threads": 1,
+        "ranks": args.ranks,
+        "arch": args.arch,
+        "precision": args.precision,
+    }
+    out.update(extra or {})
+    if args.dump:
+        np.savetxt(args.dump, np.hstack([res["x"], res["v"]]), fmt="%.17g")
     if args.json:
         print(json.dumps(out))
     else:

@@ -75,6 +75,9 @@ def main(argv=None) -> dict:
     p.add_argument("--n", type=int, default=N,
                    help=f"use only the first n spheres of the RSA set (default {N}: the scene as defined)")
     args = p.parse_args(argv)
+    if args.ranks != 1:
+        p.error(f"setting '--ranks' = {args.ranks}: the jet runs in one process (allowed: 1); "
+                "its spheres travel the whole box, slabs would not stay balanced")
     import taichi_shotcrete as ts
     from taichi_shotcrete.simulation import Simulation
 

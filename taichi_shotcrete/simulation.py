@@ -493,19 +493,31 @@ class Simulation:
         self.n_builds[None] = 0
         if self.state.n_used[None] >= 0:  # below the top level: serial
             for _s in range(n):
-                if self.rebuild[None] != 0:
-                    self.nbr.build_body()
-                    self.n_builds[None] += 1
-                    if self.nbr.max_needed[None] > self.nbr.K:
-                        break
-                    self.rebuild[None] = 0
-                for i in range(self.state.n_used[None]):
-                    self._force_one(i)
-                m = ti.max(self.state.n_used[None], self.walls.count[None])
-                for i in range(m):
-                    self._integrate_one(i)
+                if self.serial_step() == 0:
+                    break
                 done += 1
         return done
+
+    @ti.func
+    def serial_step(self) -> ti.i32:
+        """One whole step (rebuild when due, forces, integration) for a caller below a
+        kernel's top level, so that every loop runs in the calling thread.  Returns 0
+        without stepping when a rebuild needs more neighbour slots than there are."""
+        ok = 1
+        if self.rebuild[None] != 0:
+            self.nbr.build_body()
+            self.n_builds[None] += 1
+            if self.nbr.max_needed[None] > self.nbr.K:
+                ok = 0
+            else:
+                self.rebuild[None] = 0
+        if ok == 1:
+            for i in range(self.state.n_used[None]):
+                self._force_one(i)
+            m = ti.max(self.state.n_used[None], self.walls.count[None])
+            for i in range(m):
+                self._integrate_one(i)
+        return ok
 
     def run(self, steps: int | None = None, until: float | None = None, progress: bool = False,
             status: Callable | None = None, chunk: int = 200) -> None:

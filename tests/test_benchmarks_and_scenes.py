@@ -26,6 +26,21 @@ def test_pack_smoke(capsys, tmp_path):
     assert table.shape == (125, 6)
 
 
+def test_pack_over_two_ranks_equals_one_process(capsys, tmp_path):
+    import pack
+
+    one, two = tmp_path / "one.txt", tmp_path / "two.txt"
+    a = pack.main(["--n", "6", "--steps", "150", "--threads", "1", "--serial", "on", "--json", "--dump", str(one)])
+    b = pack.main(["--n", "6", "--steps", "150", "--ranks", "2", "--json", "--dump", str(two)])
+    capsys.readouterr()
+    assert b["ranks"] == 2 and b["n_particles"] == 216
+    assert b["contacts_per_particle"] == a["contacts_per_particle"]
+    assert b["kinetic_energy_j"] == pytest.approx(a["kinetic_energy_j"], rel=1e-12)
+    np.testing.assert_array_equal(np.loadtxt(one), np.loadtxt(two))
+    with pytest.raises(SystemExit):
+        pack.main(["--n", "6", "--ranks", "0"])
+
+
 def test_jet_smoke(capsys):
     import jet
 
