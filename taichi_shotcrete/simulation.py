@@ -2,7 +2,8 @@
 
 One step, in order (HOOMD-style operations list):
 
-1. rebuild the Verlet lists if any particle moved more than skin/2 since the last build;
+1. rebuild the Verlet lists if any particle moved more than skin/2 since the last build,
+   relative to the lists' common drift (``neighbor/grid.py``);
 2. particle-particle contacts (``contact/linear.py``), owner loop, partner by atomic add;
 3. particle-wall contacts (the same law, wall = piece B);
 4. every force term in :attr:`Simulation.forces` (gravity, drag, ...), each adds into ``f``;
@@ -191,6 +192,7 @@ class Simulation:
         self.time = 0.0
         self.steps = 0
         self.prepared = False
+        self.external_drift = None
         self.push_parameters()
 
     # ------------------------------------------------------------------ set-up
@@ -405,6 +407,9 @@ class Simulation:
             self.state, self.lo_host, self.hi_host, r_min, r_max, skin,
             self.max_neighbors, self.split_ratio, self.real, serial=self.serial,
         )
+        if self.external_drift is not None:  # the caller sets the lists' drift (slabs.py)
+            self.nbr.drift_auto[None] = 0
+            self.nbr.drift[None] = self.external_drift
         self.prepared = True
         self._remove_outside()
         self._build()
@@ -905,8 +910,12 @@ class Simulation:
                 self.state.active[i] = 0
                 self.removed_n[None] += 1
                 self.removed_m[None] += self.state.m[i]
-            elif (p - self.nbr.x_build[i]).norm_sqr() > half * half:
-                self.rebuild[None] = 1
+            else:
+                # travel relative to the common drift since the build (neighbor/grid.py)
+                ref = self.nbr.x_build[i] + self.nbr.drift[None] * dt
+                self.nbr.x_build[i] = ref
+                if (p - ref).norm_sqr() > half * half:
+                    self.rebuild[None] = 1
         if i < self.state.n_used[None]:
             self.state.f[i] = ti.Vector([0.0, 0.0, 0.0])
             self.state.t[i] = ti.Vector([0.0, 0.0, 0.0])

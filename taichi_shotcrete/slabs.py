@@ -17,10 +17,13 @@ Scheme ("newton off" across slab faces, forward communication only):
 * After each step a rank writes the state of its own particles that are ghosts elsewhere
   into shared memory (double-buffered by step parity), waits for the others, and copies
   its ghosts in.
-* Whenever any rank's Verlet list is due (a particle moved more than skin/2), every rank
-  republishes all its own particles, the ghost sets are recomputed from everyone's own
-  slab extent, and every rank rebuilds.  Own particles never change rank: a run where
-  particles travel across the box loses balance, not correctness.
+* Whenever any rank's Verlet list is due (a particle moved more than skin/2 relative to the
+  lists' common drift), every rank republishes all its own particles, the ghost sets are
+  recomputed from everyone's own slab extent, and every rank rebuilds.  The drift
+  (``neighbor/grid.py``) is set from everyone's velocities, the one a single process would
+  take, so ghost sets stay complete and the run equals the one-process run.  Own particles
+  never change rank: a run where particles travel across the box loses balance, not
+  correctness.
 
 Limits (checked): no parallel bonds (a bond's moment sum would need reverse communication),
 no writers; wall forces are not summed over ranks.  Synchronisation spins on shared
@@ -36,6 +39,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import SettingError, SimulationError
+from .neighbor.grid import NeighborSearch
 
 _SPIN_YIELD = 2000  # spins between sched_yield calls while waiting
 
@@ -211,6 +215,12 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
         ghosts, sends, act = regroup(st.x.to_numpy()[:n], np.ones(n, dtype=np.int32))
         set_active(act)
         sim.fix(np.flatnonzero(~mine))
+        # the lists' drift (neighbor/grid.py) must be one for all ranks: set it from everyone's
+        # velocities, as one process would compute it, instead of from this rank's particles
+        x0, v0 = st.x.to_numpy()[:n], st.v.to_numpy()[:n]
+        inside = ~((x0 < sim.lo_host).any(1) | (x0 > sim.hi_host).any(1))
+        drift = NeighborSearch.drift_of(v0, inside)
+        sim.external_drift = drift
         sim.prepare()
         dt = float(sim.dt[None])
         regroups = 1
@@ -241,6 +251,7 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
                 x_all = buf[b_out, :n, 0:3]
                 ghosts, sends, act = regroup(x_all, buf[b_out, :n, 9])
                 set_active(act)
+                sim.nbr.drift[None] = NeighborSearch.drift_of(buf[b_out, :n, 3:6], buf[b_out, :n, 9])
                 n_in = len(ghosts)
                 sim.rebuild[None] = 1
                 regroups += 1

@@ -11,7 +11,13 @@ How it works
   previous one filled: O(particles) per build whatever the domain's size.
 * **Verlet lists with a skin.**  Candidate pairs closer than R_i + R_j + skin are stored per
   owner in fixed slots (``max_neighbors``, checked).  The lists are rebuilt when any particle
-  has moved more than skin/2 since the last build, so no pair can come into contact unseen.
+  has moved more than skin/2 *relative to a common drift* c t since the last build, so no pair
+  can come into contact unseen: a pair's distance changes by at most
+  |dx_i - dx_j| <= |dx_i - c t| + |dx_j - c t| < skin, whatever c is, as long as it is the same
+  for every particle.  c is the midrange of the velocities at the build (per component), which
+  makes a jet that flies as a whole keep its lists: at 20 m/s and a 2 mm skin an absolute test
+  would rebuild every 1 mm of flight.  Walls are not listed (every particle is tested against
+  every wall each step), so the drift does not concern them.
 * **Owner rule.**  The smaller particle owns the pair (equal radii: the lower index).  The
   owner keeps the pair's history (shear force, tag) and adds the force to its partner with
   an atomic.  Owning by the smaller particle bounds the slots an owner needs even when one
@@ -133,11 +139,27 @@ class NeighborSearch:
         self.hist2 = ti.Vector.field(3, real, (n, self.K))
         self.tag2 = ti.field(ti.i32, (n, self.K))
         self.x_build = ti.Vector.field(3, real, n)
+        # the reference the travel since the build is measured from moves with ``drift``
+        self.drift = ti.Vector.field(3, real, ())
+        self.v_lo = ti.Vector.field(3, real, ())
+        self.v_hi = ti.Vector.field(3, real, ())
+        self.drift_auto = ti.field(ti.i32, ())  # 0: the caller sets drift (slabs.py)
+        self.drift_auto[None] = 1
         self.max_needed = ti.field(ti.i32, ())
         self.worst = ti.field(ti.i32, ())
         self.builds = 0
         self.tag.fill(-1)
         self.tag2.fill(-1)
+
+    @staticmethod
+    def drift_of(v: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """The drift a build takes (midrange of the active particles' velocities), in numpy:
+        the same arithmetic as the kernel, for callers that set it themselves."""
+        a = np.asarray(active) != 0
+        if not a.any():
+            return np.zeros(3)
+        va = np.asarray(v, dtype=np.float64)[a]
+        return 0.5 * (va.min(axis=0) + va.max(axis=0))
 
     # ------------------------------------------------------------------ build
     def build(self) -> tuple[int, int]:
@@ -317,12 +339,24 @@ class NeighborSearch:
 
     @ti.func
     def _finish(self):
+        big = 1e30
+        self.v_lo[None] = ti.Vector([big, big, big])
+        self.v_hi[None] = ti.Vector([-big, -big, -big])
         for i in range(self.state.n_used[None]):
             ti.atomic_max(self.max_needed[None], self.nbr_n2[i])
+            if self.state.active[i] != 0:
+                for c in ti.static(range(3)):
+                    ti.atomic_min(self.v_lo[None][c], self.state.v[i][c])
+                    ti.atomic_max(self.v_hi[None][c], self.state.v[i][c])
         for i in range(self.state.n_used[None]):
             if self.nbr_n2[i] == self.max_needed[None]:
                 self.worst[None] = i
             self.x_build[i] = self.state.x[i]
+        if self.drift_auto[None] != 0:
+            if self.v_lo[None][0] <= self.v_hi[None][0]:
+                self.drift[None] = 0.5 * (self.v_lo[None] + self.v_hi[None])
+            else:
+                self.drift[None] = ti.Vector([0.0, 0.0, 0.0])
 
     @ti.kernel
     def _carry_history(self):
