@@ -103,7 +103,8 @@ def run_timed(sim, steps: int, args, scene: str, extra: dict | None = None) -> d
     return out
 
 
-def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None = None) -> dict:
+def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None = None, v=None,
+                    axis: int = 0) -> dict:
     """The same figures as :func:`run_timed` for a run over ``args.ranks`` processes."""
     from taichi_shotcrete.slabs import run_slabs
 
@@ -112,8 +113,8 @@ def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None =
     if args.threads not in (None, 1):
         raise SystemExit(f"setting '--threads' = {args.threads}: each rank runs one thread (leave --threads out)")
     t0 = time.perf_counter()
-    res = run_slabs(build, [{"x": x, "r": R, "material": "ball"}], steps, ranks=args.ranks,
-                    warmup=WARMUP, precision=args.precision)
+    res = run_slabs(build, [{"x": x, "r": R, "material": "ball", "v": v}], steps, ranks=args.ranks,
+                    axis=axis, warmup=WARMUP, precision=args.precision)
     total_s = time.perf_counter() - t0
     n = len(x)
     a = res["active"] != 0
@@ -135,6 +136,7 @@ def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None =
         "kinetic_energy_j": 0.5 * m * float((res["v"][a] ** 2).sum()),
         "threads": 1,
         "ranks": args.ranks,
+        "slab_axis": "xyz"[axis],
         "arch": args.arch,
         "precision": args.precision,
     }

@@ -11,6 +11,7 @@ plane wall 20 mm beyond the cylinder's front; 20,000 timed steps.
 from __future__ import annotations
 
 import math
+import functools
 import os
 import sys
 
@@ -75,21 +76,32 @@ def main(argv=None) -> dict:
     p.add_argument("--n", type=int, default=N,
                    help=f"use only the first n spheres of the RSA set (default {N}: the scene as defined)")
     args = p.parse_args(argv)
-    if args.ranks != 1:
-        p.error(f"setting '--ranks' = {args.ranks}: the jet runs in one process (allowed: 1); "
-                "its spheres travel the whole box, slabs would not stay balanced")
+    if args.ranks < 1:
+        p.error(f"setting '--ranks' = {args.ranks}: allowed range ranks >= 1")
+    x = initial_state(args.init) if args.n == N else rsa_cylinder(args.n)
+    v = np.tile([V0, 0.0, 0.0], (len(x), 1))
+    if args.ranks > 1:  # slabs across the jet (along y): each rank gets a half of the column
+        return C.run_slabs_timed(functools.partial(make_sim, args.side, len(x), None), x, args.steps or 20000,
+                                 args, "jet", {"wall_x": WALL_X}, v=v, axis=1)
+    import taichi_shotcrete as ts
+
+    ts.init(arch=args.arch, precision=args.precision, threads=args.threads)
+    sim = make_sim(args.side, len(x), C.serial_arg(args))
+    sim.add_particles(x, C.R, "ball", v=v)
+    out = C.run_timed(sim, args.steps or 20000, args, "jet", {"wall_x": WALL_X})
+    return out
+
+
+def make_sim(side: float, capacity: int, serial=None):
+    """The jet's box and wall, without spheres."""
     import taichi_shotcrete as ts
     from taichi_shotcrete.simulation import Simulation
 
-    x = initial_state(args.init) if args.n == N else rsa_cylinder(args.n)
-    ts.init(arch=args.arch, precision=args.precision, threads=args.threads)
-    s = args.side
-    sim = Simulation(C.materials(), ((-0.01, -s, -s), (WALL_X + 2e-3, s, s)), capacity=len(x),
-                     dt=C.DT, skin=C.R, max_neighbors=24, max_walls=1, serial=C.serial_arg(args))
-    sim.add_particles(x, C.R, "ball", v=np.tile([V0, 0.0, 0.0], (len(x), 1)))
+    s = side
+    sim = Simulation(C.materials(), ((-0.01, -s, -s), (WALL_X + 2e-3, s, s)), capacity=capacity,
+                     dt=C.DT, skin=C.R, max_neighbors=24, max_walls=1, serial=serial)
     sim.add_wall(ts.Plane((WALL_X, 0, 0), (-1, 0, 0), "wall"))
-    out = C.run_timed(sim, args.steps or 20000, args, "jet", {"wall_x": WALL_X})
-    return out
+    return sim
 
 
 if __name__ == "__main__":

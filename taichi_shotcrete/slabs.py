@@ -9,8 +9,8 @@ Scheme ("newton off" across slab faces, forward communication only):
 
 * Every rank holds all N particles under their global indices.  Particles are dealt to ranks
   once, by equal-count slabs along ``axis`` at the start; a rank integrates its own and
-  keeps the others' that lie within W = 2 R_max + skin of its own slab as *ghosts* (active,
-  velocity fixed); the rest are inactive there.
+  keeps the others' that lie within W = 2 R_max + skin of one of its own as *ghosts* (active,
+  velocity fixed; found on a grid of cells of edge W); the rest are inactive there.
 * A pair with a ghost is computed by both ranks (each keeps the force on its own particle),
   so no force is sent back.  The pair owner rule (smaller radius, then lower index) is the
   same in every rank, so both compute it in the same order.
@@ -140,25 +140,49 @@ def deal(coord: np.ndarray, ranks: int) -> np.ndarray:
     return out
 
 
-def ghost_sets(coord: np.ndarray, active: np.ndarray, owner: np.ndarray, ranks: int, width: float):
+def _dilate(occ: np.ndarray) -> np.ndarray:
+    """Cells within one cell of an occupied one (the 3 x 3 x 3 box), axis by axis."""
+    out = occ.copy()
+    for a in range(occ.ndim):
+        grown = out.copy()
+        lo = [slice(None)] * occ.ndim
+        hi = [slice(None)] * occ.ndim
+        lo[a], hi[a] = slice(1, None), slice(None, -1)
+        grown[tuple(lo)] |= out[tuple(hi)]
+        grown[tuple(hi)] |= out[tuple(lo)]
+        out = grown
+    return out
+
+
+def ghost_sets(x: np.ndarray, active: np.ndarray, owner: np.ndarray, ranks: int, width: float):
     """(ghosts of each rank, own particles of each rank that are ghosts elsewhere).
 
-    Ghosts of rank p: active particles of other ranks within ``width`` of p's own slab
-    extent [min, max] along the axis."""
-    ghosts, sends = [], []
-    lo = np.full(ranks, np.inf)
-    hi = np.full(ranks, -np.inf)
+    Ghosts of rank p: active particles of other ranks with an active particle of p within
+    ``width``, found on a grid of cells of edge ``width`` over the active particles' box (two
+    particles closer than that lie in neighbouring cells: the cells p occupies, dilated by
+    one), so the sets stay tight when particles of different ranks mix."""
+    x = np.asarray(x, dtype=np.float64).reshape(len(owner), -1)
+    n, d = x.shape
+    empty = [np.zeros(0, dtype=np.int32) for _ in range(ranks)]
+    if not active.any():
+        return empty, list(empty)
+    lo = x[active].min(axis=0)
+    cell = np.floor((x - lo) / width).astype(np.int64) + 1  # one cell of padding below
+    cell = np.clip(cell, 0, None)
+    dims = cell[active].max(axis=0) + 2  # and above
+    cell = np.minimum(cell, dims - 1)
+    idx = tuple(cell[:, a] for a in range(d))
+    ghosts = []
+    is_ghost_somewhere = np.zeros(n, dtype=bool)
     for p in range(ranks):
-        c = coord[(owner == p) & active]
-        if c.size:
-            lo[p], hi[p] = c.min(), c.max()
-    is_ghost_somewhere = np.zeros(len(coord), dtype=bool)
-    for p in range(ranks):
-        g = np.flatnonzero((owner != p) & active & (coord >= lo[p] - width) & (coord <= hi[p] + width))
+        occ = np.zeros(tuple(dims), dtype=bool)
+        own = active & (owner == p)
+        occ[tuple(c[own] for c in idx)] = True
+        near = _dilate(occ)
+        g = np.flatnonzero(active & (owner != p) & near[idx])
         ghosts.append(g.astype(np.int32))
         is_ghost_somewhere[g] = True
-    for p in range(ranks):
-        sends.append(np.flatnonzero((owner == p) & is_ghost_somewhere).astype(np.int32))
+    sends = [np.flatnonzero((owner == p) & is_ghost_somewhere).astype(np.int32) for p in range(ranks)]
     return ghosts, sends
 
 
@@ -201,7 +225,7 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
 
         def regroup(x_all, act_all):
             """This rank's ghosts, its particles others need, and its active flags."""
-            ghosts, sends = ghost_sets(x_all[:, axis], act_all != 0, owner, ranks, width)
+            ghosts, sends = ghost_sets(x_all, act_all != 0, owner, ranks, width)
             act = (act_all != 0).astype(np.int32) * mine  # own: as published; others: off ...
             act[ghosts[rank]] = 1  # ... unless a ghost here
             return ghosts[rank], sends[rank], act

@@ -51,10 +51,21 @@ def test_deal_and_ghost_sets():
     coord = np.array([0.5, 0.1, 0.9, 0.3, 0.7, 0.2])
     owner = deal(coord, 2)
     assert owner.tolist() == [1, 0, 1, 0, 1, 0]  # three lowest to rank 0
-    ghosts, sends = ghost_sets(coord, np.ones(6, bool), owner, 2, width=0.25)
-    # rank 0 owns [0.1, 0.3]: rank 1's 0.5 is within 0.25; rank 1 owns [0.5, 0.9]: 0.3 is
-    assert ghosts[0].tolist() == [0] and ghosts[1].tolist() == [3]
-    assert sends[0].tolist() == [3] and sends[1].tolist() == [0]
+    x = np.stack([coord, np.zeros(6), np.zeros(6)], 1)
+    ghosts, sends = ghost_sets(x, np.ones(6, bool), owner, 2, width=0.25)
+    # 0.5 (rank 1) is within 0.25 of 0.3 (rank 0), and no other pair across ranks is
+    assert set(ghosts[0].tolist()) >= {0} and set(ghosts[1].tolist()) >= {3}
+    # everything a rank lists lies within two cell edges of one of its own
+    for p in range(2):
+        for g in ghosts[p]:
+            assert np.min(np.abs(coord[owner == p] - coord[g])) < 2 * 0.25
+    assert set(sends[0].tolist()) == set(ghosts[1].tolist())
+    assert set(sends[1].tolist()) == set(ghosts[0].tolist())
+    # a rank-1 particle far inside rank 0's side (mixed ranks): only its neighbours are ghosts
+    x2 = np.vstack([x, [[0.12, 0.0, 0.0]]])
+    owner2 = np.append(owner, 1)
+    ghosts2, _ = ghost_sets(x2, np.ones(7, bool), owner2, 2, width=0.05)
+    assert 6 in ghosts2[0].tolist() and 1 in ghosts2[1].tolist() and 2 not in ghosts2[0].tolist()
 
 
 @pytest.mark.parametrize("ranks", [2])
