@@ -160,7 +160,8 @@ def ghost_sets(x: np.ndarray, active: np.ndarray, owner: np.ndarray, ranks: int,
     Ghosts of rank p: active particles of other ranks with an active particle of p within
     ``width``, found on a grid of cells of edge ``width`` over the active particles' box (two
     particles closer than that lie in neighbouring cells: the cells p occupies, dilated by
-    one), so the sets stay tight when particles of different ranks mix."""
+    one) and inside p's bounding box grown by ``width``, so the sets stay tight both across a
+    flat slab face and when particles of different ranks mix."""
     x = np.asarray(x, dtype=np.float64).reshape(len(owner), -1)
     n, d = x.shape
     empty = [np.zeros(0, dtype=np.int32) for _ in range(ranks)]
@@ -179,7 +180,12 @@ def ghost_sets(x: np.ndarray, active: np.ndarray, owner: np.ndarray, ranks: int,
         own = active & (owner == p)
         occ[tuple(c[own] for c in idx)] = True
         near = _dilate(occ)
-        g = np.flatnonzero(active & (owner != p) & near[idx])
+        # and inside p's bounding box grown by width (tighter across a flat slab face)
+        box = np.ones(n, dtype=bool)
+        if own.any():
+            blo, bhi = x[own].min(axis=0) - width, x[own].max(axis=0) + width
+            box = ((x >= blo) & (x <= bhi)).all(axis=1)
+        g = np.flatnonzero(active & (owner != p) & near[idx] & box)
         ghosts.append(g.astype(np.int32))
         is_ghost_somewhere[g] = True
     sends = [np.flatnonzero((owner == p) & is_ghost_somewhere).astype(np.int32) for p in range(ranks)]
