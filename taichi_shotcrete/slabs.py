@@ -19,9 +19,11 @@ Scheme ("newton off" across slab faces, forward communication only):
   its ghosts in.
 * Whenever any rank's Verlet list is due (a particle moved more than skin/2 relative to the
   lists' common drift), every rank republishes all its own particles, the ghost sets are
-  recomputed from everyone's own slab extent, and every rank rebuilds.  The drift
-  (``neighbor/grid.py``) is set from everyone's velocities, the one a single process would
-  take, so ghost sets stay complete and the run equals the one-process run.  Own particles
+  recomputed, and every rank rebuilds.  The drift (``neighbor/grid.py``) is set from
+  everyone's velocities, the one a single process would take, so ghost sets stay complete and
+  the run equals the one-process run bitwise (tested).  One way it could part from it, still
+  correctly: a ghost's provisional move inside a rank (with its previous velocity, overwritten
+  after the exchange) may call for a rebuild one process would not have made.  Own particles
   never change rank: a run where particles travel across the box loses balance, not
   correctness.
 
@@ -90,13 +92,7 @@ def _kernels():
             for k in range(idx.shape[0]):
                 put(st, buf, b, idx[k])
 
-    @ti.kernel
-    def fetch(st: ti.template(), idx: ti.types.ndarray(), buf: ti.types.ndarray(), b: ti.i32):
-        if b >= 0:
-            for k in range(idx.shape[0]):
-                get(st, buf, b, idx[k])
-
-    return step, publish, fetch
+    return step, publish
 
 
 class _Shared:
@@ -225,7 +221,7 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
         width = 2.0 * float(r.max()) + skin
         mine = owner == rank
         own_idx = np.flatnonzero(mine).astype(np.int32)
-        step_k, publish_k, fetch_k = _kernels()
+        step_k, publish_k = _kernels()
         st = sim.state
         none = np.zeros(1, dtype=np.int32)
 
