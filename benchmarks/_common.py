@@ -91,16 +91,8 @@ def run_timed(sim, steps: int, args, scene: str, extra: dict | None = None) -> d
         "precision": args.precision,
     }
     out.update(extra or {})
-    if args.dump:
-        s = sim.state.snapshot()
-        np.savetxt(args.dump, np.hstack([s["x"], s["v"]]), fmt="%.17g")
-    if args.json:
-        print(json.dumps(out))
-    else:
-        for k, v in out.items():
-            print(f"{k:24s} {v}")
-    sys.stdout.flush()
-    return out
+    s = sim.state.snapshot() if args.dump else None
+    return report(out, args, None if s is None else (s["x"], s["v"]))
 
 
 def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None = None, v=None,
@@ -141,8 +133,13 @@ def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None =
         "precision": args.precision,
     }
     out.update(extra or {})
+    return report(out, args, (res["x"], res["v"]))
+
+
+def report(out: dict, args, final) -> dict:
+    """Print the figures (one JSON object with ``--json``) and write ``--dump``."""
     if args.dump:
-        np.savetxt(args.dump, np.hstack([res["x"], res["v"]]), fmt="%.17g")
+        np.savetxt(args.dump, np.hstack(final), fmt="%.17g")
     if args.json:
         print(json.dumps(out))
     else:
