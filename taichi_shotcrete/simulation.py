@@ -522,6 +522,7 @@ class Simulation:
             m = ti.max(self.state.n_used[None], self.walls.count[None])
             for i in range(m):
                 self._integrate_one(i)
+            self.nbr.tau[None] += self.dt[None]
         return ok
 
     def run(self, steps: int | None = None, until: float | None = None, progress: bool = False,
@@ -884,6 +885,7 @@ class Simulation:
         else:
             for i in range(n):
                 self._integrate_one(i)
+        self.nbr.tau[None] += self.dt[None]  # after the loop: one clock for every particle
 
     @ti.func
     def _integrate_one(self, i):
@@ -911,9 +913,9 @@ class Simulation:
                 self.removed_n[None] += 1
                 self.removed_m[None] += self.state.m[i]
             else:
-                # travel relative to the common drift since the build (neighbor/grid.py)
-                ref = self.nbr.x_build[i] + self.nbr.drift[None] * dt
-                self.nbr.x_build[i] = ref
+                # travel relative to the common drift since the build (neighbor/grid.py);
+                # tau counts the time since the build up to the start of this step
+                ref = self.nbr.x_build[i] + self.nbr.drift[None] * (self.nbr.tau[None] + dt)
                 if (p - ref).norm_sqr() > half * half:
                     self.rebuild[None] = 1
         if i < self.state.n_used[None]:

@@ -238,12 +238,12 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
             st.active.from_numpy(a_full)
 
         # initial ghost sets: every rank computes them from the same start
-        ghosts, sends, act = regroup(st.x.to_numpy()[:n], np.ones(n, dtype=np.int32))
+        x0, v0 = st.x.to_numpy()[:n], st.v.to_numpy()[:n]
+        ghosts, sends, act = regroup(x0, np.ones(n, dtype=np.int32))
         set_active(act)
         sim.fix(np.flatnonzero(~mine))
         # the lists' drift (neighbor/grid.py) must be one for all ranks: set it from everyone's
         # velocities, as one process would compute it, instead of from this rank's particles
-        x0, v0 = st.x.to_numpy()[:n], st.v.to_numpy()[:n]
         inside = ~((x0 < sim.lo_host).any(1) | (x0 > sim.hi_host).any(1))
         drift = NeighborSearch.drift_of(v0, inside)
         sim.external_drift = drift
@@ -269,7 +269,6 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
             need[b_out, rank] = (flags // 2) & 1
             seq[rank] = s
             _wait(seq, s, abort)
-            n_in = len(ghosts)
             if need[b_out].any():  # someone's list is due: everyone republishes and rebuilds
                 publish_k(st, own_idx, buf, b_out)
                 rseq[rank] = s
@@ -278,11 +277,10 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
                 ghosts, sends, act = regroup(x_all, buf[b_out, :n, 9])
                 set_active(act)
                 sim.nbr.drift[None] = NeighborSearch.drift_of(buf[b_out, :n, 3:6], buf[b_out, :n, 9])
-                n_in = len(ghosts)
                 sim.rebuild[None] = 1
                 regroups += 1
-            if sim.steps % sim.check_every == 0:
-                sim.check()
+            n_in = len(ghosts)
+            sim._after_step()  # host checks every check_every steps (no writers, no bonds here)
         seconds = time.perf_counter() - t_start if t_start is not None else 0.0
         # final state of own particles, and the pairs this rank owns
         final = sim.state.snapshot()
@@ -290,7 +288,7 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
         for key, dst in (("x", "FX"), ("v", "FV"), ("w", "FW")):
             sh.arrays[dst][own_idx] = final[key][:n][own_idx]
         sh.arrays["FA"][own_idx] = final["active"][:n][own_idx]
-        pp = _owned_overlaps(sim, mine)
+        pp = _owned_overlaps(sim, mine, final)
         queue.put({"rank": rank, "seconds": seconds, "regroups": regroups, "pairs": pp,
                    "ghosts": int(len(ghosts)), "own": int(mine.sum()),
                    "wall_contacts": _wall_overlaps(sim, mine), "builds": sim.nbr.builds})
@@ -303,11 +301,11 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
             sh.close()
 
 
-def _owned_overlaps(sim, mine: np.ndarray) -> int:
+def _owned_overlaps(sim, mine: np.ndarray, snap: dict) -> int:
+    """Particle-particle overlaps whose owner (the list holder) is this rank's."""
     n = sim.state.count
-    x = sim.state.x.to_numpy()[:n]
-    r = sim.state.r.to_numpy()[:n]
-    act = sim.state.active.to_numpy()[:n] != 0
+    x, r = snap["x"][:n], snap["r"][:n]
+    act = snap["active"][:n] != 0
     nn = np.minimum(sim.nbr.nbr_n.to_numpy()[:n], sim.nbr.K)
     nb = sim.nbr.nbr.to_numpy()[:n]
     count = 0
@@ -321,10 +319,7 @@ def _owned_overlaps(sim, mine: np.ndarray) -> int:
 
 
 def _wall_overlaps(sim, mine: np.ndarray) -> int:
-    _, pw = sim.contacts()
-    if pw == 0:
-        return 0
-    # particle-wall contacts of own particles only: count with the ghosts switched off
+    """Particle-wall contacts of this rank's particles: counted with the ghosts switched off."""
     n = sim.state.count
     a = sim.state.active.to_numpy()
     keep = a.copy()

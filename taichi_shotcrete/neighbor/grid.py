@@ -139,8 +139,10 @@ class NeighborSearch:
         self.hist2 = ti.Vector.field(3, real, (n, self.K))
         self.tag2 = ti.field(ti.i32, (n, self.K))
         self.x_build = ti.Vector.field(3, real, n)
-        # the reference the travel since the build is measured from moves with ``drift``
+        # the reference the travel since the build is measured from moves with ``drift``:
+        # x_build + drift * tau, tau the time since the build (advanced by the integrator)
         self.drift = ti.Vector.field(3, real, ())
+        self.tau = ti.field(real, ())
         self.v_lo = ti.Vector.field(3, real, ())
         self.v_hi = ti.Vector.field(3, real, ())
         self.drift_auto = ti.field(ti.i32, ())  # 0: the caller sets drift (slabs.py)
@@ -352,6 +354,7 @@ class NeighborSearch:
             if self.nbr_n2[i] == self.max_needed[None]:
                 self.worst[None] = i
             self.x_build[i] = self.state.x[i]
+        self.tau[None] = 0.0
         if self.drift_auto[None] != 0:
             if self.v_lo[None][0] <= self.v_hi[None][0]:
                 self.drift[None] = 0.5 * (self.v_lo[None] + self.v_hi[None])
