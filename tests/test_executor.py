@@ -91,3 +91,24 @@ def test_bad_dask_address():
     pytest.importorskip("dask.distributed")
     with pytest.raises(SettingError, match="--dask"):
         connect_dask("not an address")
+
+
+def test_model_revision_separates_stored_runs(tmp_path, monkeypatch):
+    """A run stored by an older revision of the code is not reused by a newer one."""
+    from taichi_shotcrete.shotcrete import executor
+
+    calls = []
+
+    def fn(cfg, seed, arch):
+        calls.append(seed)
+        return {"rebound_pct": float(seed), "spray_range_mm": 1.0, "wall_time_s": 0.0}
+
+    job = Job({"a": 1.0}, 3)
+    k1 = job.key
+    run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
+    run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
+    assert calls == [3]  # stored, skipped
+    monkeypatch.setattr(executor, "MODEL_REVISION", 2)
+    assert job.key != k1
+    res = run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
+    assert calls == [3, 3] and res[0]["model_revision"] == 2

@@ -90,8 +90,9 @@ def test_mass_bookkeeping_every_chunk():
     total = sc.mass.sum()
     sc.relax()
     sc.launch()
-    for _ in range(12):
-        for _ in range(100):
+    lates = []
+    for _ in range(40):  # 22 ms: through the nozzle, the flight and the impact
+        for _ in range(250):
             sc.sim.step(1)
             act = sc.sim.state.active.to_numpy()[: len(sc.mass)] != 0
             assert sc.mass[act].sum() + sc.sim.removed_mass == pytest.approx(total, rel=1e-12)
@@ -99,6 +100,13 @@ def test_mass_bookkeeping_every_chunk():
         cls = measure.classify(sc)
         parts = cls["stuck"].astype(int) + cls["rebound"] + cls["in_nozzle"]
         assert (parts == 1).all()
+        # the summary: stuck + rebounded = sprayed, and sprayed + late + in the nozzle = all
+        s = measure.summarize(sc)
+        assert s["mass_stuck_kg"] + s["mass_rebound_kg"] == pytest.approx(s["mass_sprayed_kg"], rel=1e-12)
+        assert s["mass_sprayed_kg"] + s["late_kg"] + s["in_nozzle_kg"] == pytest.approx(total, rel=1e-12)
+        lates.append(s["late_kg"])
+    # mid-flight the batch is "late" (flying towards the wall); at the end of the chunks less so
+    assert max(lates) > 0.5 * total and lates[-1] < max(lates)
 
 
 def test_cli_run_quick(tmp_path):

@@ -30,6 +30,15 @@ from pathlib import Path
 from ..errors import SettingError
 
 
+#: What a run computes from its settings and seed, as a number: bump it when the code changes
+#: a run's result without adding a setting, so stored runs of the old code are not reused.
+#: Keys hash the revision from revision 2 on; revision 1 keys (every run stored before the
+#: revision existed) hash the settings, seed and backend alone.  A change that comes with a
+#: new setting changes the keys anyway (the settings dict holds every setting): the "late"
+#: rule came with ``late_speed_m_s``.
+MODEL_REVISION = 1
+
+
 @dataclass(frozen=True)
 class Job:
     """One spraying run: the settings (``SprayConfig.as_dict()``), a seed, a backend, and a
@@ -46,8 +55,10 @@ class Job:
 
     @property
     def key(self) -> str:
-        text = json.dumps({"cfg": self.cfg, "seed": int(self.seed), "arch": self.arch}, sort_keys=True,
-                          default=float)
+        what = {"cfg": self.cfg, "seed": int(self.seed), "arch": self.arch}
+        if MODEL_REVISION > 1:
+            what["revision"] = MODEL_REVISION
+        text = json.dumps(what, sort_keys=True, default=float)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
@@ -175,7 +186,7 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
                 f" details in {store / (stem(job) + '.failed.txt')}")
 
         def finished(job: Job, res: dict, running: int) -> None:
-            res = dict(res) | {"key": job.key, "tag": job.tag, "seed": job.seed}
+            res = dict(res) | {"key": job.key, "tag": job.tag, "seed": job.seed, "model_revision": MODEL_REVISION}
             _write_json(store / f"{stem(job)}.json", res)
             results[job.key] = res
             done = len(results)

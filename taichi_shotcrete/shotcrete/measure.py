@@ -9,6 +9,10 @@ Rules (documented choices; the paper gives none):
 * **Sprayed mass** W1 + W2 is the mass that left the nozzle outlet at some time (x > 0, or
   removed); particles that never left it are reported apart (``in_nozzle_kg``); one that
   flew back into the nozzle has rebounded.
+* **Late**: a particle that left the nozzle, is not stuck and at the end still flies towards
+  the wall (v_x > 0.5 m/s, x < wall - 2 r_max) has not arrived: the run does not wait for
+  particles slower than ``late_speed_m_s`` (the tail of a plug the cone held back).  Its mass is
+  reported apart (``late_kg``) and left out of W1 + W2, as the mass that never left the nozzle.
 * **Rebound rate** n = W1 / (W1 + W2), by mass (paper eq. 1), in percent.
 * **Spray range**: the diameter of the circle on the wall, centred on the deposit's centre of
   mass, that holds ``range_mass_fraction`` (95 %) of the deposited mass [mm].
@@ -105,7 +109,13 @@ def summarize(scene) -> dict:
     """The run's figures: rebound rate, spray range, splits by phase and size."""
     cls = classify(scene)
     m = scene.mass
-    sprayed = ~cls["in_nozzle"]
+    snap = scene.sim.state.snapshot()
+    x, v = snap["x"][: len(m)], snap["v"][: len(m)]
+    act = snap["active"][: len(m)] != 0
+    D = scene.cfg.spray_distance_m
+    late = cls["rebound"] & act & (x[:, 0] > 0.0) & (x[:, 0] < D - 2 * float(scene.r.max())) & (v[:, 0] > 0.5)
+    cls = dict(cls, rebound=cls["rebound"] & ~late)
+    sprayed = ~cls["in_nozzle"] & ~late
     rng_mm, profile = spray_range(scene, cls["stuck"], m)
     out = {
         "rebound_pct": _pct(m[cls["rebound"]].sum(), m[sprayed].sum()),
@@ -114,6 +124,7 @@ def summarize(scene) -> dict:
         "mass_stuck_kg": float(m[cls["stuck"]].sum()),
         "mass_rebound_kg": float(m[cls["rebound"]].sum()),
         "in_nozzle_kg": float(m[cls["in_nozzle"]].sum()),
+        "late_kg": float(m[late].sum()),
         "removed_kg": scene.sim.removed_mass,
         "radial_profile": profile,
     }

@@ -94,6 +94,7 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
     out["wall_time_s"] = float(sum(r["wall_time_s"] for r in runs))
     out["wall_time_per_run_s"] = float(np.mean([r["wall_time_s"] for r in runs]))
     out["in_nozzle_kg"] = float(np.mean([r["in_nozzle_kg"] for r in runs]))
+    out["late_kg"] = float(np.mean([r.get("late_kg", 0.0) for r in runs]))
     out["aggregate_size_is"] = cfg.aggregate_size_is
     out["per_seed"] = [{k: r[k] for k in ("seed", "rebound_pct", "spray_range_mm", "particles", "steps",
                                           "simulated_s", "stop_reason", "wall_time_s")} for r in runs]

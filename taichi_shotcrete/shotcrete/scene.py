@@ -11,7 +11,8 @@ Order of a run (PHYSICS.md §4):
    mortar-wall) between particles that have left the nozzle outlet (``bond_in_nozzle``
    lets them bond inside too).  The nozzle is its own material ("nozzle"): the wall's linear
    contact, no bonds;
-4. run until nothing moves towards the wall any more, then ``settle_s`` more, and until the
+4. run until nothing moves towards the wall any more (faster than ``late_speed_m_s``), then
+   ``settle_s`` more, and until the
    deposit is at rest (its mass-weighted median speed below ``rest_speed_m_s`` and the stuck
    set unchanged over a chunk of 250 steps), or ``max_time_s``;
 5. measure (``measure.py``).
@@ -268,7 +269,11 @@ class SprayScene:
                 stuck_now = measure.classify(self)["stuck"] if sim.steps % (8 * chunk) == 0 else None
                 if stuck_now is not None:
                     in_flight &= ~stuck_now
-            # stragglers under 0.5 % of the mass are not waited for (they count as rebound)
+            # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
+            # the wall slower than late_speed_m_s (the tail of a plug the cone held back, which
+            # at 2 m/s would take 0.3-0.5 s to cross; if still in flight at the end they are
+            # "late" and left out of the sprayed mass, measure.py)
+            in_flight &= vs[:, 0] >= c.late_speed_m_s
             if arrived_at is None and self.mass[: len(in_flight)][in_flight].sum() < 0.005 * self.mass.sum():
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
