@@ -452,8 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_runtime(lp)
     lp.set_defaults(func=cmd_loop)
     sy = sub.add_parser("synth", help="synthetic 'measured' data from the simulator with an effect switched on")
-    sy.add_argument("--effect", default="none", help="a candidate effect (air_jet, cushion, rolling_resistance, "
-                                                     "angle_coupling) or none")
+    sy.add_argument("--effect", default="none", help="a candidate effect (air_jet, cushion, itz, "
+                                                     "rolling_resistance, angle_coupling) or none")
     sy.add_argument("--set", action="append", metavar="KEY=VALUE", help="the effect's settings (and any others)")
     sy.add_argument("--noise", type=float, default=0.0, help="Gaussian noise on the rebound [pp] (default 0)")
     sy.add_argument("--range-noise", type=float, default=None, help="noise on the range [mm] (default 10 x --noise)")

@@ -287,7 +287,7 @@ def test_defaults_are_off_and_registry_matches_settings():
 
     cfg = SprayConfig().validate()
     assert cfg.exit_speed_m_s == cfg.speed_m_s and cfg.divergence_half_angle_deg == 0.0
-    assert set(CANDIDATES) == {"air_jet", "cushion", "rolling_resistance", "angle_coupling"}
+    assert set(CANDIDATES) == {"air_jet", "cushion", "itz", "rolling_resistance", "angle_coupling"}
     for name, cand in CANDIDATES.items():
         assert cand.name == name and cand.description
         for key, off in {**cand.off, **cand.fixed}.items():
@@ -345,6 +345,21 @@ def test_cushion_and_rolling_reach_the_contact_table(base_scene):
     assert ten[ix("mortar"), ix("wall")] == 0.25 * mw0.ten
 
 
+def test_itz_scales_only_the_aggregate_mortar_bond(base_scene):
+    t0 = base_scene.table
+    s = scene(itz_bond_scale=0.3)
+    t = s.table
+    ix = t.index
+    am0, am = t0.bond(ix("aggregate"), ix("mortar")), t.bond(ix("aggregate"), ix("mortar"))
+    assert (am.ten, am.coh) == (0.3 * am0.ten, 0.3 * am0.coh)
+    assert (am.kn, am.ks, am.lam) == (am0.kn, am0.ks, am0.lam)
+    for a, b in (("mortar", "mortar"), ("mortar", "wall")):
+        assert t.bond(ix(a), ix(b)) == t0.bond(ix(a), ix(b))
+    ten = s.sim.pb_ten.to_numpy()  # the Taichi field the bond law reads, both orders of the pair
+    assert ten[ix("aggregate"), ix("mortar")] == ten[ix("mortar"), ix("aggregate")] == 0.3 * am0.ten
+    assert ten[ix("mortar"), ix("mortar")] == t0.bond(ix("mortar"), ix("mortar")).ten
+
+
 def test_angle_coupling_launch_velocities():
     from taichi_shotcrete.shotcrete import SprayConfig
     from taichi_shotcrete.shotcrete.effect_settings import launch_velocities
@@ -385,7 +400,7 @@ def test_angle_coupling_launch_velocities():
 
 @pytest.mark.parametrize("key, value", [
     ("air_jet_speed_m_s", "-1"), ("air_jet_core_B", "50"), ("air_jet_spread", "0"),
-    ("air_drag_still", "maybe"), ("rolling_friction", "-0.1"), ("cushion_wall_bond_scale", "-1"),
+    ("air_drag_still", "maybe"), ("rolling_friction", "-0.1"), ("cushion_wall_bond_scale", "-1"), ("itz_bond_scale", "-0.5"),
     ("cushion_wall_damping_scale", "2.5"), ("angle_speed_coeff_per_deg", "0.5"),
     ("angle_speed_coeff_per_deg", "-0.2"), ("angle_ref_deg", "0"), ("angle_divergence_coeff", "4"),
     ("angle_divergence_coeff", "2.9"),

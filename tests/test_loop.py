@@ -33,6 +33,8 @@ def fake_run(cfg, seed, arch):
     cw = cfg["cushion_wall_bond_scale"] - 1.0  # stronger wall bond: less rebound close up
     rb -= 3.0 * cw / d
     sr += 10.0 * (cfg["cushion_wall_damping_scale"] - 1.0)
+    itz = cfg["itz_bond_scale"] - 1.0  # weaker paste around aggregate: more rebound, most for big stones
+    rb -= 8.0 * itz * (a / 10.0) ** 2
     mur = cfg["rolling_friction"]  # rolling resistance: narrower deposit, more for big aggregate
     sr -= 150.0 * mur * a / 10.0
     rb -= 4.0 * mur
@@ -77,6 +79,7 @@ def _total(err):
     ("air_jet", {"air_jet_speed_m_s": 40.0}),
     ("cushion", {"cushion_wall_bond_scale": 1.8}),
     ("rolling_resistance", {"rolling_friction": 0.2}),
+    ("itz", {"itz_bond_scale": 0.4}),
     ("angle_coupling", {"angle_speed_coeff_per_deg": 0.04}),
 ])
 def test_each_effect_is_traced_back(tmp_path, effect, settings):

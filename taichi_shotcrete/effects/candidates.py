@@ -65,6 +65,17 @@ CANDIDATES: dict[str, Candidate] = {
         ranges={"cushion_wall_bond_scale": (0.2, 2.0), "cushion_wall_damping_scale": (0.5, 1.5)},
         off={"cushion_wall_bond_scale": 1.0, "cushion_wall_damping_scale": 1.0},
     ),
+    "itz": Candidate(
+        name="itz",
+        description=(
+            "Weak interfacial transition zone: the paste next to an aggregate is weaker than "
+            "the bulk paste (Scrivener et al. 2004), so the paste holds aggregate less well "
+            "than it holds itself. Scales the aggregate-mortar bond strengths (pb_ten, "
+            "pb_coh) relative to Table 6; mortar-mortar and mortar-wall bonds unchanged."
+        ),
+        ranges={"itz_bond_scale": (0.2, 1.0)},
+        off={"itz_bond_scale": 1.0},
+    ),
     "rolling_resistance": Candidate(
         name="rolling_resistance",
         description=(

@@ -19,6 +19,11 @@ the identity at the default settings, so a default run is the paper's model.
   linear spring-dashpot the normal restitution is e = exp(-pi beta / sqrt(1 - beta^2))
   (the textbook result; Schwager & Pöschel 2007, Granular Matter 9, 465, discuss when it
   holds), so a damping scale below 1 makes the bare wall bouncier.  The nozzle pairs are not scaled.
+* Weak interfacial transition zone (``itz_bond_scale``): the paste next to an aggregate is
+  more porous and weaker than the bulk paste (Scrivener, Crumbie & Laugesen 2004, Interface
+  Science 12, 411-421), and Armelin & Banthia's rebound theory (1998) makes rebound mostly
+  aggregate that the paste fails to hold.  The aggregate-mortar pb_ten and pb_coh are x
+  ``itz_bond_scale``; the mortar-mortar and mortar-wall bonds keep their values.
 * Contraction angle coupling (``angle_speed_coeff_per_deg``, ``angle_ref_deg``,
   ``angle_divergence_coeff``): at launch every particle gets the axial velocity
   ``exit_speed_m_s`` = speed_m_s (1 + k (angle - angle_ref)) and, with a divergence
@@ -47,7 +52,7 @@ DIVERGENCE_STREAM = 7  # numpy seed sequence (seed, 7) for the launch directions
 
 
 def apply_candidate_contacts(table: MaterialTable, c: SprayConfig) -> None:
-    """Rolling friction and the cushion scales on the contact table, in place (call after
+    """Rolling friction, the cushion scales and the ITZ scale on the contact table, in place (call after
     the nozzle pairs are copied from the wall pairs, so the nozzle is left as it is)."""
     if c.rolling_friction != 0.0:
         for a in PARTICLE_MATERIALS:
@@ -68,6 +73,15 @@ def apply_candidate_contacts(table: MaterialTable, c: SprayConfig) -> None:
         bp = table.bond(table.index("mortar"), w)
         if bp is not None:
             table.set_bond("mortar", "wall", dataclasses.replace(bp, ten=bp.ten * s, coh=bp.coh * s))
+    _apply_itz(table, c)
+
+
+def _apply_itz(table: MaterialTable, c: SprayConfig) -> None:
+    if c.itz_bond_scale != 1.0:
+        s = c.itz_bond_scale
+        bp = table.bond(table.index("aggregate"), table.index("mortar"))
+        if bp is not None:
+            table.set_bond("aggregate", "mortar", dataclasses.replace(bp, ten=bp.ten * s, coh=bp.coh * s))
 
 
 def make_air_jet(c: SprayConfig) -> AirJet:

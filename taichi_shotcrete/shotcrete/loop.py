@@ -490,6 +490,8 @@ DEFAULT_CASES = (
     ("cushion", {"cushion_wall_bond_scale": 0.5}),
     ("rolling_resistance", {"rolling_friction": 0.3}),
     ("rolling_resistance", {"rolling_friction": 0.1}),
+    ("itz", {"itz_bond_scale": 0.2}),
+    ("itz", {"itz_bond_scale": 0.5}),
     ("angle_coupling", {"angle_speed_coeff_per_deg": 0.05}),
     ("angle_coupling", {"angle_divergence_coeff": 1.0}),
     ("angle_coupling", {"angle_divergence_coeff": 0.5}),
