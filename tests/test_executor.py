@@ -112,3 +112,12 @@ def test_model_revision_separates_stored_runs(tmp_path, monkeypatch):
     assert job.key != k1
     res = run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
     assert calls == [3, 3] and res[0]["model_revision"] == 2
+
+
+def test_added_setting_off_keeps_the_key():
+    """A setting added later, at its off value, leaves the key of a run as it was."""
+    cfg = preset("quick").as_dict()
+    old = {k: v for k, v in cfg.items() if k != "itz_bond_scale"}
+    assert cfg["itz_bond_scale"] == 1.0
+    assert Job(cfg, 1).key == Job(old, 1).key
+    assert Job(cfg | {"itz_bond_scale": 0.5}, 1).key != Job(old, 1).key

@@ -38,6 +38,11 @@ from ..errors import SettingError
 #: rule came with ``late_speed_m_s``.
 MODEL_REVISION = 1
 
+#: Settings added after runs were first stored, with the value that leaves a run as it was
+#: (an effect switched off).  At that value they are left out of the key, so adding a
+#: setting does not orphan the stored runs that do not use it.
+ADDED_SETTINGS_OFF = {"itz_bond_scale": 1.0}
+
 
 @dataclass(frozen=True)
 class Job:
@@ -55,7 +60,8 @@ class Job:
 
     @property
     def key(self) -> str:
-        what = {"cfg": self.cfg, "seed": int(self.seed), "arch": self.arch}
+        cfg = {k: v for k, v in self.cfg.items() if not (k in ADDED_SETTINGS_OFF and v == ADDED_SETTINGS_OFF[k])}
+        what = {"cfg": cfg, "seed": int(self.seed), "arch": self.arch}
         if MODEL_REVISION > 1:
             what["revision"] = MODEL_REVISION
         text = json.dumps(what, sort_keys=True, default=float)
