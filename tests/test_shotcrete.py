@@ -109,6 +109,29 @@ def test_mass_bookkeeping_every_chunk():
     assert max(lates) > 0.5 * total and lates[-1] < max(lates)
 
 
+def test_arrival_waits_for_slow_particles_unless_few():
+    """The run does not wait for slow particles (< late_speed_m_s) while they are at most
+    late_max_fraction of the batch, and waits for fast ones down to 0.5 % of it."""
+    from taichi_shotcrete.shotcrete.scene import arrived
+
+    cfg = preset("quick")  # late_speed_m_s 5, late_max_fraction 0.05
+    m = np.full(1000, 1e-3)
+    vx = np.where(np.arange(1000) < 500, 2.0, 15.0)  # 0..499 slow, 500.. fast
+
+    def flying(n_slow, n_fast):
+        f = np.zeros(1000, bool)
+        f[:n_slow] = True
+        f[500:500 + n_fast] = True
+        return f
+
+    assert arrived(m, flying(49, 4), vx, cfg)  # 4.9 % slow, 0.4 % fast
+    assert not arrived(m, flying(51, 0), vx, cfg)  # 5.1 % slow: that is the spray, wait
+    assert not arrived(m, flying(0, 6), vx, cfg)  # 0.6 % fast
+    assert not arrived(m, flying(1, 0), vx, cfg.with_settings({"late_max_fraction": 0.0}))
+    assert arrived(m, flying(0, 0), vx, cfg.with_settings({"late_max_fraction": 0.0}))
+    assert not arrived(m, flying(49, 0), vx, cfg.with_settings({"late_speed_m_s": 1.0}))  # now fast
+
+
 def test_cli_run_quick(tmp_path):
     p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
                         "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",

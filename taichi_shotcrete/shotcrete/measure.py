@@ -11,7 +11,8 @@ Rules (documented choices; the paper gives none):
   flew back into the nozzle has rebounded.
 * **Late**: a particle that left the nozzle, is not stuck and at the end still flies towards
   the wall (v_x > 0.5 m/s, x < wall - 2 r_max) has not arrived: the run does not wait for
-  particles slower than ``late_speed_m_s`` (the tail of a plug the cone held back).  Its mass is
+  particles slower than ``late_speed_m_s`` while they are at most ``late_max_fraction`` of
+  the batch (the tail of a plug the cone held back; ``scene.arrived``).  Its mass is
   reported apart (``late_kg``) and left out of W1 + W2, as the mass that never left the nozzle.
 * **Rebound rate** n = W1 / (W1 + W2), by mass (paper eq. 1), in percent.
 * **Spray range**: the diameter of the circle on the wall, centred on the deposit's centre of

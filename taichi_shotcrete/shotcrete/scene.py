@@ -11,7 +11,8 @@ Order of a run (PHYSICS.md §4):
    mortar-wall) between particles that have left the nozzle outlet (``bond_in_nozzle``
    lets them bond inside too).  The nozzle is its own material ("nozzle"): the wall's linear
    contact, no bonds;
-4. run until nothing moves towards the wall any more (faster than ``late_speed_m_s``), then
+4. run until nothing moves towards the wall any more (faster than ``late_speed_m_s``, or slower
+   but more than ``late_max_fraction`` of the batch: ``arrived``), then
    ``settle_s`` more, and until the
    deposit is at rest (its mass-weighted median speed below ``rest_speed_m_s`` and the stuck
    set unchanged over a chunk of 250 steps), or ``max_time_s``;
@@ -35,6 +36,15 @@ from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, solid_fractions
 from .settings import SprayConfig
 
 SIDE_M = 0.6  # domain half width across the jet [m]; particles beyond are removed (rebound)
+
+
+def arrived(mass: np.ndarray, in_flight: np.ndarray, vx: np.ndarray, c: SprayConfig) -> bool:
+    """Has the batch arrived?  True when the particles flying towards the wall at
+    ``late_speed_m_s`` or faster hold under 0.5 % of the batch mass and the slower ones at most
+    ``late_max_fraction`` of it."""
+    total = mass.sum()
+    fast = in_flight & (vx >= c.late_speed_m_s)
+    return bool(mass[fast].sum() < 0.005 * total and mass[in_flight & ~fast].sum() <= c.late_max_fraction * total)
 
 
 class SprayScene:
@@ -270,11 +280,13 @@ class SprayScene:
                 if stuck_now is not None:
                     in_flight &= ~stuck_now
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
-            # the wall slower than late_speed_m_s (the tail of a plug the cone held back, which
-            # at 2 m/s would take 0.3-0.5 s to cross; if still in flight at the end they are
-            # "late" and left out of the sprayed mass, measure.py)
-            in_flight &= vs[:, 0] >= c.late_speed_m_s
-            if arrived_at is None and self.mass[: len(in_flight)][in_flight].sum() < 0.005 * self.mass.sum():
+            # the wall slower than late_speed_m_s while they are at most late_max_fraction of
+            # the batch (the tail of a plug the cone held back, which at 2 m/s would take
+            # 0.3-0.5 s to cross; if still in flight at the end they are "late" and left out of
+            # the sprayed mass, measure.py).  A larger slow mass is waited for: it is the spray.
+            # (Between the stuck checks every 8 chunks the slow set may hold parts of the
+            # deposit that move towards the wall, so it is overestimated: the run waits.)
+            if arrived_at is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c):
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
                 # at rest: the deposit's mass-weighted median speed is below rest_speed_m_s and

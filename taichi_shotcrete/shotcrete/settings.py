@@ -57,6 +57,7 @@ class SprayConfig:
     settle_s: float = 0.05
     rest_speed_m_s: float = 0.5
     late_speed_m_s: float = 5.0  # in-flight particles slower than this are not waited for (measure.py)
+    late_max_fraction: float = 0.05  # ... while their mass is at most this share of the batch
     max_time_s: float = 1.0
     dt_safety: float = 0.5
     # measurement
@@ -142,6 +143,7 @@ class SprayConfig:
         rng("settle_s", 0.0, 5.0, "s")
         rng("rest_speed_m_s", 0.0, 10.0, "m/s")
         rng("late_speed_m_s", 0.0, 100.0, "m/s (0: wait for every particle in flight)")
+        rng("late_max_fraction", 0.0, 1.0, "(of the batch mass; 0: wait for every particle in flight)")
         rng("max_time_s", 0.01, 100.0, "s")
         rng("dt_safety", 0.01, 1.0)
         rng("range_mass_fraction", 0.5, 1.0)
