@@ -110,6 +110,10 @@ def cmd_run(args) -> int:
     print(f"rebound {summ['rebound_pct']:.2f} % +- {summ['rebound_pct_ci95']:.2f}  "
           f"spray range {summ['spray_range_mm']:.0f} mm +- {summ['spray_range_mm_ci95']:.0f}  "
           f"({summ['seeds']} seeds, 95 % CI)  -> {os.path.join(out, 'summary.json')}", file=args.out_stream)
+    if summ["in_nozzle_kg"] > 0 or summ["late_kg"] > 0:
+        print(f"  not in the sprayed mass (mean a run): {summ['in_nozzle_kg']:.4f} kg never left the nozzle, "
+              f"{summ['late_kg']:.4f} kg still flying slowly towards the wall at the end (late)",
+              file=sys.stderr, flush=True)
     return 0
 
 
