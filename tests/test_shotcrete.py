@@ -130,6 +130,14 @@ def test_arrival_waits_for_slow_particles_unless_few():
     assert not arrived(m, flying(1, 0), vx, cfg.with_settings({"late_max_fraction": 0.0}))
     assert arrived(m, flying(0, 0), vx, cfg.with_settings({"late_max_fraction": 0.0}))
     assert not arrived(m, flying(49, 0), vx, cfg.with_settings({"late_speed_m_s": 1.0}))  # now fast
+    # a plug in the nozzle: 10 % of the batch, at rest it is not waited for, moving on it is
+    nozzle = np.zeros(1000, bool)
+    nozzle[900:] = True
+    v = vx.copy()
+    v[900:] = 0.05
+    assert arrived(m, flying(0, 0), v, cfg, nozzle)
+    v[900:] = 1.0
+    assert not arrived(m, flying(0, 0), v, cfg, nozzle)
 
 
 def test_cli_run_quick(tmp_path):

@@ -12,8 +12,8 @@ Order of a run (PHYSICS.md §4):
    lets them bond inside too).  The nozzle is its own material ("nozzle"): the wall's linear
    contact, no bonds;
 4. run until nothing moves towards the wall any more (faster than ``late_speed_m_s``, or slower
-   but more than ``late_max_fraction`` of the batch: ``arrived``), then
-   ``settle_s`` more, and until the
+   but more than ``late_max_fraction`` of the batch, a plug moving on in the nozzle
+   included: ``arrived``), then ``settle_s`` more, and until nothing is coming and the
    deposit is at rest (its mass-weighted median speed below ``rest_speed_m_s`` and the stuck
    set unchanged over a chunk of 250 steps), or ``max_time_s``;
 5. measure (``measure.py``).
@@ -38,13 +38,21 @@ from .settings import SprayConfig
 SIDE_M = 0.6  # domain half width across the jet [m]; particles beyond are removed (rebound)
 
 
-def arrived(mass: np.ndarray, in_flight: np.ndarray, vx: np.ndarray, c: SprayConfig) -> bool:
+def arrived(mass: np.ndarray, in_flight: np.ndarray, vx: np.ndarray, c: SprayConfig,
+            in_nozzle: np.ndarray | None = None) -> bool:
     """Has the batch arrived?  True when the particles flying towards the wall at
     ``late_speed_m_s`` or faster hold under 0.5 % of the batch mass and the slower ones at most
-    ``late_max_fraction`` of it."""
+    ``late_max_fraction`` of it.  Material still in the nozzle (``in_nozzle``) counts as slow
+    when it moves on (mass-weighted mean v_x above 0.5 m/s): a plug the cone holds back and
+    then lets go is still to come; a plug at rest is not."""
     total = mass.sum()
     fast = in_flight & (vx >= c.late_speed_m_s)
-    return bool(mass[fast].sum() < 0.005 * total and mass[in_flight & ~fast].sum() <= c.late_max_fraction * total)
+    slow = mass[in_flight & ~fast].sum()
+    if in_nozzle is not None and in_nozzle.any():
+        m = mass[in_nozzle]
+        if float((m * vx[in_nozzle]).sum() / m.sum()) > 0.5:
+            slow += m.sum()
+    return bool(mass[fast].sum() < 0.005 * total and slow <= c.late_max_fraction * total)
 
 
 class SprayScene:
@@ -286,7 +294,8 @@ class SprayScene:
             # the sprayed mass, measure.py).  A larger slow mass is waited for: it is the spray.
             # (Between the stuck checks every 8 chunks the slow set may hold parts of the
             # deposit that move towards the wall, so it is overestimated: the run waits.)
-            if arrived_at is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c):
+            nozzle = act & (xs[:, 0] <= 0.0)
+            if arrived_at is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle):
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
                 # at rest: the deposit's mass-weighted median speed is below rest_speed_m_s and
@@ -301,7 +310,9 @@ class SprayScene:
                 ms = self.mass[stuck]
                 o = np.argsort(speed)
                 median = speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(ms[o]) / ms.sum(), 0.5)))]
-                if median < c.rest_speed_m_s and key == last_stuck:
+                # ... and nothing new coming (a plug let go after the arrival)
+                coming = not arrived(self.mass[: len(in_flight)], in_flight & ~stuck, vs[:, 0], c, nozzle)
+                if median < c.rest_speed_m_s and key == last_stuck and not coming:
                     stop_reason = "deposit at rest"
                     break
                 last_stuck = key
