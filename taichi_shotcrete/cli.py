@@ -224,7 +224,7 @@ def cmd_calibrate(args) -> int:
     dask = _dask(args)
     rep = calibrate(groups, base, out, params=params, points=points, seeds=seeds, check_seeds=check,
                     weights=(args.weight_rebound, args.weight_range), workers=args.workers, dask=dask,
-                    arch=args.arch, log=_log)
+                    arch=args.arch, log=_log, store=args.store)
     o = args.out_stream
     print(f"fitted: {', '.join(f'{k} = {v:.4g}' for k, v in rep['fitted'].items())}", file=o)
     print(f"in-sample MAE: rebound {rep['in_sample_mae_rebound_pp']:.2f} pp, range {rep['in_sample_mae_range_mm']:.1f} mm;"
@@ -423,6 +423,8 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--weight-range", type=float, default=1.0, help="weight of (range error / 10 mm)^2")
     ca.add_argument("--params", default=None, help="TOML [settings] applied before the fit")
     ca.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
+    ca.add_argument("--store", default=None, help="folder of stored runs (default OUT/runs; share it with loop, "
+                                                  "or between fits of different designs)")
     _add_batch(ca)
     _add_runtime(ca)
     ca.set_defaults(func=cmd_calibrate)

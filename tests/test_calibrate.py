@@ -134,13 +134,16 @@ def test_quick_calibration_cli_with_real_runs(tmp_path):
             "--set", "max_time_s=0.06"]
     p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "calibrate", "--quick", "--data", str(data),
                         "--out", str(tmp_path / "cal"), "--param", "bond_strength_scale=10:60", "--points", "3",
-                        "--check-seeds", "2"] + tiny, capture_output=True, text=True, timeout=1200)
+                        "--check-seeds", "2", "--store", str(tmp_path / "shared")] + tiny,
+                       capture_output=True, text=True, timeout=1200)
     assert p.returncode == 0, p.stderr[-3000:]
     rep = json.loads((tmp_path / "cal" / "report.json").read_text())
     for key in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp", "loo_mae_range_mm"):
         assert np.isfinite(rep[key]) and rep[key] >= 0
     assert 10 <= rep["fitted"]["bond_strength_scale"] <= 60
     assert rep["runs"] == 3 * 2 + 2 * 2
+    # the runs went to --store, not to OUT/runs
+    assert len(list((tmp_path / "shared").glob("*.json"))) == rep["runs"] and not (tmp_path / "cal" / "runs").exists()
     assert len(rep["groups"]) == 2 and all(np.isfinite(g["rebound_pct_ci95"]) for g in rep["groups"])
     assert "leave-one-group-out" in p.stdout
 
