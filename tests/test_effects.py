@@ -360,6 +360,39 @@ def test_itz_scales_only_the_aggregate_mortar_bond(base_scene):
     assert ten[ix("mortar"), ix("mortar")] == t0.bond(ix("mortar"), ix("mortar")).ten
 
 
+def test_itz_bond_breaks_at_the_scaled_strength(base_scene):
+    """An aggregate and a mortar ball bonded with the scene's table at itz_bond_scale 0.3,
+    pulled apart at constant speed: the bond breaks in tension at 0.3 sigma_c A
+    (A = pi (lambda min(R1, R2))^2), to within one step's force increment."""
+    from taichi_shotcrete.simulation import Simulation
+
+    s = scene(itz_bond_scale=0.3)
+    t = s.table
+    bp = t.bond(t.index("aggregate"), t.index("mortar"))
+    t0 = base_scene.table
+    ref = t0.bond(t0.index("aggregate"), t0.index("mortar"))  # Table 6 as read, no ITZ
+    sim = Simulation(t, ((-0.02, -0.02, -0.02), (0.02, 0.02, 0.02)), capacity=2, max_bonds=4, dt_safety=0.5)
+    r = 2.5e-3
+    sim.add_particles([[-r, 0, 0]], r, "aggregate")
+    sim.add_particles([[r, 0, 0]], r, "mortar")
+    assert sim.install_bonds(-1e-9, 1e-9) == 1
+    sim.fix([0, 1])
+    udot = 0.05
+    sim.state.v[1] = (udot, 0.0, 0.0)
+    area = math.pi * (bp.lam * r) ** 2
+    dt = float(sim.dt[None])
+    peak = 0.0
+    for _ in range(200000):
+        if int(sim.b_state[0, 0]) != 1:
+            break
+        peak = max(peak, -float(sim.b_fn[0, 0]))
+        sim.step(1)
+    assert sim.bond_counts()["broken_tension"] == 1
+    inc = bp.kn * area * udot * dt
+    assert bp.ten == pytest.approx(0.3 * ref.ten, rel=1e-15)
+    assert abs(peak - bp.ten * area) <= inc + 1e-12 * bp.ten * area
+
+
 def test_angle_coupling_launch_velocities():
     from taichi_shotcrete.shotcrete import SprayConfig
     from taichi_shotcrete.shotcrete.effect_settings import launch_velocities
