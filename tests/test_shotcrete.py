@@ -140,6 +140,25 @@ def test_arrival_waits_for_slow_particles_unless_few():
     assert not arrived(m, flying(0, 0), v, cfg, nozzle)
 
 
+def test_deposit_at_rest_sees_a_sliding_layer():
+    """Rattling in all directions is rest; a part of the layer sliding down the wall is not,
+    even when most of the deposit is still (median speed 0)."""
+    from taichi_shotcrete.shotcrete.scene import deposit_at_rest
+
+    cfg = preset("quick")  # rest_speed_m_s 0.5, rest_com_speed_m_s 0.05
+    rng = np.random.default_rng(1)
+    n = 4000
+    m = rng.uniform(1e-4, 1e-3, n)
+    d = rng.normal(size=(n, 3))
+    v = 0.3 * d / np.linalg.norm(d, axis=1)[:, None]  # |v| = 0.3 m/s, random directions
+    assert deposit_at_rest(m, v, cfg)
+    assert not deposit_at_rest(m, 2.0 * v, cfg)  # median 0.6 m/s
+    v2 = np.zeros((n, 3))
+    v2[: int(0.4 * n), 2] = -0.5  # 40 % of the layer slides down at 0.5 m/s
+    assert not deposit_at_rest(m, v2, cfg)
+    assert deposit_at_rest(m, v2, cfg.with_settings({"rest_com_speed_m_s": 1.0}))  # the median alone
+
+
 def test_cli_run_quick(tmp_path):
     p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
                         "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",

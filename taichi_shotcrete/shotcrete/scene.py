@@ -14,7 +14,8 @@ Order of a run (PHYSICS.md §4):
 4. run until nothing moves towards the wall any more (faster than ``late_speed_m_s``, or slower
    but more than ``late_max_fraction`` of the batch, a plug moving on in the nozzle
    included: ``arrived``), then ``settle_s`` more, and until nothing is coming and the
-   deposit is at rest (its mass-weighted median speed below ``rest_speed_m_s`` and the stuck
+   deposit is at rest (``deposit_at_rest``: its mass-weighted median speed below
+   ``rest_speed_m_s``, its centre of mass slower than ``rest_com_speed_m_s``, and the stuck
    set unchanged over a chunk of 250 steps), or ``max_time_s``;
 5. measure (``measure.py``).
 """
@@ -53,6 +54,19 @@ def arrived(mass: np.ndarray, in_flight: np.ndarray, vx: np.ndarray, c: SprayCon
         if float((m * vx[in_nozzle]).sum() / m.sum()) > 0.5:
             slow += m.sum()
     return bool(mass[fast].sum() < 0.005 * total and slow <= c.late_max_fraction * total)
+
+
+def deposit_at_rest(mass: np.ndarray, v: np.ndarray, c: SprayConfig) -> bool:
+    """Is the deposit (the stuck particles' masses and velocities) at rest?  Its mass-weighted
+    median speed is below ``rest_speed_m_s`` (not the largest speed: a bonded ball rattles
+    undamped in the deposit for long after it has settled) and its centre of mass moves slower
+    than ``rest_com_speed_m_s`` (a part of the layer sliding down the wall moves it; rattling
+    in all directions does not)."""
+    speed = np.linalg.norm(v, axis=1)
+    o = np.argsort(speed)
+    median = speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(mass[o]) / mass.sum(), 0.5)))]
+    com = float(np.linalg.norm((mass[:, None] * v).sum(0)) / mass.sum())
+    return bool(median < c.rest_speed_m_s and com < c.rest_com_speed_m_s)
 
 
 class SprayScene:
@@ -298,21 +312,15 @@ class SprayScene:
             if arrived_at is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle):
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
-                # at rest: the deposit's mass-weighted median speed is below rest_speed_m_s and
-                # the stuck set is the one of the previous chunk.  (Not the largest speed: a
-                # bonded ball rattles undamped in the deposit for long after it has settled.)
+                # at rest (deposit_at_rest) and the stuck set is the one of the previous chunk
                 stuck = measure.classify(self)["stuck"]
-                speed = np.linalg.norm(vs[stuck], axis=1)
                 key = int(stuck.sum()), float(self.mass[stuck].sum())
-                if speed.size == 0:
+                if not stuck.any():
                     stop_reason = "deposit at rest"
                     break
-                ms = self.mass[stuck]
-                o = np.argsort(speed)
-                median = speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(ms[o]) / ms.sum(), 0.5)))]
                 # ... and nothing new coming (a plug let go after the arrival)
                 coming = not arrived(self.mass[: len(in_flight)], in_flight & ~stuck, vs[:, 0], c, nozzle)
-                if median < c.rest_speed_m_s and key == last_stuck and not coming:
+                if deposit_at_rest(self.mass[stuck], vs[stuck], c) and key == last_stuck and not coming:
                     stop_reason = "deposit at rest"
                     break
                 last_stuck = key

@@ -55,7 +55,8 @@ class SprayConfig:
     strength_unit: str = "Pa"
     # run control
     settle_s: float = 0.05
-    rest_speed_m_s: float = 0.5
+    rest_speed_m_s: float = 0.5  # deposit's mass-weighted median speed at rest below this
+    rest_com_speed_m_s: float = 0.05  # ... and its centre of mass slower than this (no sliding)
     late_speed_m_s: float = 5.0  # in-flight particles slower than this are not waited for (measure.py)
     late_max_fraction: float = 0.05  # ... while their mass is at most this share of the batch
     max_time_s: float = 1.0
@@ -142,6 +143,7 @@ class SprayConfig:
         rng("place_solid_fraction", 0.1, 0.8)
         rng("settle_s", 0.0, 5.0, "s")
         rng("rest_speed_m_s", 0.0, 10.0, "m/s")
+        rng("rest_com_speed_m_s", 0.0, 10.0, "m/s")
         rng("late_speed_m_s", 0.0, 100.0, "m/s (0: wait for every particle in flight)")
         rng("late_max_fraction", 0.0, 1.0, "(of the batch mass; 0: wait for every particle in flight)")
         rng("max_time_s", 0.01, 100.0, "s")
