@@ -157,6 +157,10 @@ def test_deposit_at_rest_sees_a_sliding_layer():
     v2[: int(0.4 * n), 2] = -0.5  # 40 % of the layer slides down at 0.5 m/s
     assert not deposit_at_rest(m, v2, cfg)
     assert deposit_at_rest(m, v2, cfg.with_settings({"rest_com_speed_m_s": 1.0}))  # the median alone
+    # a deposit of 4 balls rattling at 0.3 m/s: the centre of mass moves, but that is rattling
+    v4 = np.array([[0.3, 0, 0], [0, 0.3, 0], [0, 0, -0.3], [0, 0.3, 0]])
+    assert deposit_at_rest(np.full(4, 1e-3), v4, cfg)
+    assert not deposit_at_rest(np.full(4, 1e-3), np.tile([0.0, 0.0, -0.3], (4, 1)), cfg)  # all four slide
 
 
 def test_cli_run_quick(tmp_path):

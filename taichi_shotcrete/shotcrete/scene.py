@@ -60,13 +60,16 @@ def deposit_at_rest(mass: np.ndarray, v: np.ndarray, c: SprayConfig) -> bool:
     """Is the deposit (the stuck particles' masses and velocities) at rest?  Its mass-weighted
     median speed is below ``rest_speed_m_s`` (not the largest speed: a bonded ball rattles
     undamped in the deposit for long after it has settled) and its centre of mass moves slower
-    than ``rest_com_speed_m_s`` (a part of the layer sliding down the wall moves it; rattling
-    in all directions does not)."""
+    than ``rest_com_speed_m_s`` plus median / sqrt(N_eff), N_eff = (sum m)^2 / sum m^2 (a part
+    of the layer sliding down the wall moves the centre of mass; rattling in all directions
+    moves it by about median / sqrt(N_eff) only, which for a deposit of a few balls is not
+    small)."""
     speed = np.linalg.norm(v, axis=1)
     o = np.argsort(speed)
     median = speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(mass[o]) / mass.sum(), 0.5)))]
     com = float(np.linalg.norm((mass[:, None] * v).sum(0)) / mass.sum())
-    return bool(median < c.rest_speed_m_s and com < c.rest_com_speed_m_s)
+    n_eff = mass.sum() ** 2 / (mass**2).sum()
+    return bool(median < c.rest_speed_m_s and com < c.rest_com_speed_m_s + median / math.sqrt(n_eff))
 
 
 class SprayScene:
