@@ -68,20 +68,17 @@ def apply_candidate_contacts(table: MaterialTable, c: SprayConfig) -> None:
             if table.has_pair(i, w):
                 p = table.pair(i, w)
                 table.set_pair(a, "wall", beta=min(0.99, p.beta * s), beta_s=min(0.99, p.beta_s * s))
-    if c.cushion_wall_bond_scale != 1.0:
-        s = c.cushion_wall_bond_scale
-        bp = table.bond(table.index("mortar"), w)
-        if bp is not None:
-            table.set_bond("mortar", "wall", dataclasses.replace(bp, ten=bp.ten * s, coh=bp.coh * s))
-    _apply_itz(table, c)
+    _scale_bond_strength(table, "mortar", "wall", c.cushion_wall_bond_scale)
+    _scale_bond_strength(table, "aggregate", "mortar", c.itz_bond_scale)
 
 
-def _apply_itz(table: MaterialTable, c: SprayConfig) -> None:
-    if c.itz_bond_scale != 1.0:
-        s = c.itz_bond_scale
-        bp = table.bond(table.index("aggregate"), table.index("mortar"))
+def _scale_bond_strength(table: MaterialTable, a: str, b: str, s: float) -> None:
+    """The a-b parallel bond's tensile strength and cohesion x ``s`` (nothing at 1 or without
+    a bond)."""
+    if s != 1.0:
+        bp = table.bond(table.index(a), table.index(b))
         if bp is not None:
-            table.set_bond("aggregate", "mortar", dataclasses.replace(bp, ten=bp.ten * s, coh=bp.coh * s))
+            table.set_bond(a, b, dataclasses.replace(bp, ten=bp.ten * s, coh=bp.coh * s))
 
 
 def make_air_jet(c: SprayConfig) -> AirJet:

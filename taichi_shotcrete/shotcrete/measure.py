@@ -50,6 +50,14 @@ def max_overlap_ratio(sim) -> float:
     return float((ov / np.minimum(r[i], r[j])).max())
 
 
+def towards_wall(scene, x: np.ndarray, v: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Particles still flying towards the wall: active, short of it by more than 2 r_max and
+    moving at it faster than 0.5 m/s (the scene's "incoming"; past the outlet and not stuck,
+    they are in flight, and at the end of a run late)."""
+    D = scene.cfg.spray_distance_m
+    return (active != 0) & (x[:, 0] < D - 2 * float(scene.r.max())) & (v[:, 0] > 0.5)
+
+
 def classify(scene) -> dict[str, np.ndarray]:
     """Boolean masks ``stuck``, ``rebound`` and ``in_nozzle`` over the scene's particles."""
     sim = scene.sim
@@ -112,9 +120,7 @@ def summarize(scene) -> dict:
     m = scene.mass
     snap = scene.sim.state.snapshot()
     x, v = snap["x"][: len(m)], snap["v"][: len(m)]
-    act = snap["active"][: len(m)] != 0
-    D = scene.cfg.spray_distance_m
-    late = cls["rebound"] & act & (x[:, 0] > 0.0) & (x[:, 0] < D - 2 * float(scene.r.max())) & (v[:, 0] > 0.5)
+    late = cls["rebound"] & (x[:, 0] > 0.0) & towards_wall(scene, x, v, snap["active"][: len(m)])
     cls = dict(cls, rebound=cls["rebound"] & ~late)
     sprayed = ~cls["in_nozzle"] & ~late
     rng_mm, profile = spray_range(scene, cls["stuck"], m)

@@ -249,7 +249,6 @@ class SprayScene:
         c = self.cfg
         sim = self.sim
         D = c.spray_distance_m
-        rmax = float(self.r.max())
         travel = D - self.x_pipe
         t_arrive_min = travel / c.speed_m_s
         chunk = 250
@@ -287,7 +286,7 @@ class SprayScene:
                 next_frame += frame_every_s
             act = snap["active"] != 0
             xs, vs = snap["x"], snap["v"]
-            incoming = act & (xs[:, 0] < D - 2 * rmax) & (vs[:, 0] > 0.5)
+            incoming = measure.towards_wall(self, xs, vs, act)
             if bar is not None:
                 near = act & (xs[:, 0] > D - 0.3) & (np.linalg.norm(vs, axis=1) < 1.0)
                 bar.set_postfix({"steps": sim.steps, "on wall": int(near.sum()),
@@ -300,10 +299,10 @@ class SprayScene:
             # arrived: nothing left the nozzle and still flies towards the wall (particles
             # jammed in the nozzle, stuck on the wall, or flying back do not count)
             in_flight = incoming & (xs[:, 0] > 0.0)
-            if in_flight.any():
-                stuck_now = measure.classify(self)["stuck"] if sim.steps % (8 * chunk) == 0 else None
-                if stuck_now is not None:
-                    in_flight &= ~stuck_now
+            stuck_now = None
+            if in_flight.any() and sim.steps % (8 * chunk) == 0:
+                stuck_now = measure.classify(self)["stuck"]
+                in_flight &= ~stuck_now
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
             # the wall slower than late_speed_m_s while they are at most late_max_fraction of
             # the batch (the tail of a plug the cone held back, which at 2 m/s would take
@@ -316,7 +315,7 @@ class SprayScene:
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
                 # at rest (deposit_at_rest) and the stuck set is the one of the previous chunk
-                stuck = measure.classify(self)["stuck"]
+                stuck = stuck_now if stuck_now is not None else measure.classify(self)["stuck"]
                 key = int(stuck.sum()), float(self.mass[stuck].sum())
                 if not stuck.any():
                     stop_reason = "deposit at rest"
