@@ -252,7 +252,7 @@ def cmd_sweep(args) -> int:
     values = [float(v) for v in args.values.split(",")] if args.values else None
     dask = _dask(args)
     summ = run_sweep(args.study, base, out, seeds=args.seeds, classes=classes, values=values,
-                     workers=args.workers, dask=dask, arch=args.arch, log=_log)
+                     workers=args.workers, dask=dask, arch=args.arch, log=_log, store=args.store)
     o = args.out_stream
     unit = "m" if args.study == "distance" else "deg"
     for cls, b in summ["best"].items():
@@ -437,6 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--classes", default=None, help="aggregate classes, comma separated (default 5-11,11-17,17-25)")
     sw.add_argument("--values", default=None, help="the swept values, comma separated (default the paper's)")
     sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
+    sw.add_argument("--store", default=None, help="folder of stored runs (default OUT/runs; share it with "
+                    "calibrate and loop)")
     _add_batch(sw)
     _add_runtime(sw)
     sw.set_defaults(func=cmd_sweep)

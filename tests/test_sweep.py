@@ -66,3 +66,26 @@ def test_sweep_killed_and_restarted(tmp_path):
     assert all(r["seeds"] == 2 for r in summ["rows"])
     assert summ["best"]["5-11"]["best"] in (5.0, 7.0)
     assert (tmp_path / "sweep_angle.png").stat().st_size > 10_000
+
+
+def test_sweep_reads_a_shared_store(tmp_path):
+    """``store=``: a sweep whose runs are all stored there runs none and tabulates those
+    (the runs here are written by hand, with the keys the sweep's own jobs have)."""
+    from taichi_shotcrete.shotcrete.executor import Job
+    from taichi_shotcrete.shotcrete.sweep import STUDIES
+
+    base, spec, store = preset("quick"), STUDIES["angle"], tmp_path / "shared"
+    store.mkdir()
+    rebound = {(5.0, 1): 4.0, (5.0, 2): 6.0, (7.0, 1): 1.0, (7.0, 2): 2.0}
+    for (v, s), rb in rebound.items():
+        cfg = base.with_settings({"aggregate_mm": "5-11", spec["setting"]: v} | spec["fixed"])
+        key = Job(cfg.as_dict(), s, "cpu").key
+        (store / f"{key}.json").write_text(json.dumps({"rebound_pct": rb, "spray_range_mm": 100.0 + v,
+                                                       "particles": 10, "key": key}))
+    lines = []
+    summ = run_sweep("angle", base, tmp_path / "out", seeds=2, classes=["5-11"], values=[5.0, 7.0],
+                     workers=1, log=lines.append, store=store)
+    assert not any("to run" in ln for ln in lines), lines  # every run came from the store
+    assert not (tmp_path / "out" / "runs").exists()
+    assert [r["rebound_pct"] for r in summ["rows"]] == [5.0, 1.5]
+    assert summ["best"]["5-11"]["best"] == 7.0

@@ -58,10 +58,11 @@ def towards_wall(scene, x: np.ndarray, v: np.ndarray, active: np.ndarray) -> np.
     return (active != 0) & (x[:, 0] < D - 2 * float(scene.r.max())) & (v[:, 0] > 0.5)
 
 
-def classify(scene) -> dict[str, np.ndarray]:
-    """Boolean masks ``stuck``, ``rebound`` and ``in_nozzle`` over the scene's particles."""
+def classify(scene, snap: dict | None = None) -> dict[str, np.ndarray]:
+    """Boolean masks ``stuck``, ``rebound`` and ``in_nozzle`` over the scene's particles
+    (``snap``: the state's snapshot when the caller already took one)."""
     sim = scene.sim
-    snap = sim.state.snapshot()
+    snap = sim.state.snapshot() if snap is None else snap
     n = len(snap["x"])
     act = snap["active"] != 0
     x, r = snap["x"], snap["r"]
@@ -87,12 +88,13 @@ def classify(scene) -> dict[str, np.ndarray]:
     return {"stuck": stuck, "rebound": ~stuck & ~in_nozzle, "in_nozzle": in_nozzle}
 
 
-def spray_range(scene, stuck: np.ndarray, masses: np.ndarray) -> tuple[float, dict]:
+def spray_range(scene, stuck: np.ndarray, masses: np.ndarray,
+                x: np.ndarray | None = None) -> tuple[float, dict]:
     """Diameter [mm] of the circle holding the chosen mass fraction of the deposit, and the
-    radial mass profile (10 mm rings)."""
+    radial mass profile (10 mm rings); ``x``: the positions when the caller has them."""
     if not stuck.any():
         return 0.0, {"ring_mm": [], "mass_kg": []}
-    x = scene.sim.state.snapshot()["x"][stuck]
+    x = (scene.sim.state.snapshot()["x"] if x is None else x)[: len(stuck)][stuck]
     m = masses[stuck]
     n = scene.wall_normal
     t1 = np.array([0.0, 1.0, 0.0])
@@ -116,14 +118,14 @@ def _pct(num: float, den: float) -> float:
 
 def summarize(scene) -> dict:
     """The run's figures: rebound rate, spray range, splits by phase and size."""
-    cls = classify(scene)
-    m = scene.mass
     snap = scene.sim.state.snapshot()
+    cls = classify(scene, snap)
+    m = scene.mass
     x, v = snap["x"][: len(m)], snap["v"][: len(m)]
     late = cls["rebound"] & (x[:, 0] > 0.0) & towards_wall(scene, x, v, snap["active"][: len(m)])
     cls = dict(cls, rebound=cls["rebound"] & ~late)
     sprayed = ~cls["in_nozzle"] & ~late
-    rng_mm, profile = spray_range(scene, cls["stuck"], m)
+    rng_mm, profile = spray_range(scene, cls["stuck"], m, snap["x"])
     out = {
         "rebound_pct": _pct(m[cls["rebound"]].sum(), m[sprayed].sum()),
         "spray_range_mm": rng_mm,

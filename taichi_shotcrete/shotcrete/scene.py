@@ -301,7 +301,7 @@ class SprayScene:
             in_flight = incoming & (xs[:, 0] > 0.0)
             stuck_now = None
             if in_flight.any() and sim.steps % (8 * chunk) == 0:
-                stuck_now = measure.classify(self)["stuck"]
+                stuck_now = measure.classify(self, snap)["stuck"]
                 in_flight &= ~stuck_now
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
             # the wall slower than late_speed_m_s while they are at most late_max_fraction of
@@ -315,7 +315,7 @@ class SprayScene:
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
                 # at rest (deposit_at_rest) and the stuck set is the one of the previous chunk
-                stuck = stuck_now if stuck_now is not None else measure.classify(self)["stuck"]
+                stuck = stuck_now if stuck_now is not None else measure.classify(self, snap)["stuck"]
                 key = int(stuck.sum()), float(self.mass[stuck].sum())
                 if not stuck.any():
                     stop_reason = "deposit at rest"

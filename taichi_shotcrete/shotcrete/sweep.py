@@ -61,7 +61,8 @@ def _curvature(x: np.ndarray, vals: list[np.ndarray], rng: np.random.Generator, 
 
 
 def run_sweep(study: str, base: SprayConfig, out_dir, seeds: int = 3, classes=CLASSES, values=None,
-              workers: int = 2, dask=None, arch: str = "cpu", log=print) -> dict:
+              workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None) -> dict:
+    """Run a study (``store``: folder of stored runs, default ``OUT_DIR/runs``)."""
     if study not in STUDIES:
         from ..materials import did_you_mean
 
@@ -79,7 +80,7 @@ def run_sweep(study: str, base: SprayConfig, out_dir, seeds: int = 3, classes=CL
     jobs = [Job(cfgs[(cls, v)].as_dict(), s, arch, tag={"class": cls, spec["setting"]: v})
             for cls in classes for v in values for s in range(1, seeds + 1)]
     log(f"sweep {study}: {len(classes)} classes x {len(values)} values x {seeds} seeds = {len(jobs)} runs -> {out_dir}")
-    res = run_jobs(jobs, out_dir / "runs", workers=workers, dask=dask, log=log, label=f"sweep {study}")
+    res = run_jobs(jobs, Path(store) if store else out_dir / "runs", workers=workers, dask=dask, log=log, label=f"sweep {study}")
     runs: dict = {}
     for j, r in zip(jobs, res):
         runs.setdefault((j.tag["class"], j.tag[spec["setting"]]), []).append(r)
