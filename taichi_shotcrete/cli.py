@@ -224,9 +224,15 @@ def cmd_calibrate(args) -> int:
     dask = _dask(args)
     rep = calibrate(groups, base, out, params=params, points=points, seeds=seeds, check_seeds=check,
                     weights=(args.weight_rebound, args.weight_range), workers=args.workers, dask=dask,
-                    arch=args.arch, log=_log, store=args.store)
+                    arch=args.arch, log=_log, store=args.store, fit_only=args.fit_only)
     o = args.out_stream
     print(f"fitted: {', '.join(f'{k} = {v:.4g}' for k, v in rep['fitted'].items())}", file=o)
+    if args.fit_only:
+        print(f"leave-one-group-out MAE: rebound {rep['loo_mae_rebound_pp']:.2f} pp, range {rep['loo_mae_range_mm']:.1f} mm;"
+              f" the surrogates' in-sample MAE (no check runs): rebound {rep['surrogate_in_sample_mae_rebound_pp']:.2f} pp,"
+              f" range {rep['surrogate_in_sample_mae_range_mm']:.1f} mm", file=o)
+        print(f"written: {os.path.join(out, 'fit.json')}, fitted.toml, trials.csv", file=o)
+        return 0
     print(f"in-sample MAE: rebound {rep['in_sample_mae_rebound_pp']:.2f} pp, range {rep['in_sample_mae_range_mm']:.1f} mm;"
           f" leave-one-group-out: rebound {rep['loo_mae_rebound_pp']:.2f} pp, range {rep['loo_mae_range_mm']:.1f} mm",
           file=o)
@@ -423,6 +429,8 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--weight-range", type=float, default=1.0, help="weight of (range error / 10 mm)^2")
     ca.add_argument("--params", default=None, help="TOML [settings] applied before the fit")
     ca.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
+    ca.add_argument("--fit-only", action="store_true", help="stop after the fit from the design runs "
+                    "(OUT/fit.json: leave-one-group-out figures; no check runs)")
     ca.add_argument("--store", default=None, help="folder of stored runs (default OUT/runs; share it with loop, "
                                                   "or between fits of different designs)")
     _add_batch(ca)

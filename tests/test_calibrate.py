@@ -158,3 +158,35 @@ def test_packaged_calibration_is_read_by_params():
     args = build_parser().parse_args(["run", "--params", "/no/such.toml"])
     with pytest.raises(SettingError, match="--params"):
         _base_config(args)
+
+
+def test_fit_only_writes_the_fit_before_any_check_run(tmp_path):
+    """``fit_only``: the design runs, the fit and its leave-one-group-out figures in fit.json
+    and fitted.toml, no check run; the full calibration afterwards reuses the design runs
+    and ends at the same fit."""
+    design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8)]
+    base = preset("quick")
+    rows = [{"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
+             "rebound_pct": 5.0 + k, "spray_range_mm": 200.0 + 10 * k}
+            for k, (a, d, ang) in enumerate(design, start=1)]
+    phases = []
+
+    def counting(cfg, seed, arch):
+        phases.append(seed)
+        return fake_run(cfg, seed, arch)
+
+    fit = calibrate(rows, base, tmp_path, points=6, seeds=1, check_seeds=2, workers=0, log=lambda m: None,
+                    fn=counting, fit_only=True)
+    assert len(phases) == 6 * 4  # the design only
+    assert not (tmp_path / "report.json").exists()
+    on_disk = json.loads((tmp_path / "fit.json").read_text())
+    assert on_disk["fitted"] == pytest.approx(fit["fitted"])
+    assert (tmp_path / "fitted.toml").read_text().count("=") == 2
+    loo = np.mean([abs(r["loo_rebound_pct"] - r["measured_rebound_pct"]) for r in on_disk["groups"]])
+    assert on_disk["loo_mae_rebound_pp"] == pytest.approx(loo)
+    phases.clear()
+    rep = calibrate(rows, base, tmp_path, points=6, seeds=1, check_seeds=2, workers=0, log=lambda m: None,
+                    fn=counting)
+    assert len(phases) == 2 * 4  # only the check runs
+    assert rep["fitted"] == pytest.approx(fit["fitted"])
+    assert rep["loo_mae_rebound_pp"] == pytest.approx(fit["loo_mae_rebound_pp"])

@@ -208,10 +208,15 @@ def design_points(params, points: int, seed: int = 0) -> np.ndarray:
 
 def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, points: int = 12,
               seeds: int = 1, check_seeds: int = 3, weights=(1.0, 1.0), workers: int = 2, dask=None,
-              arch: str = "cpu", log=print, store=None, fn=None, keep_surrogates: bool = False) -> dict:
+              arch: str = "cpu", log=print, store=None, fn=None, keep_surrogates: bool = False,
+              fit_only: bool = False) -> dict:
     """Run the calibration; writes ``out_dir``/report.json, report.md, fitted.toml,
     trials.csv and plots; returns the report.  ``fn(cfg, seed, arch) -> dict`` replaces
-    the spraying run (tests use closed-form stand-ins)."""
+    the spraying run (tests use closed-form stand-ins).
+
+    Before the check runs, ``out_dir``/fit.json and fitted.toml hold the fit from the design
+    alone (leave-one-group-out figures, and the surrogates' in-sample prediction);
+    ``fit_only`` stops there and returns that."""
     from .executor import run_spray
 
     fn = fn or run_spray
@@ -279,6 +284,15 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
             jack[p.name] = {"value": fitted[p.name], "factor_1se": float(math.exp(se_u * (math.log(p.hi) - math.log(p.lo))))}
         else:
             jack[p.name] = {"value": fitted[p.name], "se": float(se_u * (p.hi - p.lo))}
+    # the fit as it stands before the check runs (a calibration stopped during them keeps it)
+    fit = _fit_summary(groups, surr, u_star, j_star, fitted, jack, loo, params, points, seeds, len(jobs),
+                       time.perf_counter() - t0)
+    _write_json_atomic(out_dir / "fit.json", fit)
+    _write_fitted_toml(out_dir, fitted)
+    log(f"calibrate: fit written to {out_dir / 'fit.json'} (leave-one-group-out MAE rebound "
+        f"{fit['loo_mae_rebound_pp']:.2f} pp, range {fit['loo_mae_range_mm']:.1f} mm)")
+    if fit_only:
+        return fit
     # 4. check runs at the fitted parameters
     cjobs = []
     for g in groups:
@@ -344,6 +358,47 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     return report
 
 
+def _fit_summary(groups, surr, u_star, j_star, fitted, jack, loo, params, points, seeds, runs, wall_s) -> dict:
+    """The fit from the design runs alone: fitted values, leave-one-group-out predictions and
+    the surrogates' prediction at the fit (no check runs: not a measured in-sample figure)."""
+    rows = []
+    for g, l in zip(groups, loo):
+        rb = float(surr[(g["group"], "rebound_pct")](u_star)[0])
+        sr = float(surr[(g["group"], "spray_range_mm")](u_star)[0])
+        rows.append({"group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
+                     "contraction_angle_deg": g["contraction_angle_deg"],
+                     "measured_rebound_pct": g["rebound_pct"], "measured_spray_range_mm": g["spray_range_mm"],
+                     "surrogate_rebound_pct": rb, "surrogate_spray_range_mm": sr,
+                     "loo_rebound_pct": l["rebound_pct"], "loo_spray_range_mm": l["spray_range_mm"],
+                     "loo_error_rebound_pp": l["rebound_pct"] - g["rebound_pct"],
+                     "loo_error_range_mm": l["spray_range_mm"] - g["spray_range_mm"], "loo_params": l["params"]})
+    mae = lambda f: float(np.mean([abs(f(r)) for r in rows]))
+    paper = paper_mae(groups)
+    return {"fitted": fitted, "fitted_uncertainty": jack, "objective_at_fit": j_star,
+            "loo_mae_rebound_pp": mae(lambda r: r["loo_error_rebound_pp"]),
+            "loo_mae_range_mm": mae(lambda r: r["loo_error_range_mm"]),
+            "surrogate_in_sample_mae_rebound_pp": mae(lambda r: r["surrogate_rebound_pct"] - r["measured_rebound_pct"]),
+            "surrogate_in_sample_mae_range_mm": mae(lambda r: r["surrogate_spray_range_mm"] - r["measured_spray_range_mm"]),
+            "parameters": [asdict(p) for p in params],
+            "design": {"points": points, "seeds": seeds,
+                       "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()}},
+            "paper": None if paper is None else {k: paper[k] for k in ("in_sample_rebound_pp", "in_sample_range_mm")},
+            "regression": regression_mae(groups), "groups": rows, "runs": runs, "wall_time_s": wall_s}
+
+
+def _write_json_atomic(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=1, default=float)
+    tmp.replace(path)
+
+
+def _write_fitted_toml(out_dir: Path, fitted: dict) -> None:
+    lines = ["# Calibrated scene settings (shotcrete calibrate); use with --params FILE",
+             "[settings]"] + [f"{k} = {_toml_value(v)}" for k, v in fitted.items()]
+    (out_dir / "fitted.toml").write_text("\n".join(lines) + "\n")
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -353,12 +408,8 @@ def _toml_value(v) -> str:
 
 
 def _write_outputs(report: dict, out_dir: Path, surr, U, params, groups) -> None:
-    with open(out_dir / "report.json.tmp", "w") as f:
-        json.dump(report, f, indent=1, default=float)
-    (out_dir / "report.json.tmp").replace(out_dir / "report.json")
-    lines = ["# Calibrated scene settings (shotcrete calibrate); use with --params FILE",
-             "[settings]"] + [f"{k} = {_toml_value(v)}" for k, v in report["fitted"].items()]
-    (out_dir / "fitted.toml").write_text("\n".join(lines) + "\n")
+    _write_json_atomic(out_dir / "report.json", report)
+    _write_fitted_toml(out_dir, report["fitted"])
     with open(out_dir / "calibrated.csv", "w", newline="") as f:
         keys = [k for k in report["groups"][0]]
         w = csv.DictWriter(f, fieldnames=keys)
