@@ -42,7 +42,7 @@ import numpy as np
 
 from ..config import package_data
 from ..errors import SettingError
-from .executor import Job, run_jobs
+from .executor import Job, _write_json, run_jobs
 from .field import read_groups
 from .replicates import ci95
 from .settings import SprayConfig
@@ -287,7 +287,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     # the fit as it stands before the check runs (a calibration stopped during them keeps it)
     fit = _fit_summary(groups, surr, u_star, j_star, fitted, jack, loo, params, points, seeds, len(jobs),
                        time.perf_counter() - t0)
-    _write_json_atomic(out_dir / "fit.json", fit)
+    _write_json(out_dir / "fit.json", fit, indent=1)
     _write_fitted_toml(out_dir, fitted)
     log(f"calibrate: fit written to {out_dir / 'fit.json'} (leave-one-group-out MAE rebound "
         f"{fit['loo_mae_rebound_pp']:.2f} pp, range {fit['loo_mae_range_mm']:.1f} mm)")
@@ -386,13 +386,6 @@ def _fit_summary(groups, surr, u_star, j_star, fitted, jack, loo, params, points
             "regression": regression_mae(groups), "groups": rows, "runs": runs, "wall_time_s": wall_s}
 
 
-def _write_json_atomic(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, default=float)
-    tmp.replace(path)
-
-
 def _write_fitted_toml(out_dir: Path, fitted: dict) -> None:
     lines = ["# Calibrated scene settings (shotcrete calibrate); use with --params FILE",
              "[settings]"] + [f"{k} = {_toml_value(v)}" for k, v in fitted.items()]
@@ -408,7 +401,7 @@ def _toml_value(v) -> str:
 
 
 def _write_outputs(report: dict, out_dir: Path, surr, U, params, groups) -> None:
-    _write_json_atomic(out_dir / "report.json", report)
+    _write_json(out_dir / "report.json", report, indent=1)
     _write_fitted_toml(out_dir, report["fitted"])
     with open(out_dir / "calibrated.csv", "w", newline="") as f:
         keys = [k for k in report["groups"][0]]

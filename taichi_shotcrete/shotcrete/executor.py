@@ -110,10 +110,11 @@ def run_spray_subprocess(cfg: dict, seed: int, arch: str, **extra) -> dict:
         return json.loads(out.read_text())
 
 
-def _write_json(path: Path, data: dict) -> None:
+def _write_json(path: Path, data: dict, indent: int | None = None) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename (never a torn file)."""
     tmp = path.with_suffix(".json.tmp")
     with open(tmp, "w") as f:
-        json.dump(data, f, default=float)
+        json.dump(data, f, default=float, indent=indent)
     os.replace(tmp, path)
 
 
