@@ -232,3 +232,23 @@ def test_quick_field_test_cli(tmp_path):
         assert 0 <= float(r["rebound_pct"]) <= 100
         assert float(r["measured_rebound_pct"]) > 0 and float(r["paper_rebound_pct"]) > 0
     assert (tmp_path / "field_test.png").stat().st_size > 10_000
+
+
+def test_rest_local_damping_switches_on_after_the_arrival():
+    """rest_local_damping is the mortar's and aggregate's local damping from settle_s after the
+    arrival on; before it (in flight) they carry spray_local_damping; 0 by default."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    tiny = {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "50", "settle_s": "0.002",
+            "max_time_s": "0.06"}
+    assert preset("default").rest_local_damping == 0.0
+    sc = SprayScene(preset("quick").with_settings({**tiny, "rest_local_damping": "0.7"}), seed=4)
+    sc.relax()
+    sc.launch()
+    k = sc.table.index("mortar"), sc.table.index("aggregate")
+    assert [float(sc.sim.alpha[i]) for i in k] == [0.0, 0.0]  # the jet is launched undamped
+    out = sc.run()
+    assert out["arrived_s"] is not None
+    assert [float(sc.sim.alpha[i]) for i in k] == pytest.approx([0.7, 0.7])
+    with pytest.raises(SettingError, match="rest_local_damping"):
+        preset("quick").with_settings({"rest_local_damping": "1.5"})

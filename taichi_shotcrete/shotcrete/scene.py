@@ -16,7 +16,9 @@ Order of a run (PHYSICS.md §4):
    included: ``arrived``), then ``settle_s`` more, and until nothing is coming and the
    deposit is at rest (``deposit_at_rest``: its mass-weighted median speed below
    ``rest_speed_m_s``, its centre of mass slower than ``rest_com_speed_m_s``, and the stuck
-   set unchanged over a chunk of 250 steps), or ``max_time_s``;
+   set unchanged over a chunk of 250 steps), or ``max_time_s``.  From ``settle_s`` after the
+   arrival on, mortar and aggregate carry PFC local damping ``rest_local_damping`` (0 leaves
+   the deposit to ring on its undamped bonds; Table 4's 0.7 stops the ringing);
 5. measure (``measure.py``).
 """
 
@@ -206,14 +208,20 @@ class SprayScene:
         air_jet_on(self.air_jet, self.cfg)
         # PFC local damping is not Galilean invariant: in flight it brakes every particle
         # whose unbalanced force fluctuates (bonded clusters), so the jet uses its own value
+        self._set_local_damping(self.cfg.spray_local_damping, push=False)
+        self._bonds_forming(True)
+        self._update_bondable()
+
+    def _set_local_damping(self, alpha: float, push: bool = True) -> None:
+        """Set the PFC local damping of mortar and aggregate (no recompilation)."""
         from ..materials import Material
 
         for name in ("mortar", "aggregate"):
             k = self.table.index(name)
             m = self.table.materials[k]
-            self.table.materials[k] = Material(m.name, m.density, self.cfg.spray_local_damping)
-        self._bonds_forming(True)
-        self._update_bondable()
+            self.table.materials[k] = Material(m.name, m.density, alpha)
+        if push:
+            self.sim.push_parameters()
 
     def _update_bondable(self, snap: dict | None = None) -> None:
         """Bonds form only between particles that have left the nozzle (unless
@@ -270,6 +278,7 @@ class SprayScene:
 
             os.makedirs(frames_dir, exist_ok=True)
         last_stuck = None
+        damped = False  # rest_local_damping switched on (after the arrival and settle_s)
         if resumed is not None:  # the loop state saved with the checkpoint
             arrived_at, next_frame = resumed["arrived_at"], resumed["next_frame"]
             last_stuck = tuple(resumed["last_stuck"]) if resumed.get("last_stuck") is not None else None
@@ -314,6 +323,14 @@ class SprayScene:
             if arrived_at is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle):
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
+                if not damped:
+                    # the deposit settles under PFC local damping (rest_local_damping, Table
+                    # 4's 0.7): the bonds have no dashpot, and an undamped bonded deposit rings
+                    # on the wall for tenths of a second (its spread swinging by +-20 mm)
+                    # before the rest rule holds.  Free flight along x is not braked (no
+                    # unbalanced force); falling is (0.3 g), but what flies is not stuck.
+                    self._set_local_damping(c.rest_local_damping)
+                    damped = True
                 # at rest (deposit_at_rest) and the stuck set is the one of the previous chunk
                 stuck = stuck_now if stuck_now is not None else measure.classify(self, snap)["stuck"]
                 key = int(stuck.sum()), float(self.mass[stuck].sum())
