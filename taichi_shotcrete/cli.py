@@ -274,6 +274,23 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _candidates(text: str | None) -> dict | None:
+    """--candidates NAME[,NAME...]: the candidate effects a loop tries (None: all of them)."""
+    from .effects import CANDIDATES
+    from .errors import SettingError
+    from .materials import did_you_mean
+
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise SettingError("--candidates", text, "one or more of " + ", ".join(CANDIDATES))
+    for n in names:
+        if n not in CANDIDATES:
+            raise SettingError("--candidates", n, "one of " + ", ".join(CANDIDATES), did_you_mean(n, CANDIDATES))
+    return {n: CANDIDATES[n] for n in names}
+
+
 def cmd_loop(args) -> int:
     """Residual analysis: DIR/report.json, report.md, residuals.png, before_after.png."""
     import os
@@ -291,10 +308,11 @@ def cmd_loop(args) -> int:
         raise SettingError("--measurement-sd", args.measurement_sd, "PP,MM: two values >= 0, e.g. 0.3,3") from None
     if args.max_effects is not None and args.max_effects < 0:
         raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
+    candidates = _candidates(args.candidates)
     base = _base_config(args)
     out = args.out or os.path.join("outputs", "loop")
     points = _base_points(args, params)
-    rep = run_loop(groups, base, out, params=params, points=points, seeds=args.seeds,
+    rep = run_loop(groups, base, out, params=params, points=points, seeds=args.seeds, candidates=candidates,
                    check_seeds=args.check_seeds or (2 if args.quick else 3),
                    max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
                    workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store,
@@ -462,6 +480,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="seeds of each candidate's signature runs and their pairs without it, after the check "
                          "runs' seeds (default as many as check seeds; quick 1)")
     lp.add_argument("--max-effects", type=int, default=None, help="effects to add at most (default 2; quick 1)")
+    lp.add_argument("--candidates", default=None, metavar="NAME[,NAME...]",
+                    help="candidate effects to try (default all: air_jet, cushion, itz, bond_on_impact, "
+                         "rolling_resistance, angle_coupling); each costs its signature runs")
     lp.add_argument("--measurement-sd", default="0.3,3", metavar="PP,MM",
                     help="assumed sd of a measured rebound [pp] and range [mm] (default 0.3,3)")
     _add_batch(lp)

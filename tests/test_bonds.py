@@ -118,3 +118,20 @@ def test_bond_stiffness_enters_critical_dt():
     f = math.sqrt(1 + 0.3**2) - 0.3
     assert crit <= f * math.sqrt(m / k) * (1 + 1e-12)
     assert np.isfinite(crit)
+
+
+@pytest.mark.parametrize("flags, formed", [((1, 1), 1), ((0, 1), 0), ((1, 0), 0)])
+def test_bonds_form_only_between_bondable_particles(flags, formed):
+    """A pair meeting on contact bonds only when both particles are ``bondable`` (the gate the
+    scene uses for the nozzle and for the bond_on_impact candidate)."""
+    t, sim = _pair_sim(ten=1e6)
+    t.set_bond("mortar", "mortar", form_on_contact=True)
+    sim.push_parameters()
+    r = 2.5e-3
+    sim.add_particles([[-r - 1e-5, 0, 0], [r + 1e-5, 0, 0]], r, "mortar", v=[[0.05, 0, 0], [-0.05, 0, 0]])
+    sim.step(1)
+    b = sim.state.bondable.to_numpy()
+    b[:2] = flags
+    sim.state.bondable.from_numpy(b)
+    sim.step(200)  # they meet after ~0.1 ms
+    assert sim.bond_counts()["formed"] == formed

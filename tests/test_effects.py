@@ -287,7 +287,7 @@ def test_defaults_are_off_and_registry_matches_settings():
 
     cfg = SprayConfig().validate()
     assert cfg.exit_speed_m_s == cfg.speed_m_s and cfg.divergence_half_angle_deg == 0.0
-    assert set(CANDIDATES) == {"air_jet", "cushion", "itz", "rolling_resistance", "angle_coupling"}
+    assert set(CANDIDATES) == {"air_jet", "cushion", "itz", "bond_on_impact", "rolling_resistance", "angle_coupling"}
     for name, cand in CANDIDATES.items():
         assert cand.name == name and cand.description
         for key, off in {**cand.off, **cand.fixed}.items():

@@ -35,6 +35,9 @@ def fake_run(cfg, seed, arch):
     sr += 10.0 * (cfg["cushion_wall_damping_scale"] - 1.0)
     itz = cfg["itz_bond_scale"] - 1.0  # weaker paste around aggregate: more rebound, most for big stones
     rb -= 8.0 * itz * (a / 10.0) ** 2
+    bz = 1.0 - cfg["bond_zone_fraction"]  # no bonds in flight: more rebound far away, most for big stones
+    rb += 6.0 * bz * d * (a / 10.0)
+    sr -= 20.0 * bz * d * d
     mur = cfg["rolling_friction"]  # rolling resistance: narrower deposit, more for big aggregate
     sr -= 150.0 * mur * a / 10.0
     rb -= 4.0 * mur
@@ -80,6 +83,7 @@ def _total(err):
     ("cushion", {"cushion_wall_bond_scale": 1.8}),
     ("rolling_resistance", {"rolling_friction": 0.2}),
     ("itz", {"itz_bond_scale": 0.4}),
+    ("bond_on_impact", {"bond_zone_fraction": 0.2}),
     ("angle_coupling", {"angle_speed_coeff_per_deg": 0.04}),
 ])
 def test_each_effect_is_traced_back(tmp_path, effect, settings):
@@ -154,3 +158,24 @@ def test_synthetic_proof_confusion_table(tmp_path):
     lines = (tmp_path / "proof" / "confusion.csv").read_text().splitlines()
     assert lines[0].startswith("true,strength,trials,none,air_jet") and len(lines) == 6
     assert (tmp_path / "proof" / "confusion.png").stat().st_size > 10_000
+
+
+def test_loop_candidates_option():
+    """--candidates picks the effects a loop tries; a misspelt name is refused before any run."""
+    from taichi_shotcrete.cli import _candidates
+
+    assert _candidates(None) is None
+    assert list(_candidates("itz, bond_on_impact")) == ["itz", "bond_on_impact"]
+    with pytest.raises(SettingError, match="did you mean 'air_jet'"):
+        _candidates("air_jt")
+    with pytest.raises(SettingError, match="--candidates"):
+        _candidates(",")
+
+
+def test_loop_tries_only_the_chosen_candidates(tmp_path):
+    from taichi_shotcrete.effects import CANDIDATES
+
+    data = make_data(tmp_path, "itz", {"itz_bond_scale": 0.4}, noise=0.05)
+    rep = loop(tmp_path, data, candidates={k: CANDIDATES[k] for k in ("itz", "air_jet")})
+    assert sorted(c["name"] for c in rep["candidates"]) == ["air_jet", "itz"]
+    assert rep["selected_effects"] == ["itz"]

@@ -252,3 +252,23 @@ def test_rest_local_damping_switches_on_after_the_arrival():
     assert [float(sc.sim.alpha[i]) for i in k] == pytest.approx([0.7, 0.7])
     with pytest.raises(SettingError, match="rest_local_damping"):
         preset("quick").with_settings({"rest_local_damping": "1.5"})
+
+
+def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():
+    """bond_on_impact (issue 7): with bond_zone_fraction f only particles past the outlet and
+    within the last f of the spray distance D, x > D (1 - f), may form bonds; f = 1 leaves
+    every particle past the outlet bondable (the paper's model)."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    D = 0.6
+    for f, want in ((1.0, [0, 1, 1, 1]), (0.2, [0, 0, 0, 1]), (0.5, [0, 0, 1, 1])):
+        sc = SprayScene(preset("quick").with_settings({"spray_distance_m": D, "bond_zone_fraction": f,
+                                                       "relax_cycles": "50"}), seed=1)
+        n = len(sc.r)
+        x = np.zeros((sc.sim.state.capacity, 3))
+        x[:4, 0] = [-0.05, 0.1, 0.35, 0.55]  # in the nozzle, early flight, mid flight, near the wall
+        x[4:n, 0] = -0.1
+        sc._update_bondable({"x": x, "active": np.ones(sc.sim.state.capacity, dtype=np.int32)})
+        assert sc.sim.state.bondable.to_numpy()[:4].tolist() == want, f
+    with pytest.raises(SettingError, match="bond_zone_fraction"):
+        preset("quick").with_settings({"bond_zone_fraction": "0"})

@@ -76,6 +76,17 @@ CANDIDATES: dict[str, Candidate] = {
         ranges={"itz_bond_scale": (0.2, 1.0)},
         off={"itz_bond_scale": 1.0},
     ),
+    "bond_on_impact": Candidate(
+        name="bond_on_impact",
+        description=(
+            "Bonds form on impact only: new parallel bonds form only between particles within "
+            "the last bond_zone_fraction of the spray distance before the wall (1 = anywhere past "
+            "the outlet, the paper's model), so the jet does not fly as a bonded rope. Noticed at "
+            "bond x 420 (default preset): bonds formed in flight, the batch landed as one rope."
+        ),
+        ranges={"bond_zone_fraction": (0.05, 1.0)},
+        off={"bond_zone_fraction": 1.0},
+    ),
     "rolling_resistance": Candidate(
         name="rolling_resistance",
         description=(

@@ -225,15 +225,22 @@ class SprayScene:
 
     def _update_bondable(self, snap: dict | None = None) -> None:
         """Bonds form only between particles that have left the nozzle (unless
-        ``bond_in_nozzle``): inside, the pumped concrete is sheared apart by the air."""
+        ``bond_in_nozzle``): inside, the pumped concrete is sheared apart by the air.  With the
+        candidate ``bond_zone_fraction`` f < 1 (bonds on impact, issue 7) only particles whose
+        centre lies within the last f of the spray distance D before the wall, x > D (1 - f),
+        may form new bonds; bonds already formed are kept wherever their particles go."""
         n = len(self.r)
         snap = snap if snap is not None else self.sim.state.snapshot()
         self.track(snap)
-        if self.cfg.bond_in_nozzle:
+        c = self.cfg
+        if c.bond_in_nozzle and c.bond_zone_fraction >= 1.0:
             return
         x = snap["x"][:n, 0]
         flag = np.zeros(self.sim.state.capacity, dtype=np.int32)
-        flag[:n] = x > 0.0
+        ok = np.ones(n, dtype=bool) if c.bond_in_nozzle else x > 0.0
+        if c.bond_zone_fraction < 1.0:
+            ok &= x > c.spray_distance_m * (1.0 - c.bond_zone_fraction)
+        flag[:n] = ok
         self.sim.state.bondable.from_numpy(flag)
 
     def track(self, snap: dict | None = None) -> None:

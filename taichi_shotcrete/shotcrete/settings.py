@@ -77,6 +77,7 @@ class SprayConfig:
     rolling_friction: float = 0.0  # CDT rolling resistance mu_r, particle-particle and -wall pairs
     cushion_wall_bond_scale: float = 1.0  # x mortar-wall bond strengths (bare wall vs fresh layer)
     itz_bond_scale: float = 1.0  # x aggregate-mortar bond strengths (weak interfacial transition zone)
+    bond_zone_fraction: float = 1.0  # bonds form only in this last share of the spray distance (1: anywhere past the outlet)
     cushion_wall_damping_scale: float = 1.0  # x particle-wall damping ratios (capped at 0.99)
     angle_speed_coeff_per_deg: float = 0.0  # exit speed = speed_m_s (1 + k (angle - angle_ref_deg))
     angle_ref_deg: float = 6.0  # contraction angle at which the exit speed is speed_m_s
@@ -163,6 +164,7 @@ class SprayConfig:
         rng("rolling_friction", 0.0, 1.0, "(rolling resistance mu_r)")
         rng("cushion_wall_bond_scale", 0.0, 100.0, "(x Table 6 mortar-wall bond strengths)")
         rng("itz_bond_scale", 0.0, 100.0, "(x Table 6 aggregate-mortar bond strengths)")
+        rng("bond_zone_fraction", 0.01, 1.0, "(share of the spray distance before the wall where bonds may form; 1 = anywhere past the outlet)")
         rng("cushion_wall_damping_scale", 0.0, 1.98, "(x Table 6 particle-wall damping; 0.5 x 1.98 = 0.99)")
         rng("angle_speed_coeff_per_deg", -0.2, 0.2, "per deg")
         rng("angle_ref_deg", 1.0, 30.0, "deg")
