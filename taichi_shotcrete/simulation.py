@@ -902,6 +902,8 @@ class Simulation:
         if i < self.state.n_used[None] and self.state.active[i] != 0:
             if self.state.fixed[i] == 0:
                 alpha = self.alpha[self.state.mat[i]]
+                if self.state.alpha_p[i] >= 0.0:  # a per-particle value (the scene's deposit damping)
+                    alpha = self.state.alpha_p[i]
                 F = local_damping(self.state.f[i], self.state.v[i], alpha)
                 T = local_damping(self.state.t[i], self.state.w[i], alpha)
                 self.state.v[i] += F / self.state.m[i] * dt

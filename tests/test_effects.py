@@ -452,3 +452,23 @@ def test_bad_air_jet_and_rolling_parameters():
         AirJet().set(speed=3.0)
     with pytest.raises(SettingError, match="rolling_friction"):
         ts.LinearContact(rolling_friction=-0.1)
+
+
+def test_per_particle_local_damping_in_free_fall():
+    """PFC local damping on a falling ball leaves (1 - alpha) g (PHYSICS.md §3).  A particle's
+    own value (``state.alpha_p`` >= 0, the scene's deposit damping) overrides its material's;
+    -1 (the default) keeps the material's (here 0)."""
+    g, alpha, steps, dt = 9.81, 0.7, 2000, 1e-5
+    sim = Simulation(ball_table(kn=1e4, ks=1e4, beta=0.1, beta_s=0.1), BOX, capacity=2, dt=dt)
+    sim.add_force(Gravity((0, 0, -g)))
+    sim.add_particles([[0.0, -0.05, 0.0], [0.0, 0.05, 0.0]], 2e-3, "ball")
+    a = sim.state.alpha_p.to_numpy()
+    assert a[:2].tolist() == [-1.0, -1.0]
+    a[0] = alpha
+    sim.state.alpha_p.from_numpy(a)
+    sim.step(steps)
+    vz = sim.state.v.to_numpy()[:2, 2]
+    t = steps * dt
+    # the first step starts from v = 0, where sign(v) = 0 and nothing is damped
+    assert vz[0] == pytest.approx(-g * dt * (1 + (steps - 1) * (1 - alpha)), rel=1e-9)
+    assert vz[1] == pytest.approx(-g * t, rel=1e-9)

@@ -272,3 +272,23 @@ def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():
         assert sc.sim.state.bondable.to_numpy()[:4].tolist() == want, f
     with pytest.raises(SettingError, match="bond_zone_fraction"):
         preset("quick").with_settings({"bond_zone_fraction": "0"})
+
+
+def test_deposit_local_damping_marks_the_stuck_particles():
+    """deposit_local_damping: the particles of the deposit (stuck) carry it as their own local
+    damping, the others keep their material's (alpha_p = -1); off (0) by default."""
+    from taichi_shotcrete.shotcrete import measure
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    tiny = {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "50", "settle_s": "0.002",
+            "max_time_s": "0.06"}
+    assert preset("default").deposit_local_damping == 0.0
+    sc = SprayScene(preset("quick").with_settings({**tiny, "deposit_local_damping": "0.6"}), seed=4)
+    sc.run()
+    n = len(sc.r)
+    a = sc.sim.state.alpha_p.to_numpy()[:n]
+    stuck = measure.classify(sc)["stuck"]
+    assert stuck.any() and (~stuck).any()
+    assert set(np.unique(a).tolist()) <= {-1.0, 0.6}
+    # set at the last rest check, one chunk before the end at most: the same particles
+    assert ((a == 0.6) == stuck).mean() > 0.95

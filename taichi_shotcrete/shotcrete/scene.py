@@ -18,7 +18,9 @@ Order of a run (PHYSICS.md §4):
    ``rest_speed_m_s``, its centre of mass slower than ``rest_com_speed_m_s``, and the stuck
    set unchanged over a chunk of 250 steps), or ``max_time_s``.  From ``settle_s`` after the
    arrival on, mortar and aggregate carry PFC local damping ``rest_local_damping`` (0 leaves
-   the deposit to ring on its undamped bonds; Table 4's 0.7 stops the ringing);
+   the deposit to ring on its undamped bonds; Table 4's 0.7 stops the ringing); with
+   ``deposit_local_damping`` > 0 the stuck particles alone carry that damping from their
+   impact on (updated every 8 chunks), the jet stays undamped;
 5. measure (``measure.py``).
 """
 
@@ -29,6 +31,7 @@ import time
 
 import numpy as np
 
+from .. import runtime
 from ..config import paper_contact_table, paper_materials
 from ..effects import Gravity
 from ..simulation import Simulation
@@ -212,6 +215,19 @@ class SprayScene:
         self._bonds_forming(True)
         self._update_bondable()
 
+    def _damp_deposit(self, stuck: np.ndarray) -> None:
+        """``deposit_local_damping`` > 0: PFC local damping on the particles of the deposit
+        (``measure.classify``'s stuck set: held by the wall through contacts and bonds), none
+        on the others (they keep their material's ``spray_local_damping``).  Updated where the
+        stuck set is computed: every 8 chunks (2000 steps) from the earliest arrival on, every
+        chunk once the rest rule is checked."""
+        a = self.cfg.deposit_local_damping
+        if a <= 0.0:
+            return
+        full = np.full(self.sim.state.capacity, -1.0)
+        full[: len(stuck)][stuck] = a
+        self.sim.state.alpha_p.from_numpy(full.astype(runtime.np_real()))
+
     def _set_local_damping(self, alpha: float, push: bool = True) -> None:
         """Set the PFC local damping of mortar and aggregate (no recompilation)."""
         from ..materials import Material
@@ -316,9 +332,10 @@ class SprayScene:
             # jammed in the nozzle, stuck on the wall, or flying back do not count)
             in_flight = incoming & (xs[:, 0] > 0.0)
             stuck_now = None
-            if in_flight.any() and sim.steps % (8 * chunk) == 0:
+            if (in_flight.any() or c.deposit_local_damping > 0.0) and sim.steps % (8 * chunk) == 0:
                 stuck_now = measure.classify(self, snap)["stuck"]
                 in_flight &= ~stuck_now
+                self._damp_deposit(stuck_now)
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
             # the wall slower than late_speed_m_s while they are at most late_max_fraction of
             # the batch (the tail of a plug the cone held back, which at 2 m/s would take
@@ -340,6 +357,7 @@ class SprayScene:
                     damped = True
                 # at rest (deposit_at_rest) and the stuck set is the one of the previous chunk
                 stuck = stuck_now if stuck_now is not None else measure.classify(self, snap)["stuck"]
+                self._damp_deposit(stuck)
                 key = int(stuck.sum()), float(self.mass[stuck].sum())
                 if not stuck.any():
                     stop_reason = "deposit at rest"

@@ -42,6 +42,7 @@ class SprayConfig:
     local_damping: float = 0.7  # Table 4; used while the mix relaxes
     spray_local_damping: float = 0.0  # once the jet is launched (PHYSICS.md §3)
     rest_local_damping: float = 0.0  # from settle_s after the arrival on (scene.py; 0.7 = Table 4)
+    deposit_local_damping: float = 0.0  # particles in the deposit (stuck) only, from impact on (scene.py; 0: off)
     relax_cycles: int = 2000
     relax_zero_every: int = 25  # paper: 5 (at PFC's time step; at ours 5 converges far slower)
     relax_max_overlap: float = 0.05  # of the smaller radius; relaxation goes on until below
@@ -134,6 +135,7 @@ class SprayConfig:
         rng("local_damping", 0.0, 0.99)
         rng("spray_local_damping", 0.0, 0.99)
         rng("rest_local_damping", 0.0, 0.99)
+        rng("deposit_local_damping", 0.0, 0.99)
         rng("relax_cycles", 0, 100000, "cycles")
         rng("relax_zero_every", 1, 1000, "cycles")
         rng("relax_max_overlap", 0.001, 1.0, "(overlap / smaller radius)")
