@@ -16,9 +16,10 @@ Order of a run (PHYSICS.md §4):
    included: ``arrived``), then ``settle_s`` more, and until nothing is coming and the
    deposit is at rest (``deposit_at_rest``: its mass-weighted median speed below
    ``rest_speed_m_s``, its centre of mass slower than ``rest_com_speed_m_s``, and the stuck
-   set unchanged over a chunk of 250 steps), or ``max_time_s``.  From ``settle_s`` after the
-   arrival on, mortar and aggregate carry PFC local damping ``rest_local_damping`` (0 leaves
-   the deposit to ring on its undamped bonds; Table 4's 0.7 stops the ringing); with
+   set unchanged over a chunk of 250 steps), or ``max_time_s``.  With ``rest_local_damping``
+   > 0, from ``settle_s`` after the arrival on, mortar and aggregate carry that PFC local
+   damping (0, the default, keeps ``spray_local_damping`` and leaves the deposit to ring on
+   its undamped bonds; Table 4's 0.7 stops the ringing); with
    ``deposit_local_damping`` > 0 the stuck particles alone carry that damping from their
    impact on (updated every 8 chunks), the jet stays undamped;
 5. measure (``measure.py``).
@@ -220,7 +221,8 @@ class SprayScene:
         (``measure.classify``'s stuck set: held by the wall through contacts and bonds), none
         on the others (they keep their material's ``spray_local_damping``).  Updated where the
         stuck set is computed: every 8 chunks (2000 steps) from the earliest arrival on, every
-        chunk once the rest rule is checked."""
+        chunk once the rest rule is checked (and so, after a resume from a checkpoint, again
+        within 8 chunks)."""
         a = self.cfg.deposit_local_damping
         if a <= 0.0:
             return
@@ -347,7 +349,7 @@ class SprayScene:
             if arrived_at is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle):
                 arrived_at = sim.time
             if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
-                if not damped:
+                if not damped and c.rest_local_damping > 0.0:
                     # the deposit settles under PFC local damping (rest_local_damping, Table
                     # 4's 0.7): the bonds have no dashpot, and an undamped bonded deposit rings
                     # on the wall for tenths of a second (its spread swinging by +-20 mm)

@@ -41,8 +41,8 @@ class SprayConfig:
     aggregate_density: float = 2500.0
     local_damping: float = 0.7  # Table 4; used while the mix relaxes
     spray_local_damping: float = 0.0  # once the jet is launched (PHYSICS.md §3)
-    rest_local_damping: float = 0.0  # from settle_s after the arrival on (scene.py; 0.7 = Table 4)
-    deposit_local_damping: float = 0.0  # particles in the deposit (stuck) only, from impact on (scene.py; 0: off)
+    rest_local_damping: float = 0.0  # > 0: all particles from settle_s after the arrival on (scene.py; 0.7 = Table 4)
+    deposit_local_damping: float = 0.0  # > 0: the deposit's (stuck) particles only, from impact on (scene.py)
     relax_cycles: int = 2000
     relax_zero_every: int = 25  # paper: 5 (at PFC's time step; at ours 5 converges far slower)
     relax_max_overlap: float = 0.05  # of the smaller radius; relaxation goes on until below
