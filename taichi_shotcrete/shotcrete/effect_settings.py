@@ -24,6 +24,10 @@ the identity at the default settings, so a default run is the paper's model.
   Science 12, 411-421), and Armelin & Banthia's rebound theory (1998) makes rebound mostly
   aggregate that the paste fails to hold.  The aggregate-mortar pb_ten and pb_coh are x
   ``itz_bond_scale``; the mortar-mortar and mortar-wall bonds keep their values.
+* Bonds on impact only (``bond_zone_fraction`` f, off at 1): new bonds form only between
+  particles within the last f of the spray distance D before the wall, x > D (1 - f); applied
+  in ``scene.SprayScene._update_bondable`` (the engine's per-particle ``bondable`` gate), so
+  the jet does not bond into a rope in flight.
 * Contraction angle coupling (``angle_speed_coeff_per_deg``, ``angle_ref_deg``,
   ``angle_divergence_coeff``): at launch every particle gets the axial velocity
   ``exit_speed_m_s`` = speed_m_s (1 + k (angle - angle_ref)) and, with a divergence
