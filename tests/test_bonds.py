@@ -120,18 +120,21 @@ def test_bond_stiffness_enters_critical_dt():
     assert np.isfinite(crit)
 
 
-@pytest.mark.parametrize("flags, formed", [((1, 1), 1), ((0, 1), 0), ((1, 0), 0)])
-def test_bonds_form_only_between_bondable_particles(flags, formed):
+def test_bonds_form_only_between_bondable_particles():
     """A pair meeting on contact bonds only when both particles are ``bondable`` (the gate the
-    scene uses for the nozzle and for the bond_on_impact candidate)."""
+    scene uses for the nozzle and for the bond_on_impact candidate): three pairs 40 mm apart,
+    flags (1, 1), (0, 1), (1, 0); only the first bonds."""
     t, sim = _pair_sim(ten=1e6)
     t.set_bond("mortar", "mortar", form_on_contact=True)
     sim.push_parameters()
     r = 2.5e-3
-    sim.add_particles([[-r - 1e-5, 0, 0], [r + 1e-5, 0, 0]], r, "mortar", v=[[0.05, 0, 0], [-0.05, 0, 0]])
+    for y in (-0.04, 0.0, 0.04):
+        sim.add_particles([[-r - 1e-5, y, 0], [r + 1e-5, y, 0]], r, "mortar", v=[[0.05, 0, 0], [-0.05, 0, 0]])
     sim.step(1)
     b = sim.state.bondable.to_numpy()
-    b[:2] = flags
+    b[:6] = [1, 1, 0, 1, 1, 0]
     sim.state.bondable.from_numpy(b)
     sim.step(200)  # they meet after ~0.1 ms
-    assert sim.bond_counts()["formed"] == formed
+    assert sim.bond_counts()["formed"] == 1
+    bd = sim.bonds()
+    assert {int(bd["owner"][0]), int(bd["partner"][0])} == {0, 1}

@@ -234,15 +234,19 @@ def test_quick_field_test_cli(tmp_path):
     assert (tmp_path / "field_test.png").stat().st_size > 10_000
 
 
-def test_rest_local_damping_switches_on_after_the_arrival():
-    """rest_local_damping is the mortar's and aggregate's local damping from settle_s after the
-    arrival on; before it (in flight) they carry spray_local_damping; 0 by default."""
+def test_rest_and_deposit_local_damping():
+    """rest_local_damping is every mortar and aggregate particle's local damping from settle_s
+    after the arrival on (before it, in flight, they carry spray_local_damping);
+    deposit_local_damping is the stuck particles' own value (state.alpha_p), the others keep
+    their material's (alpha_p = -1).  Both off (0) by default."""
+    from taichi_shotcrete.shotcrete import measure
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
     tiny = {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "50", "settle_s": "0.002",
             "max_time_s": "0.06"}
-    assert preset("default").rest_local_damping == 0.0
-    sc = SprayScene(preset("quick").with_settings({**tiny, "rest_local_damping": "0.7"}), seed=4)
+    assert preset("default").rest_local_damping == 0.0 and preset("default").deposit_local_damping == 0.0
+    sc = SprayScene(preset("quick").with_settings({**tiny, "rest_local_damping": "0.7",
+                                                   "deposit_local_damping": "0.6"}), seed=4)
     sc.relax()
     sc.launch()
     k = sc.table.index("mortar"), sc.table.index("aggregate")
@@ -250,8 +254,16 @@ def test_rest_local_damping_switches_on_after_the_arrival():
     out = sc.run()
     assert out["arrived_s"] is not None
     assert [float(sc.sim.alpha[i]) for i in k] == pytest.approx([0.7, 0.7])
-    with pytest.raises(SettingError, match="rest_local_damping"):
-        preset("quick").with_settings({"rest_local_damping": "1.5"})
+    n = len(sc.r)
+    a = sc.sim.state.alpha_p.to_numpy()[:n]
+    stuck = measure.classify(sc)["stuck"]
+    assert stuck.any() and (~stuck).any()
+    assert set(np.unique(a).tolist()) <= {-1.0, 0.6}
+    # set at the last rest check, one chunk before the end at most: the same particles
+    assert ((a == 0.6) == stuck).mean() > 0.95
+    for key in ("rest_local_damping", "deposit_local_damping"):
+        with pytest.raises(SettingError, match=key):
+            preset("quick").with_settings({key: "1.5"})
 
 
 def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():
@@ -261,9 +273,9 @@ def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
     D = 0.6
+    sc = SprayScene(preset("quick").with_settings({"spray_distance_m": D, "relax_cycles": "50"}), seed=1)
     for f, want in ((1.0, [0, 1, 1, 1]), (0.2, [0, 0, 0, 1]), (0.5, [0, 0, 1, 1])):
-        sc = SprayScene(preset("quick").with_settings({"spray_distance_m": D, "bond_zone_fraction": f,
-                                                       "relax_cycles": "50"}), seed=1)
+        sc.cfg = sc.cfg.with_settings({"bond_zone_fraction": f})  # the rule reads the setting each chunk
         n = len(sc.r)
         x = np.zeros((sc.sim.state.capacity, 3))
         x[:4, 0] = [-0.05, 0.1, 0.35, 0.55]  # in the nozzle, early flight, mid flight, near the wall
@@ -272,23 +284,3 @@ def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():
         assert sc.sim.state.bondable.to_numpy()[:4].tolist() == want, f
     with pytest.raises(SettingError, match="bond_zone_fraction"):
         preset("quick").with_settings({"bond_zone_fraction": "0"})
-
-
-def test_deposit_local_damping_marks_the_stuck_particles():
-    """deposit_local_damping: the particles of the deposit (stuck) carry it as their own local
-    damping, the others keep their material's (alpha_p = -1); off (0) by default."""
-    from taichi_shotcrete.shotcrete import measure
-    from taichi_shotcrete.shotcrete.scene import SprayScene
-
-    tiny = {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "50", "settle_s": "0.002",
-            "max_time_s": "0.06"}
-    assert preset("default").deposit_local_damping == 0.0
-    sc = SprayScene(preset("quick").with_settings({**tiny, "deposit_local_damping": "0.6"}), seed=4)
-    sc.run()
-    n = len(sc.r)
-    a = sc.sim.state.alpha_p.to_numpy()[:n]
-    stuck = measure.classify(sc)["stuck"]
-    assert stuck.any() and (~stuck).any()
-    assert set(np.unique(a).tolist()) <= {-1.0, 0.6}
-    # set at the last rest check, one chunk before the end at most: the same particles
-    assert ((a == 0.6) == stuck).mean() > 0.95
