@@ -358,8 +358,11 @@ class SprayScene:
                     self._set_local_damping(c.rest_local_damping)
                     damped = True
                 # at rest (deposit_at_rest) and the stuck set is the one of the previous chunk
-                stuck = stuck_now if stuck_now is not None else measure.classify(self, snap)["stuck"]
-                self._damp_deposit(stuck)
+                if stuck_now is not None:
+                    stuck = stuck_now  # its damping was set above
+                else:
+                    stuck = measure.classify(self, snap)["stuck"]
+                    self._damp_deposit(stuck)
                 key = int(stuck.sum()), float(self.mass[stuck].sum())
                 if not stuck.any():
                     stop_reason = "deposit at rest"
