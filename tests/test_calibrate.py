@@ -155,6 +155,7 @@ def test_packaged_calibration_is_read_by_params():
     cfg = _base_config(args)
     assert cfg.bond_strength_scale == pytest.approx(18.3508, rel=1e-4)
     assert cfg.friction_scale == 1.1  # --set comes after --params
+    assert cfg.deposit_local_damping == 0.0  # the settings it was fitted under
     args = build_parser().parse_args(["run", "--params", "/no/such.toml"])
     with pytest.raises(SettingError, match="--params"):
         _base_config(args)

@@ -238,15 +238,17 @@ def test_rest_and_deposit_local_damping():
     """rest_local_damping is every mortar and aggregate particle's local damping from settle_s
     after the arrival on (before it, in flight, they carry spray_local_damping);
     deposit_local_damping is the stuck particles' own value (state.alpha_p), the others keep
-    their material's (alpha_p = -1).  Both off (0) by default."""
+    their material's (alpha_p = -1).  By default the deposit carries Table 4's 0.7, the rest
+    rule none."""
     from taichi_shotcrete.shotcrete import measure
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
     tiny = {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "50", "settle_s": "0.002",
             "max_time_s": "0.06"}
-    assert preset("default").rest_local_damping == 0.0 and preset("default").deposit_local_damping == 0.0
+    assert preset("default").rest_local_damping == 0.0 and preset("default").deposit_local_damping == 0.7
     sc = SprayScene(preset("quick").with_settings({**tiny, "rest_local_damping": "0.7",
-                                                   "deposit_local_damping": "0.6"}), seed=4)
+                                                   "deposit_local_damping": "0.6",
+                                                   "deposit_damping_delay_s": "0"}), seed=4)
     sc.relax()
     sc.launch()
     k = sc.table.index("mortar"), sc.table.index("aggregate")
@@ -261,9 +263,33 @@ def test_rest_and_deposit_local_damping():
     assert set(np.unique(a).tolist()) <= {-1.0, 0.6}
     # set at the last rest check, one chunk before the end at most: the same particles
     assert ((a == 0.6) == stuck).mean() > 0.95
-    for key in ("rest_local_damping", "deposit_local_damping"):
+    for key in ("rest_local_damping", "deposit_local_damping", "deposit_damping_delay_s"):
         with pytest.raises(SettingError, match=key):
             preset("quick").with_settings({key: "1.5"})
+
+
+def test_deposit_damping_waits_until_a_particle_has_stayed_stuck():
+    """A particle is damped only once stuck at every check for deposit_damping_delay_s: one
+    that touches the deposit at a check and is gone at the next (a bounce) never is, and
+    leaving the deposit starts its clock again."""
+    from types import SimpleNamespace
+
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    got = []
+    sim = SimpleNamespace(time=0.0, state=SimpleNamespace(capacity=4, alpha_p=SimpleNamespace(
+        from_numpy=lambda a: got.append(a.copy()))))
+    fake = SimpleNamespace(cfg=preset("quick").with_settings({"deposit_local_damping": "0.7"}), sim=sim)
+    assert fake.cfg.deposit_damping_delay_s == 0.002
+    seq = [(0.000, [1, 1, 0]), (0.001, [1, 0, 0]), (0.002, [1, 1, 0]), (0.003, [1, 1, 1]),
+           (0.0045, [1, 1, 1])]
+    for t, st in seq:
+        sim.time = t
+        SprayScene._damp_deposit(fake, np.array(st, bool))
+    damped = [(a[:3] > 0).tolist() for a in got]
+    assert damped == [[False] * 3, [False] * 3, [True, False, False], [True, False, False],
+                      [True, True, False]]
+    assert got[-1][3] == -1.0 and got[-1][0] == pytest.approx(0.7)  # beyond the particles: the material's
 
 
 def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():

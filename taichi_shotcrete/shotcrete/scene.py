@@ -20,8 +20,9 @@ Order of a run (PHYSICS.md §4):
    > 0, from ``settle_s`` after the arrival on, mortar and aggregate carry that PFC local
    damping (0, the default, keeps ``spray_local_damping`` and leaves the deposit to ring on
    its undamped bonds; Table 4's 0.7 stops the ringing); with
-   ``deposit_local_damping`` > 0 the stuck particles alone carry that damping from their
-   impact on (updated every 8 chunks), the jet stays undamped;
+   ``deposit_local_damping`` > 0 (0.7 by default) the stuck particles alone carry that
+   damping once stuck for ``deposit_damping_delay_s`` (2 ms; updated every 8 chunks), the
+   jet stays undamped;
 5. measure (``measure.py``).
 """
 
@@ -218,16 +219,26 @@ class SprayScene:
 
     def _damp_deposit(self, stuck: np.ndarray) -> None:
         """``deposit_local_damping`` > 0: PFC local damping on the particles of the deposit
-        (``measure.classify``'s stuck set: held by the wall through contacts and bonds), none
-        on the others (they keep their material's ``spray_local_damping``).  Updated where the
-        stuck set is computed: every 8 chunks (2000 steps) from the earliest arrival on, every
-        chunk once the rest rule is checked (and so, after a resume from a checkpoint, again
-        within 8 chunks)."""
+        (``measure.classify``'s stuck set: held by the wall through contacts and bonds) that
+        have been stuck at every check for at least ``deposit_damping_delay_s``; none on the
+        others (they keep their material's ``spray_local_damping``).  The delay keeps a
+        particle that merely bounces off the wall or the deposit undamped: a single contact
+        lasts pi sqrt(m/k) = 0.07 ms (15 mm stone on the wall, kn 1e7 N/m) to 0.2 ms (on
+        mortar, 1e6 N/m), against a default delay of 2 ms.  Updated where the stuck set is
+        computed: every 8 chunks (2000 steps) from the earliest arrival on, every chunk once
+        the rest rule is checked (and so, after a resume from a checkpoint, again within 8
+        chunks; the stuck-since times are not checkpointed and start again)."""
         a = self.cfg.deposit_local_damping
         if a <= 0.0:
             return
+        now = float(self.sim.time)
+        since = getattr(self, "_stuck_since", None)
+        if since is None or len(since) != len(stuck):
+            since = np.full(len(stuck), np.inf)
+        since = np.where(stuck, np.minimum(since, now), np.inf)
+        self._stuck_since = since
         full = np.full(self.sim.state.capacity, -1.0)
-        full[: len(stuck)][stuck] = a
+        full[: len(stuck)][stuck & (now - since >= self.cfg.deposit_damping_delay_s)] = a
         self.sim.state.alpha_p.from_numpy(full.astype(runtime.np_real()))
 
     def _set_local_damping(self, alpha: float, push: bool = True) -> None:
