@@ -17,6 +17,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 
 def _add_runtime(p: argparse.ArgumentParser) -> None:
@@ -103,7 +104,15 @@ def cmd_run(args) -> int:
           f"distance {cfg.spray_distance_m} m, contraction {cfg.contraction_angle_deg} deg -> {out}",
           file=sys.stderr, flush=True)
     runs = run_seeds(cfg, args.seeds, out, workers=args.workers, arch=args.arch,
-                     log=lambda m: print(m, file=sys.stderr, flush=True), frames=args.frames, output=output)
+                     log=lambda m: print(m, file=sys.stderr, flush=True), frames=args.frames, output=output,
+                     trace=args.trace)
+    if args.trace:
+        from .output.trace import plot_traces
+
+        csvs = sorted(Path(out, "trace").glob("seed_*.csv"))
+        if csvs:
+            print(f"figures over time: {plot_traces(csvs, Path(out, 'trace.png'))} (CSVs in {Path(out, 'trace')})",
+                  file=sys.stderr, flush=True)
     summ = summarize(runs, cfg)
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summ, f, indent=1)
@@ -418,6 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="small batch preset for tests and first tries")
     r.add_argument("--workers", type=int, default=2, help="parallel runs in the local pool (default 2)")
     r.add_argument("--frames", action="store_true", help="draw side/front views of seed 1 into OUT/frames")
+    r.add_argument("--trace", action="store_true",
+                   help="write each seed's figures over time (rebound, range, deposit speeds at every stuck "
+                        "check) to OUT/trace/seed_K.csv and draw OUT/trace.png")
     from .output.cli import add_render_parser, add_run_options
 
     add_run_options(r)

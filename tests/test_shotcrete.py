@@ -234,7 +234,7 @@ def test_quick_field_test_cli(tmp_path):
     assert (tmp_path / "field_test.png").stat().st_size > 10_000
 
 
-def test_rest_and_deposit_local_damping():
+def test_rest_and_deposit_local_damping(tmp_path):
     """rest_local_damping is every mortar and aggregate particle's local damping from settle_s
     after the arrival on (before it, in flight, they carry spray_local_damping);
     deposit_local_damping is the stuck particles' own value (state.alpha_p), the others keep
@@ -253,9 +253,23 @@ def test_rest_and_deposit_local_damping():
     sc.launch()
     k = sc.table.index("mortar"), sc.table.index("aggregate")
     assert [float(sc.sim.alpha[i]) for i in k] == [0.0, 0.0]  # the jet is launched undamped
-    out = sc.run()
+    out = sc.run(trace_csv=str(tmp_path / "trace.csv"))
     assert out["arrived_s"] is not None
     assert [float(sc.sim.alpha[i]) for i in k] == pytest.approx([0.7, 0.7])
+    # the trace (shotcrete run --trace): its last row is the state the run measured at its stop
+    from taichi_shotcrete.output.trace import plot_traces, read_trace
+    from taichi_shotcrete.shotcrete.scene import TRACE_COLUMNS
+
+    tr = read_trace(tmp_path / "trace.csv")
+    assert tuple(tr) == TRACE_COLUMNS and len(tr["time_s"]) >= 3
+    assert np.all(np.diff(tr["time_s"]) > 0) and tr["arrived"][-1] == 1
+    assert out["stop_reason"] == "deposit at rest" and tr["time_s"][-1] == pytest.approx(out["simulated_s"])
+    assert tr["rebound_pct"][-1] == pytest.approx(out["rebound_pct"], rel=1e-4)
+    assert tr["spray_range_mm"][-1] == pytest.approx(out["spray_range_mm"], rel=1e-4)
+    assert tr["stuck_kg"][-1] == pytest.approx(out["mass_stuck_kg"], rel=1e-4)
+    assert (tmp_path / "trace.png").exists() is False
+    plot_traces([tmp_path / "trace.csv"], tmp_path / "trace.png")
+    assert (tmp_path / "trace.png").stat().st_size > 10_000
     n = len(sc.r)
     a = sc.sim.state.alpha_p.to_numpy()[:n]
     stuck = measure.classify(sc)["stuck"]

@@ -68,10 +68,11 @@ class Job:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, output: dict | None = None) -> dict:
+def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, output: dict | None = None,
+              trace_csv: str | None = None) -> dict:
     """Run one spraying simulation in this process (the unit of work of every batch), with
     its optional outputs: side/front frames into ``frames_dir``; ``output``: VTU series,
-    checkpoints, live view (``output/run.py``)."""
+    checkpoints, live view (``output/run.py``); ``trace_csv``: the figures over time."""
     from .. import runtime
 
     runtime.init(arch=arch, threads=1)
@@ -85,7 +86,7 @@ def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, ou
         from ..output.run import RunOutputs
 
         outputs = RunOutputs(output)
-    return SprayScene(conf, seed).run(progress=False, frames_dir=frames_dir, output=outputs)
+    return SprayScene(conf, seed).run(progress=False, frames_dir=frames_dir, output=outputs, trace_csv=trace_csv)
 
 
 def run_spray_subprocess(cfg: dict, seed: int, arch: str, **extra) -> dict:

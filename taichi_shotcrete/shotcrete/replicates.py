@@ -60,17 +60,19 @@ def stamp_runs(runs_dir: Path, cfg: SprayConfig, arch: str, out_dir) -> None:
 
 
 def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
-              log=print, frames: bool = False, output: dict | None = None) -> list[dict]:
+              log=print, frames: bool = False, output: dict | None = None, trace: bool = False) -> list[dict]:
     """Run ``seeds`` replicates (seeds 1..N) through the batch executor, each stored as
     ``out_dir/runs/seed_<k>.json``; seeds already stored are not run again.  With ``frames``,
-    seed 1 draws side/front views into ``out_dir/frames``."""
+    seed 1 draws side/front views into ``out_dir/frames``; with ``trace``, every seed run
+    writes its figures over time to ``out_dir/trace/seed_<k>.csv``."""
     from .executor import Job, run_jobs, run_spray
 
     runs_dir = Path(out_dir) / "runs"
     stamp_runs(runs_dir, cfg, arch, out_dir)
     fdir = str(Path(out_dir) / "frames") if frames else None
     jobs = [Job(cfg.as_dict(), k, arch,
-                extra={"frames_dir": fdir if k == 1 else None, "output": _seed_output(output, k)})
+                extra={"frames_dir": fdir if k == 1 else None, "output": _seed_output(output, k)}
+                | ({"trace_csv": str(Path(out_dir) / "trace" / f"seed_{k}.csv")} if trace else {}))
             for k in range(1, seeds + 1)]
     return run_jobs(jobs, runs_dir, workers=workers, log=log, fn=run_spray, label="runs",
                     name=lambda j: f"seed_{j.seed}")

@@ -279,9 +279,12 @@ class SprayScene:
         self.left_nozzle |= (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
 
     def run(self, progress: bool = False, frames_dir: str | None = None, frame_every_s: float = 0.02,
-            output=None) -> dict:
+            output=None, trace_csv: str | None = None) -> dict:
         """Relax, launch and spray; returns the run's measured figures.  With ``frames_dir``,
-        a side and front view is drawn every ``frame_every_s`` of simulated time."""
+        a side and front view is drawn every ``frame_every_s`` of simulated time.  With
+        ``trace_csv``, the figures the run would report if it stopped now are written to that
+        CSV at every stuck check from ``t_arrive_min`` on (``TRACE_COLUMNS``; a row is flushed
+        as it is written, so a killed run leaves its trace so far)."""
         t_start = time.perf_counter()
         # output: VTU series, checkpoints and live view (output/run.py RunOutputs), or None
         resumed = output.resume(self) if output is not None else None
@@ -315,6 +318,7 @@ class SprayScene:
             os.makedirs(frames_dir, exist_ok=True)
         last_stuck = None
         damped = False  # rest_local_damping switched on (after the arrival and settle_s)
+        tracer = _Tracer(self, trace_csv) if trace_csv else None
         if resumed is not None:  # the loop state saved with the checkpoint
             arrived_at, next_frame = resumed["arrived_at"], resumed["next_frame"]
             last_stuck = tuple(resumed["last_stuck"]) if resumed.get("last_stuck") is not None else None
@@ -349,6 +353,8 @@ class SprayScene:
                 stuck_now = measure.classify(self, snap)["stuck"]
                 in_flight &= ~stuck_now
                 self._damp_deposit(stuck_now)
+                if tracer is not None and (arrived_at is None or sim.time < arrived_at + c.settle_s):
+                    tracer.row(snap, stuck_now, arrived_at, t0)
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
             # the wall slower than late_speed_m_s while they are at most late_max_fraction of
             # the batch (the tail of a plug the cone held back, which at 2 m/s would take
@@ -374,6 +380,8 @@ class SprayScene:
                 else:
                     stuck = measure.classify(self, snap)["stuck"]
                     self._damp_deposit(stuck)
+                if tracer is not None:
+                    tracer.row(snap, stuck, arrived_at, t0)
                 key = int(stuck.sum()), float(self.mass[stuck].sum())
                 if not stuck.any():
                     stop_reason = "deposit at rest"
@@ -386,6 +394,8 @@ class SprayScene:
                 last_stuck = key
         if bar is not None:
             bar.close()
+        if tracer is not None:
+            tracer.close()
         if output is not None:
             output.finished(self)
         if frames_dir:
@@ -400,6 +410,63 @@ class SprayScene:
             "wall_time_s": self.timings["total_s"], "timings": self.timings,
         })
         return out
+
+
+TRACE_COLUMNS = ("time_s", "steps", "wall_s", "arrived", "rebound_pct", "spray_range_mm", "stuck_kg",
+                 "sprayed_kg", "deposit_median_speed_m_s", "deposit_com_speed_m_s", "damped_kg")
+
+
+class _Tracer:
+    """The run's figures over time (``SprayScene.run(trace_csv=...)``): at a stuck check, the
+    rebound rate and spray range the run would report if it stopped there (``measure``'s
+    rules: what left the nozzle and is neither stuck nor still flying towards the wall is
+    rebound), the deposit's mass and its speeds as the rest rule sees them, and the mass
+    carrying ``deposit_local_damping``.  Before the arrival the rebound counts the jet
+    still in the air, so only rows with ``arrived`` = 1 are figures of the finished spray."""
+
+    def __init__(self, scene, path: str) -> None:
+        import csv
+        import os
+
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        self.scene, self.f = scene, open(path, "w", newline="")
+        self.w = csv.writer(self.f)
+        self.w.writerow(TRACE_COLUMNS)
+        self.f.flush()
+
+    def row(self, snap: dict, stuck: np.ndarray, arrived_at, t0: float) -> None:
+        sc = self.scene
+        m = sc.mass
+        n = len(m)
+        x, v = snap["x"][:n], snap["v"][:n]
+        act = snap["active"][:n]
+        in_nozzle = act.astype(bool) & ~stuck & ~sc.left_nozzle
+        late = ~stuck & ~in_nozzle & (x[:, 0] > 0.0) & measure.towards_wall(sc, x, v, act)
+        sprayed = ~in_nozzle & ~late
+        reb = sprayed & ~stuck
+        rng_mm, _ = measure.spray_range(sc, stuck, m, snap["x"])
+        if stuck.any():
+            speed = np.linalg.norm(v[stuck], axis=1)
+            ms = m[stuck]
+            o = np.argsort(speed)
+            med = float(speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(ms[o]) / ms.sum(), 0.5)))])
+            com = float(np.linalg.norm((ms[:, None] * v[stuck]).sum(0)) / ms.sum())
+        else:
+            med = com = float("nan")
+        alpha = sc.sim.state.alpha_p.to_numpy()[:n] if sc.cfg.deposit_local_damping > 0 else np.full(n, -1.0)
+        sim = sc.sim
+        vals = (sim.time, sim.steps, time.perf_counter() - t0, int(arrived_at is not None),
+                100.0 * m[reb].sum() / m[sprayed].sum() if m[sprayed].sum() > 0 else float("nan"),
+                rng_mm, m[stuck].sum(), m[sprayed].sum(), med, com, m[alpha > 0].sum())
+        self.w.writerow([f"{q:.6g}" if isinstance(q, float) else q for q in map(_plain, vals)])
+        self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def _plain(q):
+    return float(q) if isinstance(q, (float, np.floating)) else int(q) if isinstance(q, (np.integer,)) else q
 
 
 def scale_contact_table(table, c: SprayConfig) -> None:

@@ -1,0 +1,56 @@
+"""The figures of a run over time (``shotcrete run --trace``): rebound rate, spray range and
+the deposit's speeds at every stuck check, read from the per-seed CSVs the scene writes
+(``SprayScene.run(trace_csv=...)``) and drawn in one figure, so a user can see when the
+figures settle and whether the stop rule fired on a plateau or in mid-swing."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+
+def read_trace(path) -> dict[str, list[float]]:
+    """A trace CSV as columns of floats."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {k: [float(r[k]) for r in rows] for k in (rows[0].keys() if rows else [])}
+
+
+def plot_traces(paths, png) -> str:
+    """Rebound (%), spray range (mm) and the deposit's median and centre-of-mass speed (m/s)
+    against simulated time, one line per seed; the arrival is marked, the rows before it
+    (jet still in the air, counted as not stuck) are drawn thin."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(7.5, 8.0), sharex=True)
+    for idx, p in enumerate(sorted(paths, key=str)):
+        t = read_trace(p)
+        if not t:
+            continue
+        col = f"C{idx % 10}"
+        arr = [a > 0 for a in t["arrived"]]
+        k0 = arr.index(True) if any(arr) else len(arr)
+        for i, key in enumerate(("rebound_pct", "spray_range_mm")):
+            ax[i].plot(t["time_s"][: k0 + 1], t[key][: k0 + 1], lw=0.6, alpha=0.5, color=col)
+            ax[i].plot(t["time_s"][k0:], t[key][k0:], lw=1.5, color=col, label=Path(p).stem if i == 0 else None)
+            if k0 < len(arr):
+                ax[i].axvline(t["time_s"][k0], color=col, lw=0.6, ls=":")
+        ax[2].semilogy(t["time_s"], t["deposit_median_speed_m_s"], color=col, lw=1.2)
+        ax[2].semilogy(t["time_s"], t["deposit_com_speed_m_s"], color=col, lw=0.8, ls="--")
+    ax[0].set_ylabel("rebound [%]")
+    ax[1].set_ylabel("spray range [mm]")
+    ax[2].set_ylabel("deposit speed [m/s]")
+    ax[0].set_title("if the run stopped here", fontsize=9)
+    ax[2].set_title("deposit: mass-weighted median (solid), centre of mass (dashed)", fontsize=9)
+    ax[2].set_xlabel("simulated time [s]  (dotted: arrival; thin: before it, the jet still in the air)")
+    ax[0].legend(fontsize=8)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle("figures over the run (shotcrete run --trace)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return str(png)
