@@ -277,15 +277,16 @@ def test_rest_and_deposit_local_damping(tmp_path):
     assert set(np.unique(a).tolist()) <= {-1.0, 0.6}
     # set at the last rest check, one chunk before the end at most: the same particles
     assert ((a == 0.6) == stuck).mean() > 0.95
-    for key in ("rest_local_damping", "deposit_local_damping", "deposit_damping_delay_s"):
+    for key, bad in (("rest_local_damping", "1.5"), ("deposit_local_damping", "1.5"),
+                     ("deposit_damping_delay_s", "1.5"), ("deposit_layer_m", "0")):
         with pytest.raises(SettingError, match=key):
-            preset("quick").with_settings({key: "1.5"})
+            preset("quick").with_settings({key: bad})
 
 
 def test_deposit_damping_waits_until_a_particle_has_stayed_stuck():
     """A particle is damped only once stuck at every check for deposit_damping_delay_s: one
     that touches the deposit at a check and is gone at the next (a bounce) never is, and
-    leaving the deposit starts its clock again."""
+    leaving the deposit starts its clock again; and only within deposit_layer_m of the wall."""
     from types import SimpleNamespace
 
     from taichi_shotcrete.shotcrete.scene import SprayScene
@@ -304,6 +305,13 @@ def test_deposit_damping_waits_until_a_particle_has_stayed_stuck():
     assert damped == [[False] * 3, [False] * 3, [True, False, False], [True, False, False],
                       [True, True, False]]
     assert got[-1][3] == -1.0 and got[-1][0] == pytest.approx(0.7)  # beyond the particles: the material's
+    # ... and only within deposit_layer_m (0.1 m) of the wall: a rope reaching out stays free
+    fake.wall_normal = np.array([-1.0, 0.0, 0.0])
+    D = fake.cfg.spray_distance_m
+    x = np.array([[D - 0.01, 0, 0], [D - 0.5, 0, 0], [D - 0.099, 0.2, 0]])
+    sim.time = 0.01
+    SprayScene._damp_deposit(fake, np.array([1, 1, 1], bool), x)
+    assert (got[-1][:3] > 0).tolist() == [True, False, True]
 
 
 def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():

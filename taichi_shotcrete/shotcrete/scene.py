@@ -21,8 +21,8 @@ Order of a run (PHYSICS.md §4):
    damping (0, the default, keeps ``spray_local_damping`` and leaves the deposit to ring on
    its undamped bonds; Table 4's 0.7 stops the ringing); with
    ``deposit_local_damping`` > 0 (0.7 by default) the stuck particles alone carry that
-   damping once stuck for ``deposit_damping_delay_s`` (2 ms; updated every 8 chunks), the
-   jet stays undamped;
+   damping once stuck for ``deposit_damping_delay_s`` (2 ms) and within ``deposit_layer_m``
+   (0.1 m) of the wall (updated every 8 chunks), the jet stays undamped;
 5. measure (``measure.py``).
 """
 
@@ -217,11 +217,14 @@ class SprayScene:
         self._bonds_forming(True)
         self._update_bondable()
 
-    def _damp_deposit(self, stuck: np.ndarray) -> None:
+    def _damp_deposit(self, stuck: np.ndarray, x: np.ndarray | None = None) -> None:
         """``deposit_local_damping`` > 0: PFC local damping on the particles of the deposit
         (``measure.classify``'s stuck set: held by the wall through contacts and bonds) that
-        have been stuck at every check for at least ``deposit_damping_delay_s``; none on the
-        others (they keep their material's ``spray_local_damping``).  The delay keeps a
+        have been stuck at every check for at least ``deposit_damping_delay_s`` and lie
+        within ``deposit_layer_m`` of the wall (``x``: positions); none on the others (they
+        keep their material's ``spray_local_damping``).  The layer leaves a bonded rope that
+        still reaches out from the wall towards the nozzle free to fall or fold onto the
+        wall (damped, it froze 0.4 m long in mid-air: group 1 at bond x 33, 2026-12-16).  The delay keeps a
         particle that merely bounces off the wall or the deposit undamped: a single contact
         lasts pi sqrt(m/k) = 0.07 ms (15 mm stone on the wall, kn 1e7 N/m) to 0.2 ms (on
         mortar, 1e6 N/m), against a default delay of 2 ms.  Updated where the stuck set is
@@ -237,8 +240,12 @@ class SprayScene:
             since = np.full(len(stuck), np.inf)
         since = np.where(stuck, np.minimum(since, now), np.inf)
         self._stuck_since = since
+        on = stuck & (now - since >= self.cfg.deposit_damping_delay_s)
+        if x is not None:
+            p0 = np.array([self.cfg.spray_distance_m, 0.0, 0.0])
+            on &= np.abs((x[: len(stuck)] - p0) @ self.wall_normal) < self.cfg.deposit_layer_m
         full = np.full(self.sim.state.capacity, -1.0)
-        full[: len(stuck)][stuck & (now - since >= self.cfg.deposit_damping_delay_s)] = a
+        full[: len(stuck)][on] = a
         self.sim.state.alpha_p.from_numpy(full.astype(runtime.np_real()))
 
     def _set_local_damping(self, alpha: float, push: bool = True) -> None:
@@ -352,7 +359,7 @@ class SprayScene:
             if (in_flight.any() or c.deposit_local_damping > 0.0) and sim.steps % (8 * chunk) == 0:
                 stuck_now = measure.classify(self, snap)["stuck"]
                 in_flight &= ~stuck_now
-                self._damp_deposit(stuck_now)
+                self._damp_deposit(stuck_now, xs)
                 if tracer is not None and (arrived_at is None or sim.time < arrived_at + c.settle_s):
                     tracer.row(snap, stuck_now, arrived_at, t0)
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
@@ -379,7 +386,7 @@ class SprayScene:
                     stuck = stuck_now  # its damping was set above
                 else:
                     stuck = measure.classify(self, snap)["stuck"]
-                    self._damp_deposit(stuck)
+                    self._damp_deposit(stuck, xs)
                 if tracer is not None:
                     tracer.row(snap, stuck, arrived_at, t0)
                 key = int(stuck.sum()), float(self.mass[stuck].sum())

@@ -45,6 +45,7 @@ class SprayConfig:
     deposit_local_damping: float = 0.7  # the deposit's (stuck) particles only, from impact on (scene.py;
     # Table 4's 0.7, where PFC's local damping is Galilean-valid: at rest on the wall); 0: off
     deposit_damping_delay_s: float = 0.002  # ... once stuck at every check for this long (a bounce is not)
+    deposit_layer_m: float = 0.1  # ... and within this distance of the wall (a rope reaching out is not)
     relax_cycles: int = 2000
     relax_zero_every: int = 25  # paper: 5 (at PFC's time step; at ours 5 converges far slower)
     relax_max_overlap: float = 0.05  # of the smaller radius; relaxation goes on until below
@@ -139,6 +140,7 @@ class SprayConfig:
         rng("rest_local_damping", 0.0, 0.99)
         rng("deposit_local_damping", 0.0, 0.99)
         rng("deposit_damping_delay_s", 0.0, 0.1)
+        rng("deposit_layer_m", 0.001, 10.0, "m")
         rng("relax_cycles", 0, 100000, "cycles")
         rng("relax_zero_every", 1, 1000, "cycles")
         rng("relax_max_overlap", 0.001, 1.0, "(overlap / smaller radius)")
