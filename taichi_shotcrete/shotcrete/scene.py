@@ -18,8 +18,8 @@ Order of a run (PHYSICS.md §4):
    ``rest_speed_m_s``, its centre of mass slower than ``rest_com_speed_m_s``, and the stuck
    set unchanged over a chunk of 250 steps), or ``max_time_s``.  With ``rest_local_damping``
    > 0, from ``settle_s`` after the arrival on, mortar and aggregate carry that PFC local
-   damping (0, the default, keeps ``spray_local_damping`` and leaves the deposit to ring on
-   its undamped bonds; Table 4's 0.7 stops the ringing); with
+   damping (0, the default, keeps ``spray_local_damping``; without any deposit damping the
+   deposit rings on its undamped bonds, and Table 4's 0.7 stops the ringing); with
    ``deposit_local_damping`` > 0 (0.7 by default) the stuck particles alone carry that
    damping once stuck for ``deposit_damping_delay_s`` (2 ms) and within ``deposit_layer_m``
    (0.1 m) of the wall (updated every 8 chunks), the jet stays undamped;
