@@ -42,7 +42,7 @@ class SprayConfig:
     local_damping: float = 0.7  # Table 4; used while the mix relaxes
     spray_local_damping: float = 0.0  # once the jet is launched (PHYSICS.md §3)
     rest_local_damping: float = 0.0  # > 0: all particles from settle_s after the arrival on (scene.py; 0.7 = Table 4)
-    deposit_local_damping: float = 0.7  # the deposit's (stuck) particles only, from impact on (scene.py;
+    deposit_local_damping: float = 0.7  # the deposit's (stuck) particles only (scene.py _damp_deposit;
     # Table 4's 0.7, where PFC's local damping is Galilean-valid: at rest on the wall); 0: off
     deposit_damping_delay_s: float = 0.002  # ... once stuck at every check for this long (a bounce is not)
     deposit_layer_m: float = 0.1  # ... and within this distance of the wall (a rope reaching out is not)
