@@ -81,9 +81,15 @@ def classify(scene, snap: dict | None = None) -> dict[str, np.ndarray]:
     e = np.concatenate([q.reshape(-1, 2) for q in edges]).astype(np.int64)
     g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n + 1, n + 1))
     _, label = connected_components(g, directed=False)
-    stuck = act & (label[:n] == label[n])
+    return split(scene, snap, act & (label[:n] == label[n]))
+
+
+def split(scene, snap: dict, stuck: np.ndarray) -> dict[str, np.ndarray]:
+    """``classify``'s masks from a stuck set already known: ``in_nozzle`` (active, not stuck,
+    never left the nozzle) and ``rebound`` (the rest)."""
+    act = snap["active"] != 0
     left = getattr(scene, "left_nozzle", None)
-    never_left = (x[:, 0] < 0.0) if left is None else ~left
+    never_left = (snap["x"][:, 0] < 0.0) if left is None else ~left
     in_nozzle = act & ~stuck & never_left
     return {"stuck": stuck, "rebound": ~stuck & ~in_nozzle, "in_nozzle": in_nozzle}
 
@@ -116,15 +122,22 @@ def _pct(num: float, den: float) -> float:
     return float(100.0 * num / den) if den > 0 else float("nan")
 
 
+def outcome(scene, snap: dict, cls: dict) -> dict[str, np.ndarray]:
+    """``classify``'s masks with the late particles split off: ``late`` (left the nozzle, not
+    stuck, still flying towards the wall), ``rebound`` without them, and ``sprayed`` (what the
+    rebound rate is a share of: neither in the nozzle nor late)."""
+    n = len(scene.mass)
+    x, v = snap["x"][:n], snap["v"][:n]
+    late = cls["rebound"] & (x[:, 0] > 0.0) & towards_wall(scene, x, v, snap["active"][:n])
+    return dict(cls, rebound=cls["rebound"] & ~late, late=late, sprayed=~cls["in_nozzle"] & ~late)
+
+
 def summarize(scene) -> dict:
     """The run's figures: rebound rate, spray range, splits by phase and size."""
     snap = scene.sim.state.snapshot()
-    cls = classify(scene, snap)
+    cls = outcome(scene, snap, classify(scene, snap))
     m = scene.mass
-    x, v = snap["x"][: len(m)], snap["v"][: len(m)]
-    late = cls["rebound"] & (x[:, 0] > 0.0) & towards_wall(scene, x, v, snap["active"][: len(m)])
-    cls = dict(cls, rebound=cls["rebound"] & ~late)
-    sprayed = ~cls["in_nozzle"] & ~late
+    late, sprayed = cls["late"], cls["sprayed"]
     rng_mm, profile = spray_range(scene, cls["stuck"], m, snap["x"])
     out = {
         "rebound_pct": _pct(m[cls["rebound"]].sum(), m[sprayed].sum()),

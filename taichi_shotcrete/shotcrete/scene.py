@@ -71,12 +71,17 @@ def deposit_at_rest(mass: np.ndarray, v: np.ndarray, c: SprayConfig) -> bool:
     of the layer sliding down the wall moves the centre of mass; rattling in all directions
     moves it by about median / sqrt(N_eff) only, which for a deposit of a few balls is not
     small)."""
-    speed = np.linalg.norm(v, axis=1)
-    o = np.argsort(speed)
-    median = speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(mass[o]) / mass.sum(), 0.5)))]
-    com = float(np.linalg.norm((mass[:, None] * v).sum(0)) / mass.sum())
+    median, com = deposit_speeds(mass, v)
     n_eff = mass.sum() ** 2 / (mass**2).sum()
     return bool(median < c.rest_speed_m_s and com < c.rest_com_speed_m_s + median / math.sqrt(n_eff))
+
+
+def deposit_speeds(mass: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """The deposit's mass-weighted median speed and its centre of mass's speed [m/s]."""
+    speed = np.linalg.norm(v, axis=1)
+    o = np.argsort(speed)
+    median = float(speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(mass[o]) / mass.sum(), 0.5)))])
+    return median, float(np.linalg.norm((mass[:, None] * v).sum(0)) / mass.sum())
 
 
 class SprayScene:
@@ -244,6 +249,7 @@ class SprayScene:
         if x is not None:
             p0 = np.array([self.cfg.spray_distance_m, 0.0, 0.0])
             on &= np.abs((x[: len(stuck)] - p0) @ self.wall_normal) < self.cfg.deposit_layer_m
+        self.deposit_damped = on  # read by the trace
         full = np.full(self.sim.state.capacity, -1.0)
         full[: len(stuck)][on] = a
         self.sim.state.alpha_p.from_numpy(full.astype(runtime.np_real()))
@@ -360,8 +366,6 @@ class SprayScene:
                 stuck_now = measure.classify(self, snap)["stuck"]
                 in_flight &= ~stuck_now
                 self._damp_deposit(stuck_now, xs)
-                if tracer is not None and (arrived_at is None or sim.time < arrived_at + c.settle_s):
-                    tracer.row(snap, stuck_now, arrived_at, t0)
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
             # the wall slower than late_speed_m_s while they are at most late_max_fraction of
             # the batch (the tail of a plug the cone held back, which at 2 m/s would take
@@ -372,7 +376,10 @@ class SprayScene:
             nozzle = act & (xs[:, 0] <= 0.0)
             if arrived_at is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle):
                 arrived_at = sim.time
-            if arrived_at is not None and sim.time >= arrived_at + c.settle_s:
+            resting = arrived_at is not None and sim.time >= arrived_at + c.settle_s
+            if tracer is not None and stuck_now is not None and not resting:
+                tracer.row(snap, stuck_now, arrived_at, t0)  # the rest check below traces its own
+            if resting:
                 if not damped and c.rest_local_damping > 0.0:
                     # the deposit settles under PFC local damping (rest_local_damping, Table
                     # 4's 0.7): the bonds have no dashpot, and an undamped bonded deposit rings
@@ -444,27 +451,15 @@ class _Tracer:
     def row(self, snap: dict, stuck: np.ndarray, arrived_at, t0: float) -> None:
         sc = self.scene
         m = sc.mass
-        n = len(m)
-        x, v = snap["x"][:n], snap["v"][:n]
-        act = snap["active"][:n]
-        in_nozzle = act.astype(bool) & ~stuck & ~sc.left_nozzle
-        late = ~stuck & ~in_nozzle & (x[:, 0] > 0.0) & measure.towards_wall(sc, x, v, act)
-        sprayed = ~in_nozzle & ~late
-        reb = sprayed & ~stuck
+        cls = measure.outcome(sc, snap, measure.split(sc, snap, stuck))
         rng_mm, _ = measure.spray_range(sc, stuck, m, snap["x"])
-        if stuck.any():
-            speed = np.linalg.norm(v[stuck], axis=1)
-            ms = m[stuck]
-            o = np.argsort(speed)
-            med = float(speed[o][min(len(o) - 1, int(np.searchsorted(np.cumsum(ms[o]) / ms.sum(), 0.5)))])
-            com = float(np.linalg.norm((ms[:, None] * v[stuck]).sum(0)) / ms.sum())
-        else:
-            med = com = float("nan")
-        alpha = sc.sim.state.alpha_p.to_numpy()[:n] if sc.cfg.deposit_local_damping > 0 else np.full(n, -1.0)
+        med, com = deposit_speeds(m[stuck], snap["v"][: len(m)][stuck]) if stuck.any() else (float("nan"),) * 2
+        damped = getattr(sc, "deposit_damped", None)
         sim = sc.sim
+        sprayed_kg = m[cls["sprayed"]].sum()
         vals = (sim.time, sim.steps, time.perf_counter() - t0, int(arrived_at is not None),
-                100.0 * m[reb].sum() / m[sprayed].sum() if m[sprayed].sum() > 0 else float("nan"),
-                rng_mm, m[stuck].sum(), m[sprayed].sum(), med, com, m[alpha > 0].sum())
+                100.0 * m[cls["rebound"]].sum() / sprayed_kg if sprayed_kg > 0 else float("nan"),
+                rng_mm, m[stuck].sum(), sprayed_kg, med, com, m[damped].sum() if damped is not None else 0.0)
         self.w.writerow([f"{q:.6g}" if isinstance(q, float) else q for q in map(_plain, vals)])
         self.f.flush()
 
