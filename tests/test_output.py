@@ -176,14 +176,18 @@ def test_checkpoint_restores_every_field(spray, tmp_path):
     from taichi_shotcrete.output import checkpoint
 
     scene = spray["scene"]
+    since = scene._stuck_since.copy()  # the deposit damping's clock: some particles stuck, some not
+    assert np.isfinite(since).any() and np.isinf(since).any()
     info = checkpoint.save(tmp_path / "c.npz", scene, {"arrived_at": None, "next_frame": 0.0, "n_frames": 0})
     before = {k: f.to_numpy() for k, f in checkpoint.fields(scene.sim).items()}
     t, steps = scene.sim.time, scene.sim.steps
     scene.sim.state.x.fill(0)
     scene.sim.nbr.hist.fill(1)
     scene.sim.time = 0.0
+    scene._stuck_since = None
     got = checkpoint.load(tmp_path / "c.npz", scene)
     assert got["loop"]["n_frames"] == 0 and scene.sim.time == t and scene.sim.steps == steps
+    np.testing.assert_array_equal(scene._stuck_since, since)
     for k, f in checkpoint.fields(scene.sim).items():
         np.testing.assert_array_equal(f.to_numpy(), before[k], err_msg=k)
     assert {"sim:hist_w", "nbr:hist", "nbr:x_build", "nbr.fine:count", "state:x", "sim:b_fn"} <= set(before)

@@ -11,7 +11,8 @@ What is saved, so that a resumed run takes exactly the steps an uninterrupted on
 * the Python-side numbers of the simulation (``time``, ``steps``, particle count, number of
   builds, ``dt_requested``, the writers' next times, the force terms' host copies such as
   ``Gravity.g_host``);
-* the scene's run-loop state (``left_nozzle``, ``arrived_at``, the frame counter, mass
+* the scene's run-loop state (``left_nozzle``, the deposit damping's stuck-since times,
+  ``arrived_at``, the frame counter, mass
   removed before launch, relaxation report, timings, the RNG state where the scene keeps a
   generator) and the settings, which must match on resume.
 
@@ -86,6 +87,9 @@ def save(path: str | os.PathLike, scene, loop: dict) -> dict:
         raise SettingError("checkpoint", str(path), "a checkpoint of a prepared (launched) run")
     arrays = {f"f/{k}": fld.to_numpy() for k, fld in fields(sim).items()}
     arrays["scene/left_nozzle"] = np.asarray(scene.left_nozzle)
+    since = getattr(scene, "_stuck_since", None)  # the deposit damping's clock (scene._damp_deposit)
+    if since is not None:
+        arrays["scene/stuck_since"] = np.asarray(since, dtype=np.float64)
     py = {
         "format": FORMAT,
         "cfg": _jsonable(scene.cfg.as_dict()),
@@ -145,6 +149,7 @@ def load(path: str | os.PathLike, scene) -> dict:
                                    f"field {k} has shape {a.shape}")
             fld.from_numpy(a)
         scene.left_nozzle = np.array(z["scene/left_nozzle"], dtype=bool)
+        scene._stuck_since = np.array(z["scene/stuck_since"]) if "scene/stuck_since" in z.files else None
     s = py["sim"]
     sim.time, sim.steps = float(s["time"]), int(s["steps"])
     sim.state.count = int(s["count"])

@@ -234,8 +234,9 @@ class SprayScene:
         lasts pi sqrt(m/k) = 0.07 ms (15 mm stone on the wall, kn 1e7 N/m) to 0.2 ms (on
         mortar, 1e6 N/m), against a default delay of 2 ms.  Updated where the stuck set is
         computed: every 8 chunks (2000 steps) from the earliest arrival on, every chunk once
-        the rest rule is checked (and so, after a resume from a checkpoint, again within 8
-        chunks; the stuck-since times are not checkpointed and start again)."""
+        the rest rule is checked.  The stuck-since times (``_stuck_since``) are saved with a
+        checkpoint (``output/checkpoint.py``), so a resumed run damps what the uninterrupted
+        one damps."""
         a = self.cfg.deposit_local_damping
         if a <= 0.0:
             return
