@@ -121,3 +121,14 @@ def test_added_setting_off_keeps_the_key():
     assert cfg["itz_bond_scale"] == 1.0
     assert Job(cfg, 1).key == Job(old, 1).key
     assert Job(cfg | {"itz_bond_scale": 0.5}, 1).key != Job(old, 1).key
+
+
+def test_settings_that_do_nothing_stay_out_of_the_key():
+    """The deposit damping's delay and layer change a run's key only while it is damped."""
+    cfg = preset("default").as_dict()
+    assert cfg["deposit_local_damping"] > 0.0
+    for k, v in (("deposit_damping_delay_s", 0.004), ("deposit_layer_m", 0.2)):
+        assert Job(cfg | {k: v}, 1).key != Job(cfg, 1).key, k
+        off = cfg | {"deposit_local_damping": 0.0}
+        assert Job(off | {k: v}, 1).key == Job(off, 1).key, k
+    assert Job(off, 1).key != Job(cfg, 1).key

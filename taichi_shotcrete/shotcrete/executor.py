@@ -43,6 +43,18 @@ MODEL_REVISION = 1
 #: setting does not orphan the stored runs that do not use it.
 ADDED_SETTINGS_OFF = {"itz_bond_scale": 1.0}
 
+#: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
+#: then they are left out of the key, so changing them does not orphan the stored runs.
+INERT_WHILE = {"deposit_damping_delay_s": ("deposit_local_damping", 0.0),
+               "deposit_layer_m": ("deposit_local_damping", 0.0)}
+
+
+def key_settings(cfg: dict) -> dict:
+    """The settings that enter a run's store key: those that can change its result."""
+    return {k: v for k, v in cfg.items()
+            if not (k in ADDED_SETTINGS_OFF and v == ADDED_SETTINGS_OFF[k])
+            and not (k in INERT_WHILE and cfg.get(INERT_WHILE[k][0]) == INERT_WHILE[k][1])}
+
 
 @dataclass(frozen=True)
 class Job:
@@ -60,8 +72,7 @@ class Job:
 
     @property
     def key(self) -> str:
-        cfg = {k: v for k, v in self.cfg.items() if not (k in ADDED_SETTINGS_OFF and v == ADDED_SETTINGS_OFF[k])}
-        what = {"cfg": cfg, "seed": int(self.seed), "arch": self.arch}
+        what = {"cfg": key_settings(self.cfg), "seed": int(self.seed), "arch": self.arch}
         if MODEL_REVISION > 1:
             what["revision"] = MODEL_REVISION
         text = json.dumps(what, sort_keys=True, default=float)
