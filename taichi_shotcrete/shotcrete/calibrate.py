@@ -308,7 +308,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         by_group.setdefault(j.tag["group"], []).append(r)
     paper = paper_mae(groups)
     rows = []
-    for g, l in zip(groups, loo):
+    for g, l, f in zip(groups, loo, fit["groups"]):
         runs = by_group[g["group"]]
         rb, rb_h = ci95([r["rebound_pct"] for r in runs])
         sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
@@ -319,8 +319,8 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
                "error_rebound_pp": rb - g["rebound_pct"], "error_range_mm": sr - g["spray_range_mm"],
                "error_rebound_beyond_ci": bool(np.isfinite(rb_h) and abs(rb - g["rebound_pct"]) > rb_h),
                "error_range_beyond_ci": bool(np.isfinite(sr_h) and abs(sr - g["spray_range_mm"]) > sr_h),
-               "surrogate_rebound_pct": float(surr[(g["group"], "rebound_pct")](u_star)[0]),
-               "surrogate_spray_range_mm": float(surr[(g["group"], "spray_range_mm")](u_star)[0]),
+               "surrogate_rebound_pct": f["surrogate_rebound_pct"],
+               "surrogate_spray_range_mm": f["surrogate_spray_range_mm"],
                "loo_rebound_pct": l["rebound_pct"], "loo_spray_range_mm": l["spray_range_mm"],
                "loo_error_rebound_pp": l["rebound_pct"] - g["rebound_pct"],
                "loo_error_range_mm": l["spray_range_mm"] - g["spray_range_mm"]}
@@ -401,8 +401,8 @@ def _toml_value(v) -> str:
 
 
 def _write_outputs(report: dict, out_dir: Path, surr, U, params, groups) -> None:
+    """The report's files (fitted.toml was written with fit.json, before the check runs)."""
     _write_json(out_dir / "report.json", report, indent=1)
-    _write_fitted_toml(out_dir, report["fitted"])
     with open(out_dir / "calibrated.csv", "w", newline="") as f:
         keys = [k for k in report["groups"][0]]
         w = csv.DictWriter(f, fieldnames=keys)
