@@ -191,3 +191,31 @@ def test_fit_only_writes_the_fit_before_any_check_run(tmp_path):
     assert len(phases) == 2 * 4  # only the check runs
     assert rep["fitted"] == pytest.approx(fit["fitted"])
     assert rep["loo_mae_rebound_pp"] == pytest.approx(fit["loo_mae_rebound_pp"])
+
+
+def test_given_trials_join_the_design_and_are_checked(tmp_path):
+    """Given trials are design points used as given (after the Sobol points); one outside a
+    parameter's bounds, or missing a parameter, is refused before any run."""
+    design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8)]
+    base = preset("quick")
+    rows = [{"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
+             "rebound_pct": 5.0 + k, "spray_range_mm": 200.0 + 10 * k}
+            for k, (a, d, ang) in enumerate(design, start=1)]
+    calls = []
+
+    def counting(cfg, seed, arch):
+        calls.append((cfg["bond_strength_scale"], cfg["friction_scale"]))
+        return fake_run(cfg, seed, arch)
+
+    given = [{"bond_strength_scale": 7.25, "friction_scale": 0.5}, {"bond_strength_scale": 300.0, "friction_scale": 2.0}]
+    fit = calibrate(rows, base, tmp_path, points=2, seeds=1, check_seeds=1, workers=0, log=lambda m: None,
+                    fn=counting, fit_only=True, given_trials=given)
+    assert fit["design"]["points"] == 4 and len(calls) == 4 * 4
+    assert calls[-8:] == [(7.25, 0.5)] * 4 + [(300.0, 2.0)] * 4  # exactly as given
+    for bad in ({"bond_strength_scale": 2000.0, "friction_scale": 1.0}, {"bond_strength_scale": 10.0}):
+        with pytest.raises(SettingError, match="given_trials"):
+            calibrate(rows, base, tmp_path / "x", points=4, workers=0, log=lambda m: None, fn=counting,
+                      given_trials=[bad])
+    with pytest.raises(SettingError, match="--points"):
+        calibrate(rows, base, tmp_path / "y", points=1, workers=0, log=lambda m: None, fn=counting,
+                  given_trials=given[:1])

@@ -179,3 +179,42 @@ def test_loop_tries_only_the_chosen_candidates(tmp_path):
     rep = loop(tmp_path, data, candidates={k: CANDIDATES[k] for k in ("itz", "air_jet")})
     assert sorted(c["name"] for c in rep["candidates"]) == ["air_jet", "itz"]
     assert rep["selected_effects"] == ["itz"]
+
+
+def test_refit_takes_over_the_base_design_and_fit(tmp_path):
+    """The refit that adds an effect reuses the base calibration's design points and fit,
+    with the effect off, as design points of its own: their runs come from the store (no
+    run is made twice) and give the same figures; only the new Sobol points are run."""
+    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.shotcrete.loop import refit_points
+
+    calls = []
+
+    def counted(cfg, seed, arch):
+        calls.append(json.dumps([cfg, seed], sort_keys=True, default=float))
+        return fake_run(cfg, seed, arch)
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
+    rep = run_loop(data, preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=3, workers=0,
+                   log=lambda m: None, fn=counted, store=tmp_path / "runs", max_effects=1,
+                   measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    assert rep["selected_effects"] == ["bond_on_impact"]
+    assert len(calls) == len(set(calls))  # nothing run twice
+    base = json.loads((tmp_path / "loop" / "base" / "report.json").read_text())
+    refit = json.loads((tmp_path / "loop" / "step_1_bond_on_impact" / "report.json").read_text())
+    given = base["design"]["trial_settings"] + [base["fitted"]]
+    n_new = refit_points(10, 1, len(given))
+    assert refit["design"]["given_trials"] == len(given) == 11 and n_new == 4
+    assert refit["design"]["points"] == n_new + len(given)
+    assert refit["design"]["trial_settings"][n_new:] == [t | {"bond_zone_fraction": 1.0} for t in given]
+    rows = lambda d: list(csv.DictReader(open(tmp_path / "loop" / d / "trials.csv")))
+    b, r = rows("base"), rows("step_1_bond_on_impact")
+    for t in range(10):  # the base design's trial t is the refit's trial n_new + t: the same runs
+        want = [x["rebound_pct"] for x in b if x["trial"] == str(t)]
+        assert [x["rebound_pct"] for x in r if x["trial"] == str(n_new + t)] == want
+    # the refit ran its new points only (8 groups x 1 seed each), plus its own check runs
+    # runs made: base design 10 x 8 groups, base check 8 x 3 seeds, signature with and
+    # without 2 x 8 x 3, the refit's new points n_new x 8 and its check 8 x 3; with the
+    # effect on: the signature's 24, the new points and the refit's check
+    on = [c for c in calls if '"bond_zone_fraction": 1.0' not in c]
+    assert len(calls) == 80 + 24 + 48 + n_new * 8 + 24 and len(on) == 24 + n_new * 8 + 24

@@ -10,7 +10,10 @@ Method (a design of experiments and a surrogate; the paper calibrated by hand):
    parameters (``scipy.stats.qmc``), each run for every data group with the *same* seeds
    1..S (common random numbers: the packings do not change between trials, so differences
    between trials are the parameters' effect, not noise; and the field shapes, hence the
-   compiled kernels, are shared by all trials of a group).
+   compiled kernels, are shared by all trials of a group).  ``given_trials`` adds settings
+   whose runs may already be stored (the residual loop's refit passes the previous design
+   and fit with the new effect off): they join the design as points of their own, and the
+   store skips the runs it holds.
 3. **Surrogate.**  Per group and output (rebound %, range mm) a smoothing thin-plate RBF
    over the design (``scipy.interpolate.RBFInterpolator``, degree-1 tail), its smoothing
    chosen by leave-one-point-out cross-validation.
@@ -209,14 +212,16 @@ def design_points(params, points: int, seed: int = 0) -> np.ndarray:
 def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, points: int = 12,
               seeds: int = 1, check_seeds: int = 3, weights=(1.0, 1.0), workers: int = 2, dask=None,
               arch: str = "cpu", log=print, store=None, fn=None, keep_surrogates: bool = False,
-              fit_only: bool = False) -> dict:
+              fit_only: bool = False, given_trials: list[dict] | None = None) -> dict:
     """Run the calibration; writes ``out_dir``/report.json, report.md, fitted.toml,
     trials.csv and plots; returns the report.  ``fn(cfg, seed, arch) -> dict`` replaces
     the spraying run (tests use closed-form stand-ins).
 
     Before the check runs, ``out_dir``/fit.json and fitted.toml hold the fit from the design
     alone (leave-one-group-out figures, and the surrogates' in-sample prediction);
-    ``fit_only`` stops there and returns that."""
+    ``fit_only`` stops there and returns that.  ``given_trials``: further design points, each a
+    value for every parameter (inside its bounds), run after the ``points`` Sobol points and
+    used exactly as given (so that runs stored under those settings are found)."""
     from .executor import run_spray
 
     fn = fn or run_spray
@@ -225,13 +230,23 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     store = Path(store) if store else out_dir / "runs"
     if len(groups) < 2:
         raise SettingError("--data", f"{len(groups)} group(s)", "at least 2 groups (leave-one-group-out needs them)")
-    if points < len(params) + 2:
-        raise SettingError("--points", points, f"at least {len(params) + 2} for {len(params)} parameter(s)")
-    t0 = time.perf_counter()
     params = list(params)
+    given = [dict(t) for t in (given_trials or [])]
+    for t in given:
+        for p in params:
+            v = t.get(p.name)
+            if v is None or not (p.lo <= v <= p.hi):
+                raise SettingError("given_trials", f"{p.name} = {v}", f"a value in [{p.lo:g}, {p.hi:g}] for every parameter")
+    if points + len(given) < len(params) + 2:
+        raise SettingError("--points", points, f"at least {len(params) + 2 - len(given)} for {len(params)} parameter(s)"
+                           + (f" and {len(given)} given trial(s)" if given else ""))
+    t0 = time.perf_counter()
     d = len(params)
-    U = design_points(params, points)
+    U = design_points(params, points) if points > 0 else np.zeros((0, d))
     trial_settings = [{p.name: p.from_unit(u[i]) for i, p in enumerate(params)} for u in U]
+    trial_settings += [{p.name: float(t[p.name]) for p in params} for t in given]
+    U = np.vstack([U] + [np.array([[p.to_unit(t[p.name]) for p in params]]) for t in given])
+    points = len(trial_settings)
     # 1. the design: every trial x group x seed (common random numbers: seeds 1..S)
     jobs = []
     for t, ts in enumerate(trial_settings):
@@ -239,7 +254,8 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
             cfg = group_config(base, g).with_settings(ts)
             for s in range(1, seeds + 1):
                 jobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "design", "trial": t, "group": g["group"]}))
-    log(f"calibrate: {d} parameter(s) {', '.join(p.name for p in params)}; {points} trials x {len(groups)} groups "
+    log(f"calibrate: {d} parameter(s) {', '.join(p.name for p in params)}; {points} trials"
+        + (f" ({len(given)} of them given)" if given else "") + f" x {len(groups)} groups "
         f"x {seeds} seed(s) = {len(jobs)} runs")
     res = run_jobs(jobs, store, workers=workers, dask=dask, log=log, label="design runs", fn=fn,
                    allow_failures=True)
@@ -341,6 +357,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
                     "range_scale_mm": RANGE_SCALE_MM},
         "objective_at_fit": j_star,
         "design": {"points": points, "seeds": seeds, "check_seeds": check_seeds, "sampler": "scrambled Sobol (seed 0)",
+                   "given_trials": len(given), "trial_settings": trial_settings,
                    "surrogate": "thin-plate RBF, smoothing by leave-one-point-out CV",
                    "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()}},
         "loo_source": "surrogate of the held-out group at the parameters refitted without it",

@@ -28,7 +28,9 @@
    much (a structured signature must beat the same numbers in random places).
 5. **Add the best** candidate whose penalised gain is > 0 and p < ``alpha``: recalibrate
    with the base parameters and the candidate's settings (their plausible ranges as
-   bounds), report the error before and after (in sample and LOO, both outputs), whether
+   bounds; the design takes over the last calibration's design points and fit with the
+   effect off, whose runs are stored, and adds ``refit_points`` new Sobol points), report
+   the error before and after (in sample and LOO, both outputs), whether
    the gain exceeds the seed spread, and the fitted effect parameters with jackknife
    uncertainty.  Repeat while a candidate still helps (``max_effects``).
 
@@ -309,9 +311,12 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             log(f"loop: the residual is traced to {name}; not recalibrated (--rank-only)")
             break
         new_params = params + [Param(s, *_bounds(candidates[name], s)) for s in candidates[name].ranges]
-        log(f"loop: adding {name}; recalibrating {', '.join(p.name for p in new_params)}")
+        given = refit_given_trials(rep, candidates[name])
+        n_new = refit_points(points, len(candidates[name].ranges), len(given))
+        log(f"loop: adding {name}; recalibrating {', '.join(p.name for p in new_params)} ({n_new} new design "
+            f"points, and the {len(given)} of the last calibration with {name} off)")
         rep = calibrate(groups, base, out_dir / f"step_{len(selected) + 1}_{name}", params=new_params,
-                        keep_surrogates=True, **(common | {"points": points + 4 * len(candidates[name].ranges)}))
+                        keep_surrogates=True, given_trials=given, **(common | {"points": n_new}))
         selected.append(name)
         params = new_params
         best["selected"] = True
@@ -350,6 +355,24 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     (out_dir / "report.md").write_text(_markdown(report))
     _plots(report, base_rep, rep, groups, out_dir)
     return report
+
+
+def refit_given_trials(rep: dict, cand) -> list[dict]:
+    """The design points a refit with candidate ``cand`` takes over from the calibration
+    ``rep``: its design trials and its fit, each with the candidate off (its ``off`` values,
+    the settings' defaults).  Their runs are those the calibration made (its design runs,
+    and its check runs for the seeds the design uses), so the store holds them."""
+    off = {k: float(v) for k, v in cand.off.items() if k in cand.ranges}
+    trials = [dict(t) for t in rep["design"]["trial_settings"]] + [dict(rep["fitted"])]
+    return [t | off for t in trials]
+
+
+def refit_points(points: int, n_settings: int, n_given: int) -> int:
+    """New Sobol points of a refit that adds ``n_settings`` parameters: the base design's
+    ``points`` plus 4 per added parameter, less the ``n_given`` points taken over, but at
+    least 4 per added parameter (the given ones all lie on the face where the effect is off,
+    so only the new ones resolve it)."""
+    return max(4 * n_settings, points + 4 * n_settings - n_given)
 
 
 def _bounds(c, s: str) -> tuple[float, float, bool]:
