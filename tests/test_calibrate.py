@@ -161,15 +161,20 @@ def test_packaged_calibration_is_read_by_params():
         _base_config(args)
 
 
+def _four_groups():
+    """Four made-up "measured" groups at the corners of the field design."""
+    design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8)]
+    return [{"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
+             "rebound_pct": 5.0 + k, "spray_range_mm": 200.0 + 10 * k}
+            for k, (a, d, ang) in enumerate(design, start=1)]
+
+
 def test_fit_only_writes_the_fit_before_any_check_run(tmp_path):
     """``fit_only``: the design runs, the fit and its leave-one-group-out figures in fit.json
     and fitted.toml, no check run; the full calibration afterwards reuses the design runs
     and ends at the same fit."""
-    design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8)]
     base = preset("quick")
-    rows = [{"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
-             "rebound_pct": 5.0 + k, "spray_range_mm": 200.0 + 10 * k}
-            for k, (a, d, ang) in enumerate(design, start=1)]
+    rows = _four_groups()
     phases = []
 
     def counting(cfg, seed, arch):
@@ -196,11 +201,8 @@ def test_fit_only_writes_the_fit_before_any_check_run(tmp_path):
 def test_given_trials_join_the_design_and_are_checked(tmp_path):
     """Given trials are design points used as given (after the Sobol points); one outside a
     parameter's bounds, or missing a parameter, is refused before any run."""
-    design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8)]
     base = preset("quick")
-    rows = [{"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
-             "rebound_pct": 5.0 + k, "spray_range_mm": 200.0 + 10 * k}
-            for k, (a, d, ang) in enumerate(design, start=1)]
+    rows = _four_groups()
     calls = []
 
     def counting(cfg, seed, arch):

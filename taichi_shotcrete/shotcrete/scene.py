@@ -459,7 +459,7 @@ class _Tracer:
         sim = sc.sim
         sprayed_kg = m[cls["sprayed"]].sum()
         vals = (sim.time, sim.steps, time.perf_counter() - t0, int(arrived_at is not None),
-                100.0 * m[cls["rebound"]].sum() / sprayed_kg if sprayed_kg > 0 else float("nan"),
+                measure._pct(m[cls["rebound"]].sum(), sprayed_kg),
                 rng_mm, m[stuck].sum(), sprayed_kg, med, com, m[damped].sum() if damped is not None else 0.0)
         self.w.writerow([f"{q:.6g}" if isinstance(q, float) else q for q in map(_plain, vals)])
         self.f.flush()
