@@ -233,7 +233,7 @@ def cmd_calibrate(args) -> int:
     dask = _dask(args)
     rep = calibrate(groups, base, out, params=params, points=points, seeds=seeds, check_seeds=check,
                     weights=(args.weight_rebound, args.weight_range), workers=args.workers, dask=dask,
-                    arch=args.arch, log=_log, store=args.store, fit_only=args.fit_only)
+                    arch=args.arch, log=_log, store=args.store, fit_only=args.fit_only, refine=args.refine)
     o = args.out_stream
     print(f"fitted: {', '.join(f'{k} = {v:.4g}' for k, v in rep['fitted'].items())}", file=o)
     if args.fit_only:
@@ -249,6 +249,11 @@ def cmd_calibrate(args) -> int:
     print(f"linear regression leave-one-group-out: rebound {rg['loo_rebound_pp']:.2f} pp, range {rg['loo_range_mm']:.1f} mm"
           + (f"; paper in sample: {rep['paper']['in_sample_rebound_pp']:.2f} pp, {rep['paper']['in_sample_range_mm']:.1f} mm"
              if rep["paper"] else ""), file=o)
+    for h in rep["refine_history"] if len(rep["refine_history"]) > 1 else []:
+        print(f"  round {h['round']} ({h['trials']} trials): "
+              + ", ".join(f"{k} = {v:.4g}" for k, v in h["fitted"].items())
+              + f"; in sample {h['in_sample_mae_rebound_pp']:.2f} pp / {h['in_sample_mae_range_mm']:.1f} mm,"
+              f" leave-one-group-out {h['loo_mae_rebound_pp']:.2f} pp / {h['loo_mae_range_mm']:.1f} mm", file=o)
     print(f"written: {os.path.join(out, 'report.json')}, report.md, fitted.toml, trials.csv, calibration.png", file=o)
     return 0
 
@@ -461,6 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a scene setting for all runs")
     ca.add_argument("--fit-only", action="store_true", help="stop after the fit from the design runs "
                     "(OUT/fit.json: leave-one-group-out figures; no check runs)")
+    ca.add_argument("--refine", type=int, default=0, help="rounds of sequential design: the fit joins the design "
+                    "and is fitted again (each round one check run per group and check seed; default 0)")
     ca.add_argument("--store", default=None, help="folder of stored runs (default OUT/runs; share it with loop, "
                                                   "or between fits of different designs)")
     _add_batch(ca)

@@ -68,6 +68,18 @@ def test_surrogate_reproduces_a_smooth_function():
     assert np.abs(s(q) - f(q)).max() < 0.35  # 4 % of the range of f from 16 random points
 
 
+
+def test_surrogate_clips_its_extrapolation_to_the_outputs_range():
+    # a steep fall towards 0 %: the linear tail of the spline goes below zero beyond the points
+    u = np.array([[0.0, 0.0], [0.3, 0.0], [0.0, 0.3], [0.3, 0.3]])
+    y = 20.0 - 60.0 * u[:, 0]
+    free, bounded = Surrogate(u, y), Surrogate(u, y, (0.0, 100.0))
+    far = np.array([[1.0, 0.5]])
+    assert free(far)[0] < -10.0  # what the spline says: -40 %
+    assert bounded(far)[0] == 0.0
+    inside = np.array([[0.15, 0.15]])
+    assert bounded(inside)[0] == pytest.approx(free(inside)[0])  # inside the range: untouched
+
 # a closed-form stand-in for the spraying run: rebound falls with bond strength and rises
 # with distance; the range grows with friction and size; seeds add +-0.2 pp / 2 mm noise
 def fake_run(cfg, seed, arch):
@@ -221,3 +233,37 @@ def test_given_trials_join_the_design_and_are_checked(tmp_path):
     with pytest.raises(SettingError, match="--points"):
         calibrate(rows, base, tmp_path / "y", points=1, workers=0, log=lambda m: None, fn=counting,
                   given_trials=given[:1])
+
+
+def test_refine_rounds_add_each_fit_to_the_design_and_reuse_its_check_runs(tmp_path):
+    """``refine``: each round's fit joins the design as a given trial whose runs are that
+    round's check runs (found in the store, none made twice); the history keeps every
+    round; --refine with fewer check seeds than design seeds is refused before any run."""
+    base = preset("quick")
+    rows = _four_groups()
+    calls = []
+
+    def counting(cfg, seed, arch):
+        calls.append((cfg["bond_strength_scale"], cfg["friction_scale"], cfg["spray_distance_m"],
+                      cfg["aggregate_diameter_range_mm"][0], seed))
+        return fake_run(cfg, seed, arch)
+
+    rep = calibrate(rows, base, tmp_path, points=4, seeds=1, check_seeds=1, workers=0, log=lambda m: None,
+                    fn=counting, refine=2)
+    hist = rep["refine_history"]
+    assert [h["round"] for h in hist] == [0, 1, 2]
+    assert len(calls) == len(set(calls)) == 4 * 4 + 3 * 4  # the design, then one check per round
+    trials = rep["design"]["trial_settings"]
+    assert rep["design"]["points"] == 4 + 2 and rep["design"]["given_trials"] == 2
+    for k in (0, 1):
+        assert trials[4 + k] == pytest.approx(hist[k]["fitted"])
+    assert rep["fitted"] == pytest.approx(hist[2]["fitted"])
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    assert len(on_disk["refine_history"]) == 3
+    # the measured objective at the fit falls as the design fills in near it
+    assert hist[2]["check_objective"] < 0.95 * hist[0]["check_objective"]  # 48.7 -> 43.2
+    calls.clear()
+    with pytest.raises(SettingError, match="--refine"):
+        calibrate(rows, base, tmp_path / "x", points=4, seeds=2, check_seeds=1, workers=0, log=lambda m: None,
+                  fn=counting, refine=1)
+    assert calls == []

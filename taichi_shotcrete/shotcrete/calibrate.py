@@ -16,7 +16,8 @@ Method (a design of experiments and a surrogate; the paper calibrated by hand):
    store skips the runs it holds.
 3. **Surrogate.**  Per group and output (rebound %, range mm) a smoothing thin-plate RBF
    over the design (``scipy.interpolate.RBFInterpolator``, degree-1 tail), its smoothing
-   chosen by leave-one-point-out cross-validation.
+   chosen by leave-one-point-out cross-validation; its predictions are clipped to what a run
+   can measure (rebound 0-100 %, range >= 0).
 4. **Fit.**  Minimise on the surrogates the weighted sum of squares
    ``J = sum_g w_r ((R_g - R_g^meas) / 1 pp)^2 + w_s ((S_g - S_g^meas) / 10 mm)^2`` (weights
    ``w_r = w_s = 1`` by default: 1 pp of rebound counts as much as 10 mm of range) with
@@ -52,6 +53,7 @@ from .settings import SprayConfig
 
 RANGE_SCALE_MM = 10.0  # 10 mm of range weigh as much as 1 pp of rebound
 REBOUND_SCALE_PP = 1.0
+OUTPUT_BOUNDS = {"rebound_pct": (0.0, 100.0), "spray_range_mm": (0.0, math.inf)}  # what a run can measure
 
 
 @dataclass(frozen=True)
@@ -106,9 +108,12 @@ def parse_param(text: str) -> Param:
 
 # --------------------------------------------------------------------------- surrogates
 class Surrogate:
-    """Smoothing thin-plate RBF over the unit box; smoothing picked by leave-one-out CV."""
+    """Smoothing thin-plate RBF over the unit box; smoothing picked by leave-one-out CV.
 
-    def __init__(self, u: np.ndarray, y: np.ndarray) -> None:
+    ``bounds`` (lo, hi): the output's physical range; a prediction outside it (a spline
+    extrapolating from few points) is clipped to it, in the fit and in the cross-validation."""
+
+    def __init__(self, u: np.ndarray, y: np.ndarray, bounds: tuple[float, float] = (-math.inf, math.inf)) -> None:
         from scipy.interpolate import RBFInterpolator
 
         self.u = np.atleast_2d(np.asarray(u, float))
@@ -117,6 +122,7 @@ class Surrogate:
         self.u, self.y = self.u[ok], self.y[ok]
         d = self.u.shape[1]
         n = len(self.y)
+        self.lo, self.hi = float(bounds[0]), float(bounds[1])
         if n < d + 2:
             raise SettingError("points", n, f"at least {d + 2} design points with results for {d} parameter(s)")
         best = (math.inf, 0.0)
@@ -126,7 +132,7 @@ class Surrogate:
                 m = np.arange(n) != k
                 try:
                     f = RBFInterpolator(self.u[m], self.y[m], kernel="thin_plate_spline", degree=1, smoothing=s)
-                    err += float((f(self.u[k:k + 1])[0] - self.y[k]) ** 2)
+                    err += float((np.clip(f(self.u[k:k + 1])[0], self.lo, self.hi) - self.y[k]) ** 2)
                 except Exception:
                     err = math.inf
                     break
@@ -137,7 +143,7 @@ class Surrogate:
         self.f = RBFInterpolator(self.u, self.y, kernel="thin_plate_spline", degree=1, smoothing=self.smoothing)
 
     def __call__(self, u) -> np.ndarray:
-        return self.f(np.atleast_2d(u))
+        return np.clip(self.f(np.atleast_2d(u)), self.lo, self.hi)
 
 
 def fit_params(surr: dict, groups: list[dict], use: list[int], d: int, weights=(1.0, 1.0), seed: int = 0):
@@ -212,7 +218,8 @@ def design_points(params, points: int, seed: int = 0) -> np.ndarray:
 def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, points: int = 12,
               seeds: int = 1, check_seeds: int = 3, weights=(1.0, 1.0), workers: int = 2, dask=None,
               arch: str = "cpu", log=print, store=None, fn=None, keep_surrogates: bool = False,
-              fit_only: bool = False, given_trials: list[dict] | None = None) -> dict:
+              fit_only: bool = False, given_trials: list[dict] | None = None, refine: int = 0,
+              _history: list[dict] | None = None) -> dict:
     """Run the calibration; writes ``out_dir``/report.json, report.md, fitted.toml,
     trials.csv and plots; returns the report.  ``fn(cfg, seed, arch) -> dict`` replaces
     the spraying run (tests use closed-form stand-ins).
@@ -221,7 +228,14 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     alone (leave-one-group-out figures, and the surrogates' in-sample prediction);
     ``fit_only`` stops there and returns that.  ``given_trials``: further design points, each a
     value for every parameter (inside its bounds), run after the ``points`` Sobol points and
-    used exactly as given (so that runs stored under those settings are found)."""
+    used exactly as given (so that runs stored under those settings are found).
+
+    ``refine`` rounds of sequential design: after the check runs, the fit joins the design as
+    a given trial (its check runs of seeds 1..``seeds`` are that trial's design runs, found in
+    the store), the surrogates are rebuilt and the fit and check are done again; each round
+    costs one check run per group and check seed.  The rounds stop early when a fit lands on
+    a design point already run.  ``report["refine_history"]`` holds every round's fit and
+    MAE figures; the files in ``out_dir`` are the last finished round's."""
     from .executor import run_spray
 
     fn = fn or run_spray
@@ -231,6 +245,12 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     if len(groups) < 2:
         raise SettingError("--data", f"{len(groups)} group(s)", "at least 2 groups (leave-one-group-out needs them)")
     params = list(params)
+    if not (isinstance(refine, int) and refine >= 0):
+        raise SettingError("--refine", refine, "an integer >= 0")
+    if refine > 0 and check_seeds < seeds:
+        raise SettingError("--refine", refine, f"0 unless --check-seeds ({check_seeds}) >= --seeds ({seeds}): "
+                           "the check runs become the next round's design runs")
+    points_asked = points
     given = [dict(t) for t in (given_trials or [])]
     for t in given:
         for p in params:
@@ -278,7 +298,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         for key in ("rebound_pct", "spray_range_mm"):
             y = [np.nanmean([r[key] for r in table[(t, g["group"])]]) if any(np.isfinite(r[key]) for r in
                  table[(t, g["group"])]) else np.nan for t in range(points)]
-            surr[(g["group"], key)] = Surrogate(U, y)
+            surr[(g["group"], key)] = Surrogate(U, y, OUTPUT_BOUNDS[key])
     # 3. fit on all groups, and leave one group out
     all_idx = list(range(len(groups)))
     u_star, j_star = fit_params(surr, groups, all_idx, d, weights)
@@ -368,7 +388,26 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         "wall_time_s": time.perf_counter() - t0,
         "preset_settings": {k: v for k, v in base.as_dict().items()},
     }
+    # the objective the fit minimises, measured by the check runs instead of the surrogates
+    wr, ws = weights
+    report["check_objective"] = float(sum(wr * (r["error_rebound_pp"] / REBOUND_SCALE_PP) ** 2
+                                          + ws * (r["error_range_mm"] / RANGE_SCALE_MM) ** 2 for r in rows))
+    history = list(_history or []) + [{
+        "round": len(_history or []), "trials": points, "fitted": fitted, "check_objective": report["check_objective"],
+        **{k: report[k] for k in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp",
+                                  "loo_mae_range_mm", "objective_at_fit")}}]
+    report["refine_history"] = history
     _write_outputs(report, out_dir, surr, U, params, groups)
+    if refine > 0:
+        nearest = float(np.min(np.linalg.norm(U - u_star[None, :], axis=1)))
+        if nearest < 1e-3:
+            log(f"calibrate: the fit is a design point already run (unit distance {nearest:.1e}); no further round")
+        else:
+            log(f"calibrate: refine round {len(history)}: the fit joins the design as trial {points}")
+            return calibrate(groups, base, out_dir, params=params, points=points_asked, seeds=seeds,
+                             check_seeds=check_seeds, weights=weights, workers=workers, dask=dask, arch=arch,
+                             log=log, store=store, fn=fn, keep_surrogates=keep_surrogates,
+                             given_trials=given + [fitted], refine=refine - 1, _history=history)
     if keep_surrogates:  # for the residual analysis (loop.py); not written to report.json
         report["_surrogates"] = surr
         report["_u_star"] = u_star.tolist()
