@@ -90,6 +90,7 @@ class SprayScene:
     def __init__(self, cfg: SprayConfig, seed: int = 0) -> None:
         self.cfg = cfg.validate()
         self.seed = int(seed)
+        self.launched = False  # launch() sets it; run() then sprays without relaxing again
         rng = np.random.default_rng(self.seed)
         c = self.cfg
         r_in = c.pipe_radius_mm / 1e3
@@ -221,6 +222,7 @@ class SprayScene:
         self._set_local_damping(self.cfg.spray_local_damping, push=False)
         self._bonds_forming(True)
         self._update_bondable()
+        self.launched = True
 
     def _damp_deposit(self, stuck: np.ndarray, x: np.ndarray | None = None) -> None:
         """``deposit_local_damping`` > 0: PFC local damping on the particles of the deposit
@@ -294,7 +296,8 @@ class SprayScene:
 
     def run(self, progress: bool = False, frames_dir: str | None = None, frame_every_s: float = 0.02,
             output=None, trace_csv: str | None = None) -> dict:
-        """Relax, launch and spray; returns the run's measured figures.  With ``frames_dir``,
+        """Relax, launch and spray (a scene already launched, by hand or from a checkpoint,
+        just sprays); returns the run's measured figures.  With ``frames_dir``,
         a side and front view is drawn every ``frame_every_s`` of simulated time.  With
         ``trace_csv``, the figures the run would report if it stopped now are written to that
         CSV at every stuck check from ``t_arrive_min`` on (``TRACE_COLUMNS``; a row is flushed
@@ -302,7 +305,7 @@ class SprayScene:
         t_start = time.perf_counter()
         # output: VTU series, checkpoints and live view (output/run.py RunOutputs), or None
         resumed = output.resume(self) if output is not None else None
-        if resumed is None:
+        if resumed is None and not self.launched:
             self.relax()
             self.launch()
         if output is not None:
@@ -461,7 +464,7 @@ class _Tracer:
         vals = (sim.time, sim.steps, time.perf_counter() - t0, int(arrived_at is not None),
                 measure._pct(m[cls["rebound"]].sum(), sprayed_kg),
                 rng_mm, m[stuck].sum(), sprayed_kg, med, com, m[damped].sum() if damped is not None else 0.0)
-        self.w.writerow([f"{q:.6g}" if isinstance(q, float) else q for q in map(_plain, vals)])
+        self.w.writerow([f"{q:.9g}" if isinstance(q, float) else q for q in map(_plain, vals)])  # 9 digits: a time step is ~1e-7 s
         self.f.flush()
 
     def close(self) -> None:
