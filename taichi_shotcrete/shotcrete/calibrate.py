@@ -344,22 +344,19 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         by_group.setdefault(j.tag["group"], []).append(r)
     paper = paper_mae(groups)
     rows = []
-    for g, l, f in zip(groups, loo, fit["groups"]):
+    head = ("group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "measured_rebound_pct",
+            "measured_spray_range_mm")
+    for g, f in zip(groups, fit["groups"]):
         runs = by_group[g["group"]]
         rb, rb_h = ci95([r["rebound_pct"] for r in runs])
         sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
-        row = {"group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
-               "contraction_angle_deg": g["contraction_angle_deg"],
-               "measured_rebound_pct": g["rebound_pct"], "measured_spray_range_mm": g["spray_range_mm"],
+        # the fit's row (the group, its surrogate and leave-one-group-out values) with the check runs
+        row = {k: f[k] for k in head} | {
                "rebound_pct": rb, "rebound_pct_ci95": rb_h, "spray_range_mm": sr, "spray_range_mm_ci95": sr_h,
                "error_rebound_pp": rb - g["rebound_pct"], "error_range_mm": sr - g["spray_range_mm"],
                "error_rebound_beyond_ci": bool(np.isfinite(rb_h) and abs(rb - g["rebound_pct"]) > rb_h),
-               "error_range_beyond_ci": bool(np.isfinite(sr_h) and abs(sr - g["spray_range_mm"]) > sr_h),
-               "surrogate_rebound_pct": f["surrogate_rebound_pct"],
-               "surrogate_spray_range_mm": f["surrogate_spray_range_mm"],
-               "loo_rebound_pct": l["rebound_pct"], "loo_spray_range_mm": l["spray_range_mm"],
-               "loo_error_rebound_pp": l["rebound_pct"] - g["rebound_pct"],
-               "loo_error_range_mm": l["spray_range_mm"] - g["spray_range_mm"]}
+               "error_range_beyond_ci": bool(np.isfinite(sr_h) and abs(sr - g["spray_range_mm"]) > sr_h)} | {
+               k: v for k, v in f.items() if k not in head and k != "loo_params"}
         if paper:
             pg = paper["per_group"][g["group"]]
             row["paper_rebound_pct"], row["paper_spray_range_mm"] = pg["rebound_pct"], pg["spray_range_mm"]
