@@ -89,3 +89,8 @@ def test_sweep_reads_a_shared_store(tmp_path):
     assert not (tmp_path / "out" / "runs").exists()
     assert [r["rebound_pct"] for r in summ["rows"]] == [5.0, 1.5]
     assert summ["best"]["5-11"]["best"] == 7.0
+    md = (tmp_path / "out" / "sweep_angle.md").read_text().splitlines()
+    assert md[0].startswith("# Table 8") and "2 seeds" in md[0]
+    # mean +- 95 % CI half-width of seeds (1, 2) at 7 deg: 1.5 +- t(0.975, 1) 0.5 / sqrt(2) = 6.35
+    assert "| 5-11 | 7 | 1.50 ± 6.35 | 107 ± 0 | 2 |" in md
+    assert any(ln.startswith("| 5-11 | 7 deg |") and "| 7/8 | yes |" in ln for ln in md)

@@ -128,8 +128,41 @@ def run_sweep(study: str, base: SprayConfig, out_dir, seeds: int = 3, classes=CL
         for r in rows:
             w.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in r.items()})
     (out_dir / f"{name}.json").write_text(json.dumps(summary, indent=1, default=float))
+    (out_dir / f"{name}.md").write_text(sweep_markdown(summary))
     plot_sweep(summary, out_dir / f"{name}.png")
     return summary
+
+
+def sweep_markdown(summary: dict) -> str:
+    """The study as Markdown: rebound and range (mean +- 95 % CI half-width) per class and
+    setting, then the best setting per class beside the paper's, and the U-shape test."""
+    spec = STUDIES[summary["study"]]
+    key, unit = summary["setting"], spec["unit"]
+    pm = lambda m, h: f"{m:.2f} ± {h:.2f}" if np.isfinite(h) else f"{m:.2f}"
+    fixed = ", ".join(f"{k} = {v:g}" for k, v in summary["fixed"].items())
+    out = [f"# {spec['table']}: {spec['label'].split(' [')[0]} ({fixed}; {summary['seeds']} seeds)", "",
+           f"| class [mm] | {spec['label']} | rebound % (± 95 % CI) | range mm (± 95 % CI) | seeds |",
+           "|---|---|---|---|---|"]
+    for r in summary["rows"]:
+        sr, sr_h = r["spray_range_mm"], r["spray_range_mm_ci95"]
+        out.append(f"| {r['aggregate_class_mm']} | {r[key]:g} | {pm(r['rebound_pct'], r['rebound_pct_ci95'])} | "
+                   + (f"{sr:.0f} ± {sr_h:.0f}" if np.isfinite(sr_h) else f"{sr:.0f}") + f" | {r['seeds']} |")
+    shape = summary["study"] == "distance"
+    out += ["", "| class [mm] | lowest mean rebound at | share of bootstrap resamples | not distinguishable "
+            "(Welch, 5 %) | paper's best | agrees |" + (" U shape (curvature 95 % CI, vertex) |" if shape else ""),
+            "|---|---|---|---|---|---|" + ("---|" if shape else "")]
+    for cls in summary["classes"]:
+        b = summary["best"][cls]
+        line = f"| {cls} | {b['best']:g} {unit} | {b['p_best'][format(b['best'], 'g')]:.2f} | "
+        line += (", ".join(f"{v:g}" for v in b["not_distinguishable_from_best"]) + " | "
+                 + ("/".join(f"{v:g}" for v in b["paper_best"]) if b["paper_best"] else "-") + " | "
+                 + ("yes" if b["agrees_with_paper"] else "no") + " |")
+        if shape:
+            c = b["shape"]
+            line += (f" {'yes' if c['u_shaped'] else 'no'} ([{c['curvature_ci95'][0]:.3g}, {c['curvature_ci95'][1]:.3g}], "
+                     f"{c['vertex']:.2f} {unit}) |")
+        out.append(line)
+    return "\n".join(out) + "\n"
 
 
 def plot_sweep(summary: dict, path) -> None:
