@@ -259,7 +259,7 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    """The paper's Table 7 / Table 8 studies: DIR/sweep_<study>.csv, .json, .png."""
+    """The paper's Table 7 / Table 8 studies: DIR/sweep_<study>.csv, .json, .md, .png."""
     import os
 
     from .shotcrete.sweep import CLASSES, run_sweep
@@ -283,8 +283,11 @@ def cmd_sweep(args) -> int:
                      f"{sh['curvature_ci95'][0]:.3g} .. {sh['curvature_ci95'][1]:.3g}, vertex {sh['vertex']:.2f} {unit})")
         print(f"{cls:>6} mm: best {b['best']:g} {unit} (rebound {b['rebound_pct']:.2f} % +- {b['rebound_pct_ci95']:.2f}; "
               f"not distinguishable: {', '.join(f'{v:g}' for v in b['not_distinguishable_from_best'])}); "
-              f"paper {'/'.join(f'{v:g}' for v in b['paper_best'] or [])}{extra}", file=o)
-    print(f"written: {os.path.join(out, 'sweep_' + args.study + '.csv')}, .json, .png", file=o)
+              f"paper {'/'.join(f'{v:g}' for v in b['paper_best'] or [])}"
+              + ("" if b["decided"] else " (undecided: every setting within the spread)")
+              + f"; slope seed by seed {b['paired_trend']['slope']:+.3g} +- {b['paired_trend']['slope_ci95']:.3g} %/{unit}"
+              + f"{extra}", file=o)
+    print(f"written: {os.path.join(out, 'sweep_' + args.study + '.csv')}, .json, .md, .png", file=o)
     return 0
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete.settings import preset
-from taichi_shotcrete.shotcrete.sweep import _bootstrap_best, _curvature, run_sweep
+from taichi_shotcrete.shotcrete.sweep import _bootstrap_best, _curvature, _paired_trend, run_sweep
 
 TINY = ["--set", "batch_length_m=0.01", "--set", "relax_cycles=300", "--set", "settle_s=0.005",
         "--set", "max_time_s=0.06", "--set", "bond_strength_scale=30"]
@@ -39,6 +39,14 @@ def test_best_setting_statistics():
     assert not _curvature(x, lin, rng)["u_shaped"]
     p = _bootstrap_best(u, rng)
     assert p.sum() == pytest.approx(1.0) and int(np.argmax(p)) == 3
+    # paired: each seed's curve rises by 2 %/m plus a packing offset far larger than the
+    # rise (common random numbers); seed by seed the slope is exact, pooled it is lost
+    offset = np.array([0.0, 5.0, -4.0])
+    paired = [2.0 * v + offset for v in x]
+    tr = _paired_trend(x, paired)
+    assert tr["slope_per_seed"] == pytest.approx([2.0] * 3) and tr["rising"] and not tr["falling"]
+    assert tr["curvature"] == pytest.approx(0.0, abs=1e-9)
+    assert not _curvature(x, paired, rng)["u_shaped"]
 
 
 @pytest.mark.slow  # 1.5 min; the executor's own kill-and-restart test runs by default
@@ -93,4 +101,8 @@ def test_sweep_reads_a_shared_store(tmp_path):
     assert md[0].startswith("# Table 8") and "2 seeds" in md[0]
     # mean +- 95 % CI half-width of seeds (1, 2) at 7 deg: 1.5 +- t(0.975, 1) 0.5 / sqrt(2) = 6.35
     assert "| 5-11 | 7 | 1.50 ± 6.35 | 107 ± 0 | 2 |" in md
-    assert any(ln.startswith("| 5-11 | 7 deg |") and "| 7/8 | yes |" in ln for ln in md)
+    # 5 and 7 deg are not distinguishable with 2 seeds: agreeing with the paper says nothing
+    assert not summ["best"]["5-11"]["decided"]
+    assert any(ln.startswith("| 5-11 | 7 deg |") and "| 7/8 | undecided" in ln for ln in md)
+    # the paired slope, seed by seed: (1 - 4) / 2 and (2 - 6) / 2 %/deg
+    assert summ["best"]["5-11"]["paired_trend"]["slope_per_seed"] == pytest.approx([-1.5, -2.0])

@@ -10,6 +10,11 @@ point are resampled 2000 times and the share of resamples in which each setting 
 is reported (``p_best``), with the settings whose rebound is not distinguishable from the
 best (95 % CI of the difference, Welch, contains 0).  Whether the rebound has a U shape over
 the distance is judged by the curvature of a quadratic fit and its bootstrap 95 % interval.
+``decided`` is false when every setting is indistinguishable from the best (then agreeing
+with the paper says nothing).  As the seeds are the same packings at every setting (common
+random numbers), ``paired_trend`` also fits each seed's curve on its own: slope and
+curvature per seed, their mean and 95 % CI over the seeds (``rising`` / ``falling`` when
+the slope's CI excludes 0).
 """
 
 from __future__ import annotations
@@ -58,6 +63,21 @@ def _curvature(x: np.ndarray, vals: list[np.ndarray], rng: np.random.Generator, 
     vertex = float(-c[1] / (2 * c[0])) if c[0] != 0 else math.nan
     return {"curvature": float(c[0]), "curvature_ci95": [float(lo), float(hi)], "vertex": vertex,
             "u_shaped": bool(lo > 0 and x.min() < vertex < x.max())}
+
+
+def _paired_trend(x: np.ndarray, vals: list[np.ndarray]) -> dict:
+    """The trend over x seed by seed: every point's seed s is the same packing (common random
+    numbers), so the slope (linear fit) and the curvature (quadratic fit) of each seed's
+    curve are computed and their mean and 95 % CI taken over the seeds."""
+    n = min(len(v) for v in vals)
+    curves = np.array([[v[s] for v in vals] for s in range(n)])  # (seeds, points)
+    slopes = np.array([np.polyfit(x, c, 1)[0] for c in curves])
+    curv = np.array([np.polyfit(x, c, 2)[0] if len(x) >= 3 else math.nan for c in curves])  # 3 points at least
+    sl, sl_h = ci95(slopes)
+    cv, cv_h = ci95(curv)
+    return {"slope": sl, "slope_ci95": sl_h, "slope_per_seed": slopes.tolist(), "curvature": cv,
+            "curvature_ci95": cv_h, "curvature_per_seed": curv.tolist(),
+            "rising": bool(np.isfinite(sl_h) and sl - sl_h > 0), "falling": bool(np.isfinite(sl_h) and sl + sl_h < 0)}
 
 
 def run_sweep(study: str, base: SprayConfig, out_dir, seeds: int = 3, classes=CLASSES, values=None,
@@ -114,12 +134,16 @@ def run_sweep(study: str, base: SprayConfig, out_dir, seeds: int = 3, classes=CL
         best[cls] = {"best": values[k], "rebound_pct": float(means[k]),
                      "rebound_pct_ci95": ci95(rb_vals[k])[1],
                      "p_best": {f"{v:g}": float(p) for v, p in zip(values, p_best)},
-                     "not_distinguishable_from_best": near, "paper_best": paper,
+                     "not_distinguishable_from_best": near, "decided": len(near) < len(values),
+                     "paper_best": paper, "paired_trend": _paired_trend(np.array(values), rb_vals),
                      "agrees_with_paper": bool(paper is not None and any(abs(v - p) < 1e-9 for v in near for p in paper))}
         if study == "distance":
             best[cls]["shape"] = _curvature(np.array(values), rb_vals, rng)
+    per_seed = [{"aggregate_class_mm": j.tag["class"], spec["setting"]: j.tag[spec["setting"]], "seed": j.seed,
+                 "rebound_pct": r["rebound_pct"], "spray_range_mm": r["spray_range_mm"]} for j, r in zip(jobs, res)]
     summary = {"study": study, "table": spec["table"], "setting": spec["setting"], "values": values,
                "fixed": spec["fixed"], "seeds": seeds, "classes": list(classes), "best": best, "rows": rows,
+               "per_seed": per_seed,
                "settings": {k: v for k, v in base.as_dict().items()}}
     name = f"sweep_{study}"
     with open(out_dir / f"{name}.csv", "w", newline="") as f:
@@ -149,14 +173,19 @@ def sweep_markdown(summary: dict) -> str:
                    + (f"{sr:.0f} ± {sr_h:.0f}" if np.isfinite(sr_h) else f"{sr:.0f}") + f" | {r['seeds']} |")
     shape = summary["study"] == "distance"
     out += ["", "| class [mm] | lowest mean rebound at | share of bootstrap resamples | not distinguishable "
-            "(Welch, 5 %) | paper's best | agrees |" + (" U shape (curvature 95 % CI, vertex) |" if shape else ""),
-            "|---|---|---|---|---|---|" + ("---|" if shape else "")]
+            "(Welch, 5 %) | paper's best | agrees | slope per seed [%/" + unit + "] (mean ± 95 % CI) |"
+            + (" U shape (curvature 95 % CI, vertex) |" if shape else ""),
+            "|---|---|---|---|---|---|---|" + ("---|" if shape else "")]
     for cls in summary["classes"]:
         b = summary["best"][cls]
         line = f"| {cls} | {b['best']:g} {unit} | {b['p_best'][format(b['best'], 'g')]:.2f} | "
         line += (", ".join(f"{v:g}" for v in b["not_distinguishable_from_best"]) + " | "
                  + ("/".join(f"{v:g}" for v in b["paper_best"]) if b["paper_best"] else "-") + " | "
-                 + ("yes" if b["agrees_with_paper"] else "no") + " |")
+                 + (("yes" if b["agrees_with_paper"] else "no") if b["decided"] else "undecided (all within the spread)")
+                 + " | ")
+        tr = b["paired_trend"]
+        line += (", ".join(f"{v:+.3g}" for v in tr["slope_per_seed"]) + f" ({tr['slope']:+.3g} ± {tr['slope_ci95']:.3g}"
+                 + ("; rising" if tr["rising"] else "; falling" if tr["falling"] else "") + ") |")
         if shape:
             c = b["shape"]
             line += (f" {'yes' if c['u_shaped'] else 'no'} ([{c['curvature_ci95'][0]:.3g}, {c['curvature_ci95'][1]:.3g}], "
@@ -173,12 +202,19 @@ def plot_sweep(summary: dict, path) -> None:
 
     spec = STUDIES[summary["study"]]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for cls in summary["classes"]:
+    key_x = summary["setting"]
+    for ci, cls in enumerate(summary["classes"]):
+        color = f"C{ci}"
         rr = [r for r in summary["rows"] if r["aggregate_class_mm"] == cls]
-        x = [r[summary["setting"]] for r in rr]
+        x = [r[key_x] for r in rr]
         for ax, key in ((axes[0], "rebound_pct"), (axes[1], "spray_range_mm")):
             ax.errorbar(x, [r[key] for r in rr], yerr=[r[key + "_ci95"] if np.isfinite(r[key + "_ci95"]) else 0
-                                                     for r in rr], fmt="o-", capsize=3, label=f"{cls} mm")
+                                                     for r in rr], fmt="o-", capsize=3, color=color, label=f"{cls} mm")
+            # each seed's own curve (the same packing at every setting): thin dotted lines
+            ps = [p for p in summary.get("per_seed", []) if p["aggregate_class_mm"] == cls]
+            for sd in sorted({p["seed"] for p in ps}):
+                q = sorted((p[key_x], p[key]) for p in ps if p["seed"] == sd)
+                ax.plot([a for a, _ in q], [b for _, b in q], ":", color=color, lw=1, alpha=0.6)
         b = summary["best"][cls]
         axes[0].plot([b["best"]], [b["rebound_pct"]], "k*", ms=12)
     axes[0].set_ylabel("rebound rate [%]")
@@ -186,9 +222,11 @@ def plot_sweep(summary: dict, path) -> None:
     for ax in axes:
         ax.set_xlabel(spec["label"])
         ax.grid(alpha=0.3)
+        ax.set_ylim(bottom=0)  # both are >= 0; a t interval of few seeds reaching below is cut here
     axes[0].legend(title="aggregate class (star: lowest mean)", fontsize=8)
     fixed = ", ".join(f"{k} = {v:g}" for k, v in summary["fixed"].items())
-    fig.suptitle(f"{spec['table']} study ({fixed}; mean and 95 % CI over {summary['seeds']} seeds)", fontsize=10)
+    fig.suptitle(f"{spec['table']} study ({fixed}; mean and 95 % CI over {summary['seeds']} seeds, "
+                 "dotted: each seed)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
