@@ -223,6 +223,7 @@ def plot_sweep(summary: dict, path) -> None:
         ax.set_xlabel(spec["label"])
         ax.grid(alpha=0.3)
         ax.set_ylim(bottom=0)  # both are >= 0; a t interval of few seeds reaching below is cut here
+    axes[0].set_ylim(top=min(100.0, axes[0].get_ylim()[1]))  # and a rebound rate is at most 100 %
     axes[0].legend(title="aggregate class (star: lowest mean)", fontsize=8)
     fixed = ", ".join(f"{k} = {v:g}" for k, v in summary["fixed"].items())
     fig.suptitle(f"{spec['table']} study ({fixed}; mean and 95 % CI over {summary['seeds']} seeds, "
