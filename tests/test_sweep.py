@@ -40,7 +40,7 @@ def test_best_setting_statistics():
     p = _bootstrap_best(u, rng)
     assert p.sum() == pytest.approx(1.0) and int(np.argmax(p)) == 3
     # paired: each seed's curve rises by 2 %/m plus a packing offset far larger than the
-    # rise (common random numbers); seed by seed the slope is exact, pooled it is lost
+    # rise (common random numbers); seed by seed the slope is exact, pooled the offsets swamp it
     offset = np.array([0.0, 5.0, -4.0])
     paired = [2.0 * v + offset for v in x]
     tr = _paired_trend(x, paired)
@@ -99,7 +99,7 @@ def test_sweep_reads_a_shared_store(tmp_path):
     assert summ["best"]["5-11"]["best"] == 7.0
     md = (tmp_path / "out" / "sweep_angle.md").read_text().splitlines()
     assert md[0].startswith("# Table 8") and "2 seeds" in md[0]
-    # mean +- 95 % CI half-width of seeds (1, 2) at 7 deg: 1.5 +- t(0.975, 1) 0.5 / sqrt(2) = 6.35
+    # mean +- 95 % CI half-width of seeds (1, 2) at 7 deg: 1.5 +- t(0.975, 1) x sd / sqrt(2) = 12.71 x 0.5 = 6.35
     assert "| 5-11 | 7 | 1.50 ± 6.35 | 107 ± 0 | 2 |" in md
     # 5 and 7 deg are not distinguishable with 2 seeds: agreeing with the paper says nothing
     assert not summ["best"]["5-11"]["decided"]
