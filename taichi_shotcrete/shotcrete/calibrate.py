@@ -146,21 +146,28 @@ class Surrogate:
         return np.clip(self.f(np.atleast_2d(u)), self.lo, self.hi)
 
 
+def misfit_terms(err_rebound_pp, err_range_mm, weights=(1.0, 1.0)):
+    """One group's two terms of the objective J (module docstring, step 4): its rebound and
+    range errors, scaled, squared and weighted; works on arrays.  Kept apart so that J adds
+    them in the order it always has (the fitted values, and with them the store keys of the
+    check runs, stay the same to the last bit)."""
+    wr, ws = weights
+    return wr * (err_rebound_pp / REBOUND_SCALE_PP) ** 2, ws * (err_range_mm / RANGE_SCALE_MM) ** 2
+
+
 def fit_params(surr: dict, groups: list[dict], use: list[int], d: int, weights=(1.0, 1.0), seed: int = 0):
     """Minimise J over the unit box on the surrogates of the groups ``use``."""
     from scipy.optimize import differential_evolution
-
-    wr, ws = weights
 
     def J(u):  # u: (d,) or (d, S) for a whole population at once
         U = np.atleast_2d(np.asarray(u).T)  # (S, d)
         tot = np.zeros(len(U))
         for g in use:
             gid = groups[g]["group"]
-            rb = surr[(gid, "rebound_pct")](U)
-            sr = surr[(gid, "spray_range_mm")](U)
-            tot += wr * ((rb - groups[g]["rebound_pct"]) / REBOUND_SCALE_PP) ** 2
-            tot += ws * ((sr - groups[g]["spray_range_mm"]) / RANGE_SCALE_MM) ** 2
+            t_rb, t_sr = misfit_terms(surr[(gid, "rebound_pct")](U) - groups[g]["rebound_pct"],
+                                      surr[(gid, "spray_range_mm")](U) - groups[g]["spray_range_mm"], weights)
+            tot += t_rb
+            tot += t_sr
         return tot if np.ndim(u) == 2 else float(tot[0])
 
     res = differential_evolution(J, [(0.0, 1.0)] * d, seed=seed, tol=1e-8, polish=True, maxiter=300,
@@ -386,9 +393,8 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         "preset_settings": {k: v for k, v in base.as_dict().items()},
     }
     # the objective the fit minimises, measured by the check runs instead of the surrogates
-    wr, ws = weights
-    report["check_objective"] = float(sum(wr * (r["error_rebound_pp"] / REBOUND_SCALE_PP) ** 2
-                                          + ws * (r["error_range_mm"] / RANGE_SCALE_MM) ** 2 for r in rows))
+    report["check_objective"] = float(sum(sum(misfit_terms(r["error_rebound_pp"], r["error_range_mm"], weights))
+                                          for r in rows))
     history = list(_history or []) + [{
         "round": len(_history or []), "trials": points, "fitted": fitted, "check_objective": report["check_objective"],
         **{k: report[k] for k in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp",

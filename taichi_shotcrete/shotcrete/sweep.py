@@ -70,7 +70,7 @@ def _paired_trend(x: np.ndarray, vals: list[np.ndarray]) -> dict:
     numbers), so the slope (linear fit) and the curvature (quadratic fit) of each seed's
     curve are computed and their mean and 95 % CI taken over the seeds."""
     n = min(len(v) for v in vals)
-    curves = np.array([[v[s] for v in vals] for s in range(n)])  # (seeds, points)
+    curves = np.array([v[:n] for v in vals]).T  # (seeds, points)
     slopes = np.array([np.polyfit(x, c, 1)[0] for c in curves])
     curv = np.array([np.polyfit(x, c, 2)[0] if len(x) >= 3 else math.nan for c in curves])  # 3 points at least
     sl, sl_h = ci95(slopes)
@@ -162,15 +162,14 @@ def sweep_markdown(summary: dict) -> str:
     setting, then the best setting per class beside the paper's, and the U-shape test."""
     spec = STUDIES[summary["study"]]
     key, unit = summary["setting"], spec["unit"]
-    pm = lambda m, h: f"{m:.2f} ± {h:.2f}" if np.isfinite(h) else f"{m:.2f}"
+    pm = lambda m, h, nd=2: f"{m:.{nd}f} ± {h:.{nd}f}" if np.isfinite(h) else f"{m:.{nd}f}"
     fixed = ", ".join(f"{k} = {v:g}" for k, v in summary["fixed"].items())
     out = [f"# {spec['table']}: {spec['label'].split(' [')[0]} ({fixed}; {summary['seeds']} seeds)", "",
            f"| class [mm] | {spec['label']} | rebound % (± 95 % CI) | range mm (± 95 % CI) | seeds |",
            "|---|---|---|---|---|"]
     for r in summary["rows"]:
-        sr, sr_h = r["spray_range_mm"], r["spray_range_mm_ci95"]
         out.append(f"| {r['aggregate_class_mm']} | {r[key]:g} | {pm(r['rebound_pct'], r['rebound_pct_ci95'])} | "
-                   + (f"{sr:.0f} ± {sr_h:.0f}" if np.isfinite(sr_h) else f"{sr:.0f}") + f" | {r['seeds']} |")
+                   f"{pm(r['spray_range_mm'], r['spray_range_mm_ci95'], 0)} | {r['seeds']} |")
     shape = summary["study"] == "distance"
     out += ["", "| class [mm] | lowest mean rebound at | share of bootstrap resamples | not distinguishable "
             "(Welch, 5 %) | paper's best | agrees | slope per seed [%/" + unit + "] (mean ± 95 % CI) |"
