@@ -334,7 +334,7 @@ def cmd_loop(args) -> int:
                    max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
                    workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store,
                    measurement_sd=msd, signature_seeds=args.signature_seeds or (1 if args.quick else None),
-                   recalibrate=not args.rank_only)
+                   recalibrate=not args.rank_only, prefetch=not args.no_prefetch)
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]
     print(f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}"
@@ -498,6 +498,9 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--check-seeds", type=int, default=None, help="seeds of the checks and signatures (3; quick 2)")
     lp.add_argument("--rank-only", action="store_true",
                     help="stop after ranking the candidates (no recalibration with the best one)")
+    lp.add_argument("--no-prefetch", action="store_true",
+                    help="run a step's signature runs only after its check runs found structure beyond noise "
+                         "(default: in one batch with them, so no worker idles)")
     lp.add_argument("--signature-seeds", type=int, default=None,
                     help="seeds of each candidate's signature runs and their pairs without it, after the check "
                          "runs' seeds (default as many as check seeds; quick 1)")

@@ -218,3 +218,35 @@ def test_refit_takes_over_the_base_design_and_fit(tmp_path):
     # effect on: the signature's 24, the new points and the refit's check
     on = [c for c in calls if '"bond_zone_fraction": 1.0' not in c]
     assert len(calls) == 80 + 24 + 48 + n_new * 8 + 24 and len(on) == 24 + n_new * 8 + 24
+
+
+def test_prefetched_signatures_change_nothing_but_the_batches(tmp_path):
+    """With prefetch (the default) each check batch also runs the next step's signature runs;
+    the loop's report is the same as without it, no run is made twice, and the only runs it
+    adds are signature runs (seeds after the check runs') of a step the check then skipped."""
+    from taichi_shotcrete.effects import CANDIDATES
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
+    cands = {k: CANDIDATES[k] for k in ("bond_on_impact", "air_jet")}
+    out = {}
+    for pre in (True, False):
+        calls, logs = [], []
+
+        def counted(cfg, seed, arch, calls=calls):
+            calls.append(json.dumps([cfg, seed], sort_keys=True, default=float))
+            return fake_run(cfg, seed, arch)
+
+        rep = run_loop(data, preset("quick"), tmp_path / f"loop_{pre}", points=10, seeds=1, check_seeds=3, workers=0,
+                       log=logs.append, fn=counted, store=tmp_path / f"runs_{pre}", max_effects=2,
+                       measurement_sd=(0.08, 0.8), candidates=cands, prefetch=pre)
+        out[pre] = (rep, calls, logs)
+    (r1, c1, l1), (r0, c0, l0) = out[True], out[False]
+    assert r1["selected_effects"] == r0["selected_effects"] and r1["selected_effects"][0] == "bond_on_impact"
+    for k in ("base_error", "final_error", "verdict"):
+        assert r1[k] == r0[k]
+    assert len(c1) == len(set(c1)) and len(c0) == len(set(c0))
+    assert set(c0) <= set(c1)
+    assert all(json.loads(c)[1] > 3 for c in set(c1) - set(c0))
+    # the base check batch: 8 groups x 3 seeds, beside 2 candidates x 8 groups x 3 seeds and the 24 paired runs
+    assert any("beside 72 run(s) of the next step" in m for m in l1)
+    assert not any("beside" in m for m in l0)

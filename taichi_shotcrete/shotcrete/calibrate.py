@@ -226,7 +226,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
               seeds: int = 1, check_seeds: int = 3, weights=(1.0, 1.0), workers: int = 2, dask=None,
               arch: str = "cpu", log=print, store=None, fn=None, keep_surrogates: bool = False,
               fit_only: bool = False, given_trials: list[dict] | None = None, refine: int = 0,
-              _history: list[dict] | None = None) -> dict:
+              extra_jobs=None, _history: list[dict] | None = None) -> dict:
     """Run the calibration; writes ``out_dir``/report.json, report.md, fitted.toml,
     trials.csv and plots; returns the report.  ``fn(cfg, seed, arch) -> dict`` replaces
     the spraying run (tests use closed-form stand-ins).
@@ -242,7 +242,11 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     the store), the surrogates are rebuilt and the fit and check are done again; each round
     costs one check run per group and check seed.  The rounds stop early when a fit lands on
     a design point already run.  ``report["refine_history"]`` holds every round's fit and
-    MAE figures; the files in ``out_dir`` are the last finished round's."""
+    MAE figures; the files in ``out_dir`` are the last finished round's.
+
+    ``extra_jobs(fitted) -> list[Job]``: runs that depend on the final fit only (the loop's
+    next signatures), run in one batch with the last round's check runs so that no worker
+    idles while the slowest check run finishes; their results go to the store only."""
     from .executor import run_spray
 
     fn = fn or run_spray
@@ -342,10 +346,13 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         cfg = group_config(base, g).with_settings(fitted)
         for s in range(1, check_seeds + 1):
             cjobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "check", "group": g["group"]}))
+    extra = list(extra_jobs(fitted)) if (extra_jobs is not None and refine == 0) else []
     log(f"calibrate: fitted {', '.join(f'{k} = {v:.4g}' for k, v in fitted.items())}; "
-        f"checking with {check_seeds} seed(s) per group")
-    cres = run_jobs(cjobs, store, workers=workers, dask=dask, log=log, label="check runs", fn=fn,
-                    allow_failures=True)
+        f"checking with {check_seeds} seed(s) per group"
+        + (f", beside {len(extra)} run(s) of the next step" if extra else ""))
+    cres = run_jobs(cjobs + extra, store, workers=workers, dask=dask, log=log,
+                    label="check runs" + (" and the next step's runs" if extra else ""), fn=fn,
+                    allow_failures=True)[:len(cjobs)]
     by_group: dict[int, list[dict]] = {}
     for j, r in zip(cjobs, cres):
         by_group.setdefault(j.tag["group"], []).append(r)
@@ -410,7 +417,8 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
             return calibrate(groups, base, out_dir, params=params, points=points_asked, seeds=seeds,
                              check_seeds=check_seeds, weights=weights, workers=workers, dask=dask, arch=arch,
                              log=log, store=store, fn=fn, keep_surrogates=keep_surrogates,
-                             given_trials=given + [fitted], refine=refine - 1, _history=history)
+                             given_trials=given + [fitted], refine=refine - 1, extra_jobs=extra_jobs,
+                             _history=history)
     if keep_surrogates:  # for the residual analysis (loop.py); not written to report.json
         report["_surrogates"] = surr
         report["_u_star"] = u_star.tolist()

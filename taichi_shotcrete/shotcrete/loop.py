@@ -198,6 +198,29 @@ def surrogate_jacobian(surr: dict, groups: list[dict], u_star: np.ndarray, h: fl
     return J
 
 
+def signature_jobs(groups: list[dict], base: SprayConfig, fitted: dict, candidates: dict, n_sig: int,
+                   arch: str, first_seed: int = 1) -> tuple[list[Job], list[tuple], list[Job], dict]:
+    """The runs of step 3 (see ``candidate_signatures``): (runs with a candidate's setting,
+    their (name, setting, group) index, the paired runs at the fit, values: name -> {setting:
+    the value run}).  They depend on the fit only, so the loop can run them beside the check
+    runs that decide whether they are needed."""
+    fitted_cfgs = {g["group"]: group_config(base, g).with_settings(fitted) for g in groups}
+    sig_values = {name: {s: (hi if abs(hi - c.off[s]) >= abs(lo - c.off[s]) else lo) for s, (lo, hi) in c.ranges.items()}
+                  for name, c in candidates.items()}
+    sig_jobs, sig_index = [], []
+    for name, c in candidates.items():
+        for s in c.ranges:
+            v = sig_values[name][s]
+            for g in groups:
+                for sd in range(first_seed, first_seed + n_sig):
+                    sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
+                                        tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]}))
+                    sig_index.append((name, s, g["group"]))
+    pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "signature-off", "group": g["group"]})
+             for g in groups for sd in range(first_seed, first_seed + n_sig)]
+    return sig_jobs, sig_index, pjobs, sig_values
+
+
 def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, candidates: dict, n_sig: int,
                          arch: str, store, workers: int = 2, dask=None, log=print, fn=None,
                          first_seed: int = 1) -> tuple[dict, dict]:
@@ -212,22 +235,11 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
     from .executor import run_spray
 
     fn = fn or run_spray
-    fitted_cfgs = {g["group"]: group_config(base, g).with_settings(fitted) for g in groups}
-    sig_values = {name: {s: (hi if abs(hi - c.off[s]) >= abs(lo - c.off[s]) else lo) for s, (lo, hi) in c.ranges.items()}
-                  for name, c in candidates.items()}
-    sig_jobs, sig_index = [], []
-    for name, c in candidates.items():
-        for s in c.ranges:
-            v = sig_values[name][s]
-            for g in groups:
-                for sd in range(first_seed, first_seed + n_sig):
-                    sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
-                                        tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]}))
-                    sig_index.append((name, s, g["group"]))
-    sres = run_jobs(sig_jobs, store, workers=workers, dask=dask, log=log, label="signature runs", fn=fn)
-    pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "signature-off", "group": g["group"]})
-             for g in groups for sd in range(first_seed, first_seed + n_sig)]
-    pres = run_jobs(pjobs, store, workers=workers, dask=dask, log=log, label="signature runs without the effect", fn=fn)
+    sig_jobs, sig_index, pjobs, sig_values = signature_jobs(groups, base, fitted, candidates, n_sig, arch, first_seed)
+    # one batch, so that no worker waits for the slowest run of a first half
+    res = run_jobs(sig_jobs + pjobs, store, workers=workers, dask=dask, log=log,
+                   label="signature runs (with and without the effect)", fn=fn)
+    sres, pres = res[:len(sig_jobs)], res[len(sig_jobs):]
     paired = {}
     for g in groups:
         rr = [r for j, r in zip(pjobs, pres) if j.tag["group"] == g["group"]]
@@ -253,7 +265,12 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
              points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
              alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
              fn=None, measurement_sd=MEASUREMENT_SD, signature_seeds: int | None = None,
-             recalibrate: bool = True) -> dict:
+             recalibrate: bool = True, prefetch: bool = True) -> dict:
+    """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
+
+    ``prefetch``: each calibration's check runs share one batch with the runs of the next
+    signature step (they depend on the fit only), so that no worker waits for the slowest
+    check run; they are wasted when the check finds nothing beyond noise."""
     from ..effects import CANDIDATES
     from .executor import run_spray
 
@@ -268,15 +285,23 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     params = list(params)
     common = dict(points=points, seeds=seeds, check_seeds=check_seeds, workers=workers, dask=dask, arch=arch,
                   log=log, store=store, fn=fn)
+    def next_signatures(left: dict):
+        if not (prefetch and left):
+            return None
+        def jobs(fitted):
+            sj, _, pj, _ = signature_jobs(groups, base, fitted, left, n_sig, arch, first_seed=check_seeds + 1)
+            return sj + pj
+        return jobs
+
     log(f"loop: base calibration ({', '.join(p.name for p in params)})")
-    rep = calibrate(groups, base, out_dir / "base", params=params, keep_surrogates=True, **common)
+    rep = calibrate(groups, base, out_dir / "base", params=params, keep_surrogates=True,
+                    extra_jobs=next_signatures(candidates if max_effects >= 1 else {}), **common)
     base_rep = rep
     history = [{"step": 0, "added": None, "params": [p.name for p in params], "error": _errors(rep),
                 "structure": structure(groups, rep, measurement_sd), "fitted": rep["fitted"]}]
     selected: list[str] = []
     traced: list[str] = []
     all_candidates: list[dict] = []
-    current = base
     while len(selected) < max_effects:
         st = history[-1]["structure"]
         if not st["beyond_noise"]:
@@ -287,7 +312,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             break
         base_rows = rep["groups"]
         log(f"loop: signatures of {', '.join(left)}")
-        signatures, sig_values = candidate_signatures(groups, current, rep["fitted"], left, n_sig, arch, store,
+        signatures, sig_values = candidate_signatures(groups, base, rep["fitted"], left, n_sig, arch, store,
                                                       workers=workers, dask=dask, log=log, fn=fn,
                                                       first_seed=check_seeds + 1)
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
@@ -315,8 +340,10 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         n_new = refit_points(points, len(candidates[name].ranges), len(given))
         log(f"loop: adding {name}; recalibrating {', '.join(p.name for p in new_params)} ({n_new} new design "
             f"points, and the {len(given)} of the last calibration with {name} off)")
+        after = {k: c for k, c in left.items() if k != name} if len(selected) + 1 < max_effects else {}
         rep = calibrate(groups, base, out_dir / f"step_{len(selected) + 1}_{name}", params=new_params,
-                        keep_surrogates=True, given_trials=given, **(common | {"points": n_new}))
+                        keep_surrogates=True, given_trials=given, extra_jobs=next_signatures(after),
+                        **(common | {"points": n_new}))
         selected.append(name)
         params = new_params
         best["selected"] = True
