@@ -250,3 +250,29 @@ def test_prefetched_signatures_change_nothing_but_the_batches(tmp_path):
     # the base check batch: 8 groups x 3 seeds, beside 2 candidates x 8 groups x 3 seeds and the 24 paired runs
     assert any("beside 72 run(s) of the next step" in m for m in l1)
     assert not any("beside" in m for m in l0)
+
+
+def test_one_check_seed_leaves_the_seed_spread_unmeasured():
+    """With one check seed the seed spread is not known: the chi-square (which would then
+    weigh the residual against the measurement sd alone and call 1 pp of seed noise
+    structure) is skipped and the F test on the factors decides.  With 3 seeds of 2 pp
+    half-width the same residual's chi-square is run and small."""
+    from taichi_shotcrete.shotcrete.loop import structure
+
+    groups = read_groups()
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0.0, 1.0, (len(groups), 2)) * [1.0, 10.0]  # seed noise only: no structure
+
+    def rep(n, h):
+        rows = [{"rebound_pct": g["rebound_pct"] - e[0], "spray_range_mm": g["spray_range_mm"] - e[1],
+                 "rebound_pct_ci95": h[0], "spray_range_mm_ci95": h[1]} for g, e in zip(groups, noise)]
+        return {"design": {"check_seeds": n}, "groups": rows}
+
+    one = structure(groups, rep(1, (math.nan, math.nan)))
+    for k in ("rebound_pp", "range_mm"):
+        assert not one[k]["seed_spread_measured"] and math.isnan(one[k]["chi2_p"])
+        assert one[k]["beyond_noise"] == (one[k]["factor_p"] < 0.05)
+    three = structure(groups, rep(3, (2.5, 25.0)))  # se = h / t(0.975, 2) = 0.58 pp, 5.8 mm
+    assert three["rebound_pp"]["seed_spread_measured"] and three["rebound_pp"]["sigma"] == pytest.approx(
+        math.hypot(2.5 / 4.302653, 0.3), rel=1e-5)
+    assert np.isfinite(three["rebound_pp"]["chi2_p"])

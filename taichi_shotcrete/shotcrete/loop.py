@@ -67,12 +67,14 @@ MEASUREMENT_SD = (0.3, 3.0)  # assumed sd of a measured group value: rebound [pp
 
 def pooled_seed_se(rep: dict, key: str) -> float:
     """Standard error of the check runs' mean of output ``key``, from their 95 % half-widths
-    (Student t), pooled over the groups (root mean square); 0 with one check seed."""
+    (Student t), pooled over the groups (root mean square); NaN with one check seed (not
+    measured: the chi-square test is then skipped, not run against the measurement sd alone,
+    which would call any residual structure)."""
     from scipy import stats
 
     n = rep["design"]["check_seeds"]
     if n < 2:
-        return 0.0
+        return float("nan")
     h = np.array([row[key + "_ci95"] for row in rep["groups"]])
     return float(np.sqrt(np.nanmean((h / stats.t.ppf(0.975, n - 1)) ** 2)))
 
@@ -88,7 +90,7 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> d
     groups)^2 + (``measurement_sd``)^2.  The data do not carry their own scatter, so the
     measurement's sd is an assumption (default 0.3 pp and 3 mm for a mean of 10 field
     tests; ``--measurement-sd``).  Beyond noise: F p < 0.05 or chi-square p < 0.01 for
-    either output."""
+    either output (the F test alone with one check seed, whose spread is not measured)."""
     from scipy import stats
 
     n = len(groups)
@@ -105,7 +107,7 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> d
     for oi, (key, name, _) in enumerate(OUTPUTS):
         rr = r_perp[:, oi]
         se = math.hypot(pooled_seed_se(rep, key), measurement_sd[oi]) * np.ones(n)
-        res = {"sigma": float(se[0]), "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
+        res = {"sigma": float(se[0]), "seed_spread_measured": bool(np.isfinite(se[0])), "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
                "mae": float(np.abs(r[:, oi]).mean())}
         X = np.column_stack([np.ones(n)] + [[g[f] for g in groups] for f in FACTORS])
         Xs = X[:, [0] + [k for k in range(1, 4) if np.ptp(X[:, k]) > 0]]
@@ -362,13 +364,17 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     else:
         verdict = "explained"
     b_err, f_err = history[0]["error"], final["error"]
-    spread = {"rebound_pp": float(np.nanmean([r["rebound_pct_ci95"] for r in rep["groups"]])),
-              "range_mm": float(np.nanmean([r["spray_range_mm_ci95"] for r in rep["groups"]]))}
+    def mean_ci(key):  # None with one check seed: no spread measured, so no gain can be said to exceed it
+        h = [r[key] for r in rep["groups"] if np.isfinite(r[key])]
+        return float(np.mean(h)) if h else None
+
+    spread = {"rebound_pp": mean_ci("rebound_pct_ci95"), "range_mm": mean_ci("spray_range_mm_ci95")}
     report = {
         "base_error": b_err, "final_error": f_err, "selected_effects": selected, "verdict": verdict,
         "traced_to": traced, "recalibrated": bool(recalibrate),
         "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
-        "gain_exceeds_seed_spread": {k: bool(b_err["in_sample"][k] - f_err["in_sample"][k] > spread[k]) for k in spread},
+        "gain_exceeds_seed_spread": {k: None if spread[k] is None else bool(b_err["in_sample"][k] - f_err["in_sample"][k]
+                                                                            > spread[k]) for k in spread},
         "seed_spread_ci95": spread, "history": history, "groups": [dict(g) for g in groups],
         "base_residuals": {g["group"]: {"rebound_pp": g["rebound_pct"] - r["rebound_pct"],
                                         "range_mm": g["spray_range_mm"] - r["spray_range_mm"]}
@@ -409,13 +415,17 @@ def _bounds(c, s: str) -> tuple[float, float, bool]:
 
 def _markdown(rep: dict) -> str:
     b, f = rep["base_error"], rep["final_error"]
+    sp = rep["seed_spread_ci95"]
     L = ["# Residual analysis (shotcrete loop)", "", f"Verdict: **{rep['verdict']}**; effects added: "
          + (", ".join(rep["selected_effects"]) or "none"), "",
          "| | in-sample rebound [pp] | in-sample range [mm] | LOO rebound [pp] | LOO range [mm] |", "|---|---|---|---|---|",
          f"| base model | {b['in_sample']['rebound_pp']:.2f} | {b['in_sample']['range_mm']:.1f} | {b['loo']['rebound_pp']:.2f} | {b['loo']['range_mm']:.1f} |",
          f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | {f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
-         "", f"Seed spread (mean 95 % CI half-width of a group's mean): rebound {rep['seed_spread_ci95']['rebound_pp']:.2f} pp, "
-         f"range {rep['seed_spread_ci95']['range_mm']:.1f} mm; in-sample gain beyond it: {rep['gain_exceeds_seed_spread']}", "",
+         "", (f"Seed spread (mean 95 % CI half-width of a group's mean): rebound {sp['rebound_pp']:.2f} pp, "
+              f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: {rep['gain_exceeds_seed_spread']}"
+              if sp["rebound_pp"] is not None and sp["range_mm"] is not None else
+              "Seed spread: not measured (one check seed per group); the structure test is the F test on the "
+              "factors alone, and no gain can be said to exceed the spread"), "",
          "| step | candidate | LOO score | gain | penalised | p | amplitudes | helps |", "|---|---|---|---|---|---|---|---|"]
     for c in rep["candidates"]:
         amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
