@@ -276,3 +276,36 @@ def test_one_check_seed_leaves_the_seed_spread_unmeasured():
     assert three["rebound_pp"]["seed_spread_measured"] and three["rebound_pp"]["sigma"] == pytest.approx(
         math.hypot(2.5 / 4.302653, 0.3), rel=1e-5)
     assert np.isfinite(three["rebound_pp"]["chi2_p"])
+
+
+def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
+    """With one check seed and prefetched signatures, the structure test takes the seed
+    spread from every run at the fit (check seed 1, signature seed 2): the pooled sample
+    variance over the groups of fake_run's values, over sqrt(1)."""
+    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.shotcrete.calibrate import group_config
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
+    logs = []
+    rep = run_loop(data, preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=1, signature_seeds=1,
+                   workers=0, log=logs.append, fn=fake_run, store=tmp_path / "runs", max_effects=1,
+                   measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    st = rep["history"][0]["structure"]
+    fitted = rep["history"][0]["fitted"]
+    want = []
+    for key in ("rebound_pct", "spray_range_mm"):
+        v = [np.var([fake_run(group_config(preset("quick"), g).with_settings(fitted).as_dict(), s, "cpu")[key]
+                     for s in (1, 2)], ddof=1) for g in data]
+        want.append(math.sqrt(np.mean(v)))
+    assert want[0] > 0.01 and want[1] > 0.1
+    assert st["rebound_pp"]["sigma"] == pytest.approx(math.hypot(want[0], 0.08), rel=1e-9)
+    assert st["range_mm"]["sigma"] == pytest.approx(math.hypot(want[1], 0.8), rel=1e-9)
+    assert st["rebound_pp"]["seed_spread_source"].startswith("check runs and")
+    assert np.isfinite(st["rebound_pp"]["chi2_p"])
+    assert any("seed spread from the check and signature runs" in m for m in logs)
+    # without prefetch the signature runs come after the test: the spread stays unmeasured
+    rep0 = run_loop(data, preset("quick"), tmp_path / "loop0", points=10, seeds=1, check_seeds=1, signature_seeds=1,
+                    workers=0, log=lambda m: None, fn=fake_run, store=tmp_path / "runs0", max_effects=1,
+                    measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+                    prefetch=False)
+    assert math.isnan(rep0["history"][0]["structure"]["rebound_pp"]["chi2_p"])

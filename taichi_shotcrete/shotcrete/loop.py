@@ -79,7 +79,33 @@ def pooled_seed_se(rep: dict, key: str) -> float:
     return float(np.sqrt(np.nanmean((h / stats.t.ppf(0.975, n - 1)) ** 2)))
 
 
-def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> dict:
+def replicate_seed_se(groups: list[dict], base: SprayConfig, rep: dict, n_sig: int, arch: str, store) -> list | None:
+    """Standard error of the check runs' mean (rebound pp, range mm) from every stored run at
+    the fit: the check runs (seeds 1..C) and the signature's runs without an effect (seeds
+    C+1..C+``n_sig``, same settings, other packings); the per-group sample variances are
+    pooled, se = sd / sqrt(C).  None unless all of them are in ``store`` (they are when the
+    signature runs were prefetched).  The loop uses it with one check seed, whose own spread
+    is not measured."""
+    C = rep["design"]["check_seeds"]
+    store = Path(store)
+    var = {k: [] for k, _, _ in OUTPUTS}
+    for g in groups:
+        cfg = group_config(base, g).with_settings(rep["fitted"]).as_dict()
+        vals = []
+        for sd in range(1, C + n_sig + 1):
+            f = store / f"{Job(cfg, sd, arch).key}.json"
+            if not f.exists():
+                return None
+            vals.append(json.loads(f.read_text()))
+        for k in var:
+            x = np.array([v[k] for v in vals], dtype=float)
+            if len(x) < 2 or not np.all(np.isfinite(x)):
+                return None
+            var[k].append(x.var(ddof=1))
+    return [float(math.sqrt(np.mean(var[k]) / C)) for k, _, _ in OUTPUTS]
+
+
+def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed_se=None) -> dict:
     """Is there structure in the residuals beyond noise?
 
     The residual r (measured - model, per group and output) is first cleared of what
@@ -90,7 +116,9 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> d
     groups)^2 + (``measurement_sd``)^2.  The data do not carry their own scatter, so the
     measurement's sd is an assumption (default 0.3 pp and 3 mm for a mean of 10 field
     tests; ``--measurement-sd``).  Beyond noise: F p < 0.05 or chi-square p < 0.01 for
-    either output (the F test alone with one check seed, whose spread is not measured)."""
+    either output (the F test alone with one check seed, whose spread is not measured,
+    unless ``seed_se`` gives it: the standard errors, rebound pp and range mm, of the check
+    mean from replicates elsewhere, ``replicate_seed_se``)."""
     from scipy import stats
 
     n = len(groups)
@@ -106,8 +134,11 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD) -> d
     out = {"projected_out_parameters": d}
     for oi, (key, name, _) in enumerate(OUTPUTS):
         rr = r_perp[:, oi]
-        se = math.hypot(pooled_seed_se(rep, key), measurement_sd[oi]) * np.ones(n)
-        res = {"sigma": float(se[0]), "seed_spread_measured": bool(np.isfinite(se[0])), "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
+        se_seed = seed_se[oi] if seed_se is not None else pooled_seed_se(rep, key)
+        se = math.hypot(se_seed, measurement_sd[oi]) * np.ones(n)
+        res = {"sigma": float(se[0]), "seed_spread_measured": bool(np.isfinite(se[0])),
+               "seed_spread_source": "check runs" if seed_se is None else "check runs and the signature's runs at the fit",
+               "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
                "mae": float(np.abs(r[:, oi]).mean())}
         X = np.column_stack([np.ones(n)] + [[g[f] for g in groups] for f in FACTORS])
         Xs = X[:, [0] + [k for k in range(1, 4) if np.ptp(X[:, k]) > 0]]
@@ -295,12 +326,21 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             return sj + pj
         return jobs
 
+    def borrowed_se(rep):  # one check seed: the spread from the (prefetched) signature runs at the fit
+        if check_seeds >= 2:
+            return None
+        se = replicate_seed_se(groups, base, rep, n_sig, arch, store)
+        if se is not None:
+            log(f"loop: seed spread from the check and signature runs at the fit: se of a check value "
+                f"{se[0]:.2f} pp, {se[1]:.1f} mm")
+        return se
+
     log(f"loop: base calibration ({', '.join(p.name for p in params)})")
     rep = calibrate(groups, base, out_dir / "base", params=params, keep_surrogates=True,
                     extra_jobs=next_signatures(candidates if max_effects >= 1 else {}), **common)
     base_rep = rep
     history = [{"step": 0, "added": None, "params": [p.name for p in params], "error": _errors(rep),
-                "structure": structure(groups, rep, measurement_sd), "fitted": rep["fitted"]}]
+                "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)), "fitted": rep["fitted"]}]
     selected: list[str] = []
     traced: list[str] = []
     all_candidates: list[dict] = []
@@ -350,7 +390,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         params = new_params
         best["selected"] = True
         history.append({"step": len(selected), "added": name, "params": [p.name for p in params],
-                        "error": _errors(rep), "structure": structure(groups, rep, measurement_sd), "fitted": rep["fitted"],
+                        "error": _errors(rep), "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)),
+                        "fitted": rep["fitted"],
                         "fitted_uncertainty": rep["fitted_uncertainty"]})
     final = history[-1]
     if not history[0]["structure"]["beyond_noise"]:
@@ -424,8 +465,9 @@ def _markdown(rep: dict) -> str:
          "", (f"Seed spread (mean 95 % CI half-width of a group's mean): rebound {sp['rebound_pp']:.2f} pp, "
               f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: {rep['gain_exceeds_seed_spread']}"
               if sp["rebound_pp"] is not None and sp["range_mm"] is not None else
-              "Seed spread: not measured (one check seed per group); the structure test is the F test on the "
-              "factors alone, and no gain can be said to exceed the spread"), "",
+              "Seed spread of a group's check mean: not measured (one check seed), so no gain can be said to "
+              "exceed it; the structure test below borrows it from the signature's runs at the fit when they "
+              "were run first (default), else is the F test alone"), "",
          "| step | candidate | LOO score | gain | penalised | p | amplitudes | helps |", "|---|---|---|---|---|---|---|---|"]
     for c in rep["candidates"]:
         amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
@@ -436,7 +478,9 @@ def _markdown(rep: dict) -> str:
         s = h["structure"]
         L.append(f"- step {h['step']} ({h['added'] or 'base'}): rebound factor p {s['rebound_pp']['factor_p']:.3f}, "
                  f"chi2 p {s['rebound_pp']['chi2_p']:.3g}; range factor p {s['range_mm']['factor_p']:.3f}, "
-                 f"chi2 p {s['range_mm']['chi2_p']:.3g}; beyond noise: {s['beyond_noise']}")
+                 f"chi2 p {s['range_mm']['chi2_p']:.3g}; beyond noise: {s['beyond_noise']} (sigma "
+                 f"{s['rebound_pp']['sigma']:.2f} pp, {s['range_mm']['sigma']:.1f} mm, "
+                 f"from the {s['rebound_pp'].get('seed_spread_source', 'check runs')} and the measurement sd)")
     L += ["", "Fitted: " + ", ".join(f"`{k}` = {v:.4g}" for k, v in rep["final_fitted"].items()), ""]
     return "\n".join(L)
 
