@@ -149,6 +149,18 @@ def connect_dask(address):
         raise SettingError("--dask", text, f"a reachable Dask scheduler ({e})") from None
 
 
+def stored_result(store: str | Path, job: Job, stem=None) -> dict | None:
+    """The result of ``job`` in ``store`` (``STORE/<stem(job)>.json``, by default the content
+    key), or None when it has not been run (or its file does not parse)."""
+    p = Path(store) / f"{(stem or (lambda j: j.key))(job)}.json"
+    if not p.exists():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError:
+        return None  # a torn file cannot exist (rename), but a hand-edited one can: redo it
+
+
 def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, log=print,
              fn=run_spray, label: str = "runs", allow_failures: bool = False, name=None) -> list[dict]:
     """Run every job not yet in ``store``; return the results in the order of ``jobs``.
@@ -181,13 +193,10 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
         if j.key in seen:
             continue
         seen.add(j.key)
-        p = store / f"{stem(j)}.json"
-        if p.exists():
-            try:
-                results[j.key] = json.loads(p.read_text())
-                continue
-            except json.JSONDecodeError:
-                pass  # a torn file cannot exist (rename), but a hand-edited one can: redo it
+        r = stored_result(store, j, stem)
+        if r is not None:
+            results[j.key] = r
+            continue
         todo.append(j)
     if todo:
         n_total = len(seen)

@@ -50,7 +50,7 @@ import numpy as np
 
 from ..errors import SettingError
 from .calibrate import DEFAULT_PARAMS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, calibrate, group_config
-from .executor import Job, run_jobs
+from .executor import Job, run_jobs, stored_result
 from .settings import SprayConfig
 
 OUTPUTS = (("rebound_pct", "rebound_pp", REBOUND_SCALE_PP), ("spray_range_mm", "range_mm", RANGE_SCALE_MM))
@@ -87,16 +87,12 @@ def replicate_seed_se(groups: list[dict], base: SprayConfig, rep: dict, n_sig: i
     signature runs were prefetched).  The loop uses it with one check seed, whose own spread
     is not measured."""
     C = rep["design"]["check_seeds"]
-    store = Path(store)
     var = {k: [] for k, _, _ in OUTPUTS}
     for g in groups:
         cfg = group_config(base, g).with_settings(rep["fitted"]).as_dict()
-        vals = []
-        for sd in range(1, C + n_sig + 1):
-            f = store / f"{Job(cfg, sd, arch).key}.json"
-            if not f.exists():
-                return None
-            vals.append(json.loads(f.read_text()))
+        vals = [stored_result(store, Job(cfg, sd, arch)) for sd in range(1, C + n_sig + 1)]
+        if any(v is None for v in vals):
+            return None
         for k in var:
             x = np.array([v[k] for v in vals], dtype=float)
             if len(x) < 2 or not np.all(np.isfinite(x)):
