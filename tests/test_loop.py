@@ -283,7 +283,7 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     spread from every run at the fit (check seed 1, signature seed 2): the pooled sample
     variance over the groups of fake_run's values, over sqrt(1)."""
     from taichi_shotcrete.effects import CANDIDATES
-    from taichi_shotcrete.shotcrete.calibrate import group_config
+    from taichi_shotcrete.shotcrete.field import group_config
 
     data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
     logs = []

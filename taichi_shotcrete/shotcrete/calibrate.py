@@ -47,7 +47,7 @@ import numpy as np
 from ..config import package_data
 from ..errors import SettingError
 from .executor import Job, _write_json, run_jobs
-from .field import read_groups
+from .field import group_config, read_groups
 from .replicates import ci95
 from .settings import SprayConfig
 
@@ -208,11 +208,6 @@ def paper_mae(groups: list[dict]) -> dict | None:
 
 
 # --------------------------------------------------------------------------- the calibration
-def group_config(base: SprayConfig, g: dict) -> SprayConfig:
-    return base.with_settings({"aggregate_mm": f"{g['aggregate_mm']:g}", "spray_distance_m": g["spray_distance_m"],
-                               "contraction_angle_deg": g["contraction_angle_deg"]})
-
-
 def design_points(params, points: int, seed: int = 0) -> np.ndarray:
     from scipy.stats import qmc
 

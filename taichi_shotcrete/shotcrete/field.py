@@ -29,6 +29,12 @@ COLUMN_RANGES = {"group": (0, 10**9), "aggregate_mm": (2.0, 50.0), "spray_distan
                  "rebound_pct": (0.0, 100.0)}
 
 
+def group_config(base: SprayConfig, g: dict) -> SprayConfig:
+    """``base`` at one group's design point (aggregate class, spray distance, contraction angle)."""
+    return base.with_settings({"aggregate_mm": f"{g['aggregate_mm']:g}", "spray_distance_m": g["spray_distance_m"],
+                               "contraction_angle_deg": g["contraction_angle_deg"]})
+
+
 def read_groups(path=None, measured: bool = True) -> list[dict]:
     """Rows of a field-data CSV in the schema of the paper's Table 3: group, aggregate_mm,
     spray_distance_m, contraction_angle_deg and (with ``measured``) spray_range_mm,
@@ -86,9 +92,7 @@ def run_field_test(base: SprayConfig, seeds: int, out_dir, workers: int = 2, arc
     paper = {g["group"]: g for g in read_groups(package_data("paper_simulation.csv"))}
     jobs = []
     for g in groups:
-        agg = g["aggregate_mm"]
-        cfg = base.with_settings({"aggregate_mm": f"{agg:g}", "spray_distance_m": g["spray_distance_m"],
-                                  "contraction_angle_deg": g["contraction_angle_deg"]})
+        cfg = group_config(base, g)
         for s in range(1, seeds + 1):
             jobs.append(Job(cfg.as_dict(), s, arch, tag={"group": g["group"]}))
     res = run_jobs(jobs, out_dir / "runs", workers=workers, dask=dask, log=log, label="field-test runs")

@@ -49,8 +49,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SettingError
-from .calibrate import DEFAULT_PARAMS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, calibrate, group_config
+from .calibrate import DEFAULT_PARAMS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, calibrate
 from .executor import Job, run_jobs, stored_result
+from .field import group_config
 from .settings import SprayConfig
 
 OUTPUTS = (("rebound_pct", "rebound_pp", REBOUND_SCALE_PP), ("spray_range_mm", "range_mm", RANGE_SCALE_MM))
