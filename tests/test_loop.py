@@ -303,9 +303,36 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     assert st["rebound_pp"]["seed_spread_source"].startswith("check runs and")
     assert np.isfinite(st["rebound_pp"]["chi2_p"])
     assert any("seed spread from the check and signature runs" in m for m in logs)
+    # the report's seed spread (what a gain must exceed) comes from the same replicates: the 95 %
+    # half-width of a one-run value, Student t with 8 groups x 1 degree of freedom, at the
+    # latest fit that had them: here the base fit, since the refit has no signature after it
+    from scipy import stats
+
+    t8 = stats.t.ppf(0.975, 8)
+    assert rep["selected_effects"] == ["bond_on_impact"]
+    assert rep["seed_spread_ci95"]["rebound_pp"] == pytest.approx(t8 * want[0], rel=1e-9)
+    assert rep["seed_spread_ci95"]["range_mm"] == pytest.approx(t8 * want[1], rel=1e-9)
+    assert rep["seed_spread_source"].endswith("at the fit of step 0")
+    assert all(isinstance(v, bool) for v in rep["gain_exceeds_seed_spread"].values())
+    assert "Seed spread (mean 95 % CI half-width" in (tmp_path / "loop" / "report.md").read_text()
+    # nothing added (a distortion no candidate makes): the final fit is the base fit
+    (tmp_path / "d2").mkdir()
+    data2 = make_data(tmp_path / "d2", None, distort={2: 3.0, 7: -3.0, 4: 2.0}, noise=0.05)
+    rep2 = run_loop(data2, preset("quick"), tmp_path / "loop2", points=10, seeds=1, check_seeds=1, signature_seeds=1,
+                    workers=0, log=lambda m: None, fn=fake_run, store=tmp_path / "runs2", max_effects=1,
+                    measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    assert rep2["selected_effects"] == []
+    f2 = rep2["final_fitted"]
+    w2 = [math.sqrt(np.mean([np.var([fake_run(group_config(preset("quick"), g).with_settings(f2).as_dict(), s,
+                                              "cpu")[key] for s in (1, 2)], ddof=1) for g in data2]))
+          for key in ("rebound_pct", "spray_range_mm")]
+    assert rep2["seed_spread_ci95"]["rebound_pp"] == pytest.approx(t8 * w2[0], rel=1e-9)
+    assert rep2["seed_spread_source"] == "check runs and the signature's runs at the fit"
     # without prefetch the signature runs come after the test: the spread stays unmeasured
     rep0 = run_loop(data, preset("quick"), tmp_path / "loop0", points=10, seeds=1, check_seeds=1, signature_seeds=1,
                     workers=0, log=lambda m: None, fn=fake_run, store=tmp_path / "runs0", max_effects=1,
                     measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
                     prefetch=False)
     assert math.isnan(rep0["history"][0]["structure"]["rebound_pp"]["chi2_p"])
+    assert rep0["seed_spread_ci95"]["rebound_pp"] is None and rep0["seed_spread_source"] is None
+    assert all(v is None for v in rep0["gain_exceeds_seed_spread"].values())

@@ -323,6 +323,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             return sj + pj
         return jobs
 
+    borrowed: list = [None, None]  # the latest borrowed standard errors (rebound pp, range mm) and their step
+
     def borrowed_se(rep):  # one check seed: the spread from the (prefetched) signature runs at the fit
         if check_seeds >= 2:
             return None
@@ -330,15 +332,16 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         if se is not None:
             log(f"loop: seed spread from the check and signature runs at the fit: se of a check value "
                 f"{se[0]:.2f} pp, {se[1]:.1f} mm")
+            borrowed[:] = [se, len(selected)]
         return se
 
+    selected: list[str] = []
     log(f"loop: base calibration ({', '.join(p.name for p in params)})")
     rep = calibrate(groups, base, out_dir / "base", params=params, keep_surrogates=True,
                     extra_jobs=next_signatures(candidates if max_effects >= 1 else {}), **common)
     base_rep = rep
     history = [{"step": 0, "added": None, "params": [p.name for p in params], "error": _errors(rep),
                 "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)), "fitted": rep["fitted"]}]
-    selected: list[str] = []
     traced: list[str] = []
     all_candidates: list[dict] = []
     while len(selected) < max_effects:
@@ -407,13 +410,24 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         return float(np.mean(h)) if h else None
 
     spread = {"rebound_pp": mean_ci("rebound_pct_ci95"), "range_mm": mean_ci("spray_range_mm_ci95")}
+    spread_source = "check runs"
+    if None in spread.values() and borrowed[0] is not None:
+        # one check seed: the half-width from the pooled replicates at the final fit (Student t with
+        # the pooled degrees of freedom, groups x (check + signature seeds - 1))
+        from scipy import stats
+
+        t = float(stats.t.ppf(0.975, len(groups) * (check_seeds + n_sig - 1)))
+        spread = {"rebound_pp": t * borrowed[0][0], "range_mm": t * borrowed[0][1]}
+        spread_source = ("check runs and the signature's runs at the fit" if borrowed[1] == len(selected) else
+                         f"check runs and the signature's runs at the fit of step {borrowed[1]}")
     report = {
         "base_error": b_err, "final_error": f_err, "selected_effects": selected, "verdict": verdict,
         "traced_to": traced, "recalibrated": bool(recalibrate),
         "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
         "gain_exceeds_seed_spread": {k: None if spread[k] is None else bool(b_err["in_sample"][k] - f_err["in_sample"][k]
                                                                             > spread[k]) for k in spread},
-        "seed_spread_ci95": spread, "history": history, "groups": [dict(g) for g in groups],
+        "seed_spread_ci95": spread, "seed_spread_source": spread_source if spread["rebound_pp"] is not None else None,
+        "history": history, "groups": [dict(g) for g in groups],
         "base_residuals": {g["group"]: {"rebound_pp": g["rebound_pct"] - r["rebound_pct"],
                                         "range_mm": g["spray_range_mm"] - r["spray_range_mm"]}
                            for g, r in zip(groups, base_rep["groups"])},
@@ -459,7 +473,8 @@ def _markdown(rep: dict) -> str:
          "| | in-sample rebound [pp] | in-sample range [mm] | LOO rebound [pp] | LOO range [mm] |", "|---|---|---|---|---|",
          f"| base model | {b['in_sample']['rebound_pp']:.2f} | {b['in_sample']['range_mm']:.1f} | {b['loo']['rebound_pp']:.2f} | {b['loo']['range_mm']:.1f} |",
          f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | {f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
-         "", (f"Seed spread (mean 95 % CI half-width of a group's mean): rebound {sp['rebound_pp']:.2f} pp, "
+         "", (f"Seed spread (mean 95 % CI half-width of a group's mean, from the "
+              f"{rep.get('seed_spread_source') or 'check runs'}): rebound {sp['rebound_pp']:.2f} pp, "
               f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: {rep['gain_exceeds_seed_spread']}"
               if sp["rebound_pp"] is not None and sp["range_mm"] is not None else
               "Seed spread of a group's check mean: not measured (one check seed), so no gain can be said to "
