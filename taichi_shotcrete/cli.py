@@ -308,6 +308,26 @@ def _candidates(text: str | None) -> dict | None:
     return {n: CANDIDATES[n] for n in names}
 
 
+def _added(args, candidates: dict | None) -> list[str]:
+    """--add NAME[,NAME...]: effects the loop adds whatever the ranking says (checked before any run)."""
+    from .effects import CANDIDATES
+    from .errors import SettingError
+    from .materials import did_you_mean
+
+    if args.add is None:
+        return []
+    names = [n.strip() for n in args.add.split(",") if n.strip()]
+    tried = candidates if candidates is not None else CANDIDATES
+    if not names or len(set(names)) != len(names):
+        raise SettingError("--add", args.add, "one or more candidate names, each once")
+    for n in names:
+        if n not in tried:
+            raise SettingError("--add", n, "one of the candidates tried: " + ", ".join(tried), did_you_mean(n, tried))
+    if args.rank_only:
+        raise SettingError("--add", args.add, "not with --rank-only (an added effect is recalibrated)")
+    return names
+
+
 def cmd_loop(args) -> int:
     """Residual analysis: DIR/report.json, report.md, residuals.png, before_after.png."""
     import os
@@ -326,6 +346,7 @@ def cmd_loop(args) -> int:
     if args.max_effects is not None and args.max_effects < 0:
         raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
     candidates = _candidates(args.candidates)
+    forced = _added(args, candidates)
     base = _base_config(args)
     out = args.out or os.path.join("outputs", "loop")
     points = _base_points(args, params)
@@ -334,10 +355,11 @@ def cmd_loop(args) -> int:
                    max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
                    workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store,
                    measurement_sd=msd, signature_seeds=args.signature_seeds or (1 if args.quick else None),
-                   recalibrate=not args.rank_only, prefetch=not args.no_prefetch)
+                   recalibrate=not args.rank_only, prefetch=not args.no_prefetch, add=forced)
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]
     print(f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}"
+          + (f" (as asked: {', '.join(rep['forced'])})" if rep["forced"] else "")
           + (f"; traced to (not added): {', '.join(rep['traced_to'])}" if rep["traced_to"] else ""), file=o)
     for lab, e in (("base ", b), ("final", f)):
         print(f"{lab}: in sample {e['in_sample']['rebound_pp']:.2f} pp / {e['in_sample']['range_mm']:.1f} mm; "
@@ -498,6 +520,9 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--check-seeds", type=int, default=None, help="seeds of the checks and signatures (3; quick 2)")
     lp.add_argument("--rank-only", action="store_true",
                     help="stop after ranking the candidates (no recalibration with the best one)")
+    lp.add_argument("--add", default=None, metavar="NAME[,NAME...]",
+                    help="add these candidate effects in this order and recalibrate with each, whatever the "
+                         "structure test and the ranking say (both still reported; report.json 'forced')")
     lp.add_argument("--no-prefetch", action="store_true",
                     help="run a step's signature runs only after its check runs found structure beyond noise "
                          "(default: in one batch with them, so no worker idles)")

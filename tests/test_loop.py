@@ -172,6 +172,38 @@ def test_loop_candidates_option():
         _candidates(",")
 
 
+def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
+    """--add recalibrates with the named effect even on pure-noise data, where the structure
+    test and the ranking add nothing; the report says it was asked for."""
+    from types import SimpleNamespace
+
+    from taichi_shotcrete.cli import _added
+    from taichi_shotcrete.effects import CANDIDATES
+
+    data = make_data(tmp_path, None, noise=0.05)
+    rep = loop(tmp_path, data, add=["rolling_resistance"])
+    assert rep["selected_effects"] == ["rolling_resistance"] and rep["forced"] == ["rolling_resistance"]
+    assert not rep["history"][0]["structure"]["beyond_noise"]  # the loop alone would have stopped here
+    c = next(c for c in rep["candidates"] if c["name"] == "rolling_resistance")
+    assert c["forced"] and c["selected"] and not c["helps"]
+    assert rep["history"][1]["added"] == "rolling_resistance" and "rolling_friction" in rep["final_fitted"]
+    assert "as asked with --add" in (tmp_path / "loop" / "report.md").read_text()
+    plain = loop(tmp_path, data)  # the same runs without --add: nothing added
+    assert plain["selected_effects"] == [] and plain["forced"] == []
+    # bad names are refused before any run, naming the option and the choices
+    def no_run(*a, **k):
+        raise AssertionError("ran")
+    with pytest.raises(SettingError, match="--add"):
+        run_loop(data, preset("quick"), tmp_path / "x", fn=no_run, workers=0, add=["magic"])
+    with pytest.raises(SettingError, match="did you mean 'itz'"):
+        _added(SimpleNamespace(add="itx", rank_only=False), None)
+    with pytest.raises(SettingError, match="candidates tried: air_jet"):
+        _added(SimpleNamespace(add="itz", rank_only=False), {"air_jet": CANDIDATES["air_jet"]})
+    with pytest.raises(SettingError, match="--rank-only"):
+        _added(SimpleNamespace(add="itz", rank_only=True), None)
+    assert _added(SimpleNamespace(add="itz,air_jet", rank_only=False), None) == ["itz", "air_jet"]
+
+
 def test_loop_tries_only_the_chosen_candidates(tmp_path):
     from taichi_shotcrete.effects import CANDIDATES
 

@@ -295,18 +295,30 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
              points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
              alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
              fn=None, measurement_sd=MEASUREMENT_SD, signature_seeds: int | None = None,
-             recalibrate: bool = True, prefetch: bool = True) -> dict:
+             recalibrate: bool = True, prefetch: bool = True, add: list[str] | None = None) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
     ``prefetch``: each calibration's check runs share one batch with the runs of the next
     signature step (they depend on the fit only), so that no worker waits for the slowest
-    check run; they are wasted when the check finds nothing beyond noise."""
+    check run; they are wasted when the check finds nothing beyond noise.
+
+    ``add``: candidate names to add in this order (a user's hypothesis), each recalibrated as a
+    selected one is, whatever the structure test and the ranking say (both are still run and
+    reported, and ``report.json`` lists them under ``forced``); after them the loop goes on as
+    usual while ``max_effects`` allows."""
     from ..effects import CANDIDATES
     from .executor import run_spray
 
     fn = fn or run_spray
     n_sig = check_seeds if signature_seeds is None else max(1, min(signature_seeds, check_seeds))
     candidates = dict(CANDIDATES if candidates is None else candidates)
+    forced = list(add or [])
+    for n in forced:
+        if n not in candidates:
+            raise SettingError("--add", n, "one of the candidates tried: " + ", ".join(candidates))
+    if len(set(forced)) != len(forced):
+        raise SettingError("--add", ",".join(forced), "each effect once")
+    max_effects = max(max_effects, len(forced))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     store = Path(store) if store else out_dir / "runs"
@@ -346,7 +358,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     all_candidates: list[dict] = []
     while len(selected) < max_effects:
         st = history[-1]["structure"]
-        if not st["beyond_noise"]:
+        force = forced[len(selected)] if len(selected) < len(forced) else None
+        if not st["beyond_noise"] and force is None:
             log("loop: the residual shows no structure beyond the seed spread; nothing to add")
             break
         left = {k: c for k, c in candidates.items() if k not in selected}
@@ -369,11 +382,15 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         best = next((c for c in ranked if c["helps"]), None)
         log("loop: candidates " + "; ".join(f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
                                              f" p {c['p_value']:.3f}" for c in ranked))
+        if force is not None:
+            best = next(c for c in ranked if c["name"] == force)
+            best["forced"] = True
+            log(f"loop: adding {force} as asked (--add; it {'helps' if best['helps'] else 'does not pass the ranking'})")
         if best is None:
             log("loop: no candidate explains the residual")
             break
         name = best["name"]
-        if not recalibrate:  # rank only: the residual is traced, the effect not yet added
+        if not recalibrate and force is None:  # rank only: the residual is traced, the effect not yet added
             traced.append(name)
             log(f"loop: the residual is traced to {name}; not recalibrated (--rank-only)")
             break
@@ -422,7 +439,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
                          f"check runs and the signature's runs at the fit of step {borrowed[1]}")
     report = {
         "base_error": b_err, "final_error": f_err, "selected_effects": selected, "verdict": verdict,
-        "traced_to": traced, "recalibrated": bool(recalibrate),
+        "traced_to": traced, "recalibrated": bool(recalibrate or forced), "forced": forced,
         "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
         "gain_exceeds_seed_spread": {k: None if spread[k] is None else bool(b_err["in_sample"][k] - f_err["in_sample"][k]
                                                                             > spread[k]) for k in spread},
@@ -469,7 +486,9 @@ def _markdown(rep: dict) -> str:
     b, f = rep["base_error"], rep["final_error"]
     sp = rep["seed_spread_ci95"]
     L = ["# Residual analysis (shotcrete loop)", "", f"Verdict: **{rep['verdict']}**; effects added: "
-         + (", ".join(rep["selected_effects"]) or "none"), "",
+         + (", ".join(rep["selected_effects"]) or "none")
+         + (f" ({', '.join(rep['forced'])} as asked with --add, whatever the ranking said: see the table)"
+            if rep.get("forced") else ""), "",
          "| | in-sample rebound [pp] | in-sample range [mm] | LOO rebound [pp] | LOO range [mm] |", "|---|---|---|---|---|",
          f"| base model | {b['in_sample']['rebound_pp']:.2f} | {b['in_sample']['range_mm']:.1f} | {b['loo']['rebound_pp']:.2f} | {b['loo']['range_mm']:.1f} |",
          f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | {f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
@@ -484,7 +503,7 @@ def _markdown(rep: dict) -> str:
     for c in rep["candidates"]:
         amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
         L.append(f"| {c['step']} | {c['name']} | {c['loo_score']:.3f} | {c['gain']:.3f} | {c['penalised_gain']:.3f} | "
-                 f"{c['p_value']:.3f} | {amps} | {c['helps']} |")
+                 f"{c['p_value']:.3f} | {amps} | {c['helps']}{' (added as asked)' if c.get('forced') else ''} |")
     L += ["", "Structure of the residual at each step (F test on the factors, chi-square against the seed spread):", ""]
     for h in rep["history"]:
         s = h["structure"]
