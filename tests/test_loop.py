@@ -125,6 +125,10 @@ def test_ranking_prefers_the_signature_that_matches():
                                                      "b": {"s": sig_b * np.array([1, 10])}})
     assert ranked[0]["name"] == "a" and ranked[0]["helps"] and ranked[0]["amplitudes"]["s"] == pytest.approx(0.7)
     assert not next(c for c in ranked if c["name"] == "b")["helps"]
+    # a candidate's score and p value do not depend on which others are ranked beside it
+    alone = rank_candidates(groups, base_rows, J, {"b": {"s": sig_b * np.array([1, 10])}})[0]
+    beside = next(c for c in ranked if c["name"] == "b")
+    assert alone["p_value"] == beside["p_value"] and alone["loo_score"] == beside["loo_score"]
 
 
 def test_synth_bad_input(tmp_path):

@@ -190,9 +190,9 @@ def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, si
     r = _stack(np.array([[g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
                          for g, b in zip(groups, base_rows)]))
     base_score, _ = _loo(r, J, n)
-    rng = np.random.default_rng(seed)
     out = []
     for name, sig in signatures.items():
+        rng = np.random.default_rng(seed)  # the same permutations for every candidate: its p is its own
         S = np.column_stack([_stack(np.asarray(s)) for s in sig.values()])
         A = np.column_stack([J, S])
         score, err = _loo(r, A, n)
