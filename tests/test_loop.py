@@ -112,6 +112,11 @@ def test_distortion_no_candidate_makes_is_unexplained(tmp_path):
     assert rep["verdict"] == "unexplained"
     assert (tmp_path / "loop" / "residuals.png").stat().st_size > 10_000
     assert (tmp_path / "loop" / "before_after.png").stat().st_size > 10_000
+    md = (tmp_path / "loop" / "report.md").read_text()
+    # the signatures per group beside the residual, one column per candidate setting
+    rows = [ln for ln in md.splitlines() if ln.startswith("| 2 | ")]
+    assert len(rows) == 2 and all(ln.count("|") == 4 + sum(len(c["signature"]) for c in rep["candidates"]) for ln in rows)
+    assert f"+{rep['base_residuals'][2]['rebound_pp']:.2f} |" in rows[0]
 
 
 def test_ranking_prefers_the_signature_that_matches():

@@ -494,7 +494,9 @@ def _markdown(rep: dict) -> str:
          f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | {f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
          "", (f"Seed spread (mean 95 % CI half-width of a group's mean, from the "
               f"{rep.get('seed_spread_source') or 'check runs'}): rebound {sp['rebound_pp']:.2f} pp, "
-              f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: {rep['gain_exceeds_seed_spread']}"
+              f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: rebound "
+              f"{_yes_no(rep['gain_exceeds_seed_spread']['rebound_pp'])}, range "
+              f"{_yes_no(rep['gain_exceeds_seed_spread']['range_mm'])}"
               if sp["rebound_pp"] is not None and sp["range_mm"] is not None else
               "Seed spread of a group's check mean: not measured (one check seed), so no gain can be said to "
               "exceed it; the structure test below borrows it from the signature's runs at the fit when they "
@@ -504,6 +506,7 @@ def _markdown(rep: dict) -> str:
         amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
         L.append(f"| {c['step']} | {c['name']} | {c['loo_score']:.3f} | {c['gain']:.3f} | {c['penalised_gain']:.3f} | "
                  f"{c['p_value']:.3f} | {amps} | {c['helps']}{' (added as asked)' if c.get('forced') else ''} |")
+    L += _signature_tables(rep)
     L += ["", "Structure of the residual at each step (F test on the factors, chi-square against the seed spread):", ""]
     for h in rep["history"]:
         s = h["structure"]
@@ -514,6 +517,33 @@ def _markdown(rep: dict) -> str:
                  f"from the {s['rebound_pp'].get('seed_spread_source', 'check runs')} and the measurement sd)")
     L += ["", "Fitted: " + ", ".join(f"`{k}` = {v:.4g}" for k, v in rep["final_fitted"].items()), ""]
     return "\n".join(L)
+
+
+def _yes_no(v) -> str:
+    return "n/a" if v is None else ("yes" if v else "no")
+
+
+def _signature_tables(rep: dict) -> list[str]:
+    """Per group: the base residual and each ranked candidate's signature (with - without, same
+    seeds), one table for the rebound [pp] and one for the range [mm]."""
+    cols = [(c["step"], c["name"], s, d) for c in rep["candidates"] for s, d in c.get("signature", {}).items()]
+    if not cols:
+        return []
+    L = []
+    for out, unit, fmt in (("rebound_pp", "pp", "{:+.2f}"), ("range_mm", "mm", "{:+.0f}")):
+        L += ["", f"Signatures, {out.split('_')[0]} [{unit}]: the change of each group's output with the candidate at "
+                  "the setting shown (against runs at the fit with the same seeds), beside the base residual "
+                  "(measured - model):", "",
+              "| group | design | residual | " + " | ".join(f"{n} {st}={d['value']:g}" + (f" (step {k})" if k > 1 else "")
+                                                    for k, n, st, d in cols) + " |",
+              "|---|---|---|" + "---|" * len(cols)]
+        for g in rep["groups"]:
+            k = str(g["group"])
+            res = rep["base_residuals"].get(g["group"], rep["base_residuals"].get(k, {})).get(out, float("nan"))
+            design = f"{g['aggregate_mm']:g} mm, {g['spray_distance_m']:g} m, {g['contraction_angle_deg']:g}°"
+            L.append(f"| {k} | {design} | {fmt.format(res)} | "
+                     + " | ".join(fmt.format(d["per_group"][k][out]) for *_, d in cols) + " |")
+    return L
 
 
 def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_dir: Path) -> None:
