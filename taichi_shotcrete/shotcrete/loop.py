@@ -552,6 +552,12 @@ def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_d
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    spread = rep.get("seed_spread_ci95") or {}
+
+    def err(row, key, name):  # a group's own 95 % CI, else (one check seed) the pooled one-run spread
+        h = row[key + "_ci95"]
+        return h if np.isfinite(h) else (spread.get(name) or 0.0)
+
     fig, axes = plt.subplots(2, 3, figsize=(13, 7))
     for oi, (key, name, _) in enumerate(OUTPUTS):
         for fi, f in enumerate(FACTORS):
@@ -559,7 +565,7 @@ def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_d
             for lab, r_ in (("base", base_rep), ("final", final_rep)):
                 x = [g[f] for g in groups]
                 y = [g[key] - row[key] for g, row in zip(groups, r_["groups"])]
-                e = [row[key + "_ci95"] if np.isfinite(row[key + "_ci95"]) else 0 for row in r_["groups"]]
+                e = [err(row, key, name) for row in r_["groups"]]
                 ax.errorbar(np.array(x) + (0.01 * np.ptp(x) if lab == "final" else 0), y, yerr=e, fmt="o",
                             capsize=2, label=f"{lab} model")
             ax.axhline(0, color="k", lw=0.8)
@@ -568,17 +574,19 @@ def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_d
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"Residuals vs design factors; effects added: {', '.join(rep['selected_effects']) or 'none'} "
-                 f"(verdict: {rep['verdict']})", fontsize=10)
+                 f"(verdict: {rep['verdict']}); bars: 95 % CI of the model value"
+                 + (f" (from the {rep['seed_spread_source']})" if rep.get("seed_spread_source") else ""), fontsize=10)
     fig.tight_layout()
     fig.savefig(out_dir / "residuals.png", dpi=100)
     plt.close(fig)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
     gi = np.arange(len(groups))
     for ax, (key, name, _) in zip(axes, OUTPUTS):
+        ax.set_title(f"{name}: bars 95 % CI of the model value", fontsize=9)
         ax.bar(gi - 0.27, [g[key] for g in groups], 0.27, label="measured")
         for k, (lab, r_) in enumerate((("before", base_rep), ("after", final_rep))):
             ax.bar(gi + 0.27 * k, [row[key] for row in r_["groups"]], 0.27,
-                   yerr=[row[key + "_ci95"] if np.isfinite(row[key + "_ci95"]) else 0 for row in r_["groups"]],
+                   yerr=[err(row, key, name) for row in r_["groups"]],
                    capsize=2, label=f"model {lab}")
         ax.set_xticks(gi, [str(g["group"]) for g in groups])
         ax.set_xlabel("group")
