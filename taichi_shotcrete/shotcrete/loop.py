@@ -429,7 +429,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     spread = {"rebound_pp": mean_ci("rebound_pct_ci95"), "range_mm": mean_ci("spray_range_mm_ci95")}
     spread_source = "check runs"
     if None in spread.values() and borrowed[0] is not None:
-        # one check seed: the half-width from the pooled replicates at the final fit (Student t with
+        # one check seed: the half-width from the pooled replicates at the latest fit that had them (Student t with
         # the pooled degrees of freedom, groups x (check + signature seeds - 1))
         from scipy import stats
 
