@@ -312,20 +312,14 @@ def _added(args, candidates: dict | None) -> list[str]:
     """--add NAME[,NAME...]: effects the loop adds whatever the ranking says (checked before any run)."""
     from .effects import CANDIDATES
     from .errors import SettingError
-    from .materials import did_you_mean
+    from .shotcrete.loop import check_added
 
     if args.add is None:
         return []
     names = [n.strip() for n in args.add.split(",") if n.strip()]
-    tried = candidates if candidates is not None else CANDIDATES
-    if not names or len(set(names)) != len(names):
+    if not names:
         raise SettingError("--add", args.add, "one or more candidate names, each once")
-    for n in names:
-        if n not in tried:
-            raise SettingError("--add", n, "one of the candidates tried: " + ", ".join(tried), did_you_mean(n, tried))
-    if args.rank_only:
-        raise SettingError("--add", args.add, "not with --rank-only (an added effect is recalibrated)")
-    return names
+    return check_added(names, candidates if candidates is not None else CANDIDATES, not args.rank_only)
 
 
 def cmd_loop(args) -> int:

@@ -291,6 +291,22 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
     return signatures, sig_values
 
 
+def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
+    """The effects of ``--add`` (``names``, in order), refused before any run unless each is one
+    of ``candidates``, named once, and the loop recalibrates."""
+    from ..materials import did_you_mean
+
+    if len(set(names)) != len(names):
+        raise SettingError("--add", ",".join(names), "one or more candidate names, each once")
+    for n in names:
+        if n not in candidates:
+            raise SettingError("--add", n, "one of the candidates tried: " + ", ".join(candidates),
+                               did_you_mean(n, candidates))
+    if names and not recalibrate:
+        raise SettingError("--add", ",".join(names), "not with --rank-only (an added effect is recalibrated)")
+    return list(names)
+
+
 def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, candidates=None,
              points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
              alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
@@ -312,12 +328,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     fn = fn or run_spray
     n_sig = check_seeds if signature_seeds is None else max(1, min(signature_seeds, check_seeds))
     candidates = dict(CANDIDATES if candidates is None else candidates)
-    forced = list(add or [])
-    for n in forced:
-        if n not in candidates:
-            raise SettingError("--add", n, "one of the candidates tried: " + ", ".join(candidates))
-    if len(set(forced)) != len(forced):
-        raise SettingError("--add", ",".join(forced), "each effect once")
+    forced = check_added(add or [], candidates, recalibrate)
     max_effects = max(max_effects, len(forced))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -539,7 +550,7 @@ def _signature_tables(rep: dict) -> list[str]:
               "|---|---|---|" + "---|" * len(cols)]
         for g in rep["groups"]:
             k = str(g["group"])
-            res = rep["base_residuals"].get(g["group"], rep["base_residuals"].get(k, {})).get(out, float("nan"))
+            res = rep["base_residuals"][g["group"]][out]
             design = f"{g['aggregate_mm']:g} mm, {g['spray_distance_m']:g} m, {g['contraction_angle_deg']:g}°"
             L.append(f"| {k} | {design} | {fmt.format(res)} | "
                      + " | ".join(fmt.format(d["per_group"][k][out]) for *_, d in cols) + " |")
