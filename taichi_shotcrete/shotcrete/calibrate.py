@@ -47,7 +47,7 @@ import numpy as np
 from ..config import package_data
 from ..errors import SettingError
 from .executor import Job, _write_json, run_jobs
-from .field import group_config, read_groups
+from .field import fitted_config, group_config, read_groups
 from .replicates import ci95
 from .settings import SprayConfig
 
@@ -338,7 +338,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     # 4. check runs at the fitted parameters
     cjobs = []
     for g in groups:
-        cfg = group_config(base, g).with_settings(fitted)
+        cfg = fitted_config(base, g, fitted)
         for s in range(1, check_seeds + 1):
             cjobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "check", "group": g["group"]}))
     extra = list(extra_jobs(fitted)) if (extra_jobs is not None and refine == 0) else []

@@ -35,6 +35,13 @@ def group_config(base: SprayConfig, g: dict) -> SprayConfig:
                                "contraction_angle_deg": g["contraction_angle_deg"]})
 
 
+def fitted_config(base: SprayConfig, g: dict, fitted: dict) -> SprayConfig:
+    """One group's run at a fit: ``group_config`` with the fitted settings.  The check runs,
+    the signature runs without an effect and the borrowed replicates are all built here, so
+    that they share store keys (same settings, same seed: the same run)."""
+    return group_config(base, g).with_settings(fitted)
+
+
 def read_groups(path=None, measured: bool = True) -> list[dict]:
     """Rows of a field-data CSV in the schema of the paper's Table 3: group, aggregate_mm,
     spray_distance_m, contraction_angle_deg and (with ``measured``) spray_range_mm,

@@ -51,7 +51,7 @@ import numpy as np
 from ..errors import SettingError
 from .calibrate import DEFAULT_PARAMS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, calibrate
 from .executor import Job, run_jobs, stored_result
-from .field import group_config
+from .field import fitted_config, group_config
 from .settings import SprayConfig
 
 OUTPUTS = (("rebound_pct", "rebound_pp", REBOUND_SCALE_PP), ("spray_range_mm", "range_mm", RANGE_SCALE_MM))
@@ -90,7 +90,7 @@ def replicate_seed_se(groups: list[dict], base: SprayConfig, rep: dict, n_sig: i
     C = rep["design"]["check_seeds"]
     var = {k: [] for k, _, _ in OUTPUTS}
     for g in groups:
-        cfg = group_config(base, g).with_settings(rep["fitted"]).as_dict()
+        cfg = fitted_config(base, g, rep["fitted"]).as_dict()
         vals = [stored_result(store, Job(cfg, sd, arch)) for sd in range(1, C + n_sig + 1)]
         if any(v is None for v in vals):
             return None
@@ -101,6 +101,9 @@ def replicate_seed_se(groups: list[dict], base: SprayConfig, rep: dict, n_sig: i
             var[k].append(x.var(ddof=1))
     return [float(math.sqrt(np.mean(var[k]) / C)) for k, _, _ in OUTPUTS]
 
+
+# where a spread comes from when the check has one seed per group and replicates at the fit are borrowed
+BORROWED_SOURCE = "check runs and the signature's runs at the fit"
 
 def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed_se=None) -> dict:
     """Is there structure in the residuals beyond noise?
@@ -134,7 +137,7 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
         se_seed = seed_se[oi] if seed_se is not None else pooled_seed_se(rep, key)
         se = math.hypot(se_seed, measurement_sd[oi]) * np.ones(n)
         res = {"sigma": float(se[0]), "seed_spread_measured": bool(np.isfinite(se[0])),
-               "seed_spread_source": "check runs" if seed_se is None else "check runs and the signature's runs at the fit",
+               "seed_spread_source": "check runs" if seed_se is None else BORROWED_SOURCE,
                "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
                "mae": float(np.abs(r[:, oi]).mean())}
         X = np.column_stack([np.ones(n)] + [[g[f] for g in groups] for f in FACTORS])
@@ -234,7 +237,7 @@ def signature_jobs(groups: list[dict], base: SprayConfig, fitted: dict, candidat
     their (name, setting, group) index, the paired runs at the fit, values: name -> {setting:
     the value run}).  They depend on the fit only, so the loop can run them beside the check
     runs that decide whether they are needed."""
-    fitted_cfgs = {g["group"]: group_config(base, g).with_settings(fitted) for g in groups}
+    fitted_cfgs = {g["group"]: fitted_config(base, g, fitted) for g in groups}
     sig_values = {name: {s: (hi if abs(hi - c.off[s]) >= abs(lo - c.off[s]) else lo) for s, (lo, hi) in c.ranges.items()}
                   for name, c in candidates.items()}
     sig_jobs, sig_index = [], []
@@ -446,8 +449,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
 
         t = float(stats.t.ppf(0.975, len(groups) * (check_seeds + n_sig - 1)))
         spread = {"rebound_pp": t * borrowed[0][0], "range_mm": t * borrowed[0][1]}
-        spread_source = ("check runs and the signature's runs at the fit" if borrowed[1] == len(selected) else
-                         f"check runs and the signature's runs at the fit of step {borrowed[1]}")
+        spread_source = BORROWED_SOURCE + ("" if borrowed[1] == len(selected) else f" of step {borrowed[1]}")
     report = {
         "base_error": b_err, "final_error": f_err, "selected_effects": selected, "verdict": verdict,
         "traced_to": traced, "recalibrated": bool(recalibrate or forced), "forced": forced,
