@@ -115,7 +115,7 @@ def test_distortion_no_candidate_makes_is_unexplained(tmp_path):
     md = (tmp_path / "loop" / "report.md").read_text()
     # the signatures per group beside the residual, one column per candidate setting
     rows = [ln for ln in md.splitlines() if ln.startswith("| 2 | ")]
-    assert len(rows) == 2 and all(ln.count("|") == 4 + sum(len(c["signature"]) for c in rep["candidates"]) for ln in rows)
+    assert len(rows) == 2 and all(ln.count("|") == 4 + sum(len(d["ends"]) for c in rep["candidates"] for d in c["signature"].values()) for ln in rows)
     assert f"+{rep['base_residuals'][2]['rebound_pp']:.2f} |" in rows[0]
 
 
@@ -377,3 +377,41 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     assert math.isnan(rep0["history"][0]["structure"]["rebound_pp"]["chi2_p"])
     assert rep0["seed_spread_ci95"]["rebound_pp"] is None and rep0["seed_spread_source"] is None
     assert all(v is None for v in rep0["gain_exceeds_seed_spread"].values())
+
+
+def test_signature_values_run_both_ends_when_off_is_inside_the_range():
+    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.shotcrete.loop import signature_values
+
+    assert signature_values(CANDIDATES["cushion"]) == {"cushion_wall_bond_scale": (2.0, 0.2),
+                                                       "cushion_wall_damping_scale": (1.5, 0.5)}
+    assert signature_values(CANDIDATES["air_jet"]) == {"air_jet_speed_m_s": (60.0,)}
+    assert signature_values(CANDIDATES["itz"]) == {"itz_bond_scale": (0.2,)}
+    assert signature_values(CANDIDATES["angle_coupling"])["angle_speed_coeff_per_deg"] == (0.05, -0.05)
+
+
+def one_sided_cushion_run(cfg, seed, arch):
+    """``fake_run`` with a cushion that acts below 1 only (as measured at the default preset,
+    where doubling the wall bond changes no run: no mortar-wall bond comes near breaking)."""
+    out = fake_run(cfg | {"cushion_wall_bond_scale": 1.0}, seed, arch)
+    weak = max(0.0, 1.0 - cfg["cushion_wall_bond_scale"])  # a bare wall that holds less: more rebound close up
+    out["rebound_pct"] += 6.0 * weak / cfg["spray_distance_m"]
+    return out
+
+
+def test_an_effect_on_one_side_of_off_is_traced_back(tmp_path):
+    from taichi_shotcrete.effects import CANDIDATES
+
+    out = tmp_path / "data.csv"
+    truth = BASE_TRUTH | {"cushion_wall_bond_scale": 0.3}
+    synthesize(DESIGN, preset("quick").with_settings(BASE_TRUTH), out, effect="cushion", settings=truth,
+               noise_pp=0.05, noise_range_mm=0.5, seeds=3, workers=0, log=lambda m: None,
+               fn=one_sided_cushion_run, store=tmp_path / "synth_runs")
+    rep = run_loop(read_groups(out), preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=3,
+                   workers=0, log=lambda m: None, fn=one_sided_cushion_run, store=tmp_path / "runs", max_effects=1,
+                   measurement_sd=(0.08, 0.8), candidates={k: CANDIDATES[k] for k in ("cushion", "air_jet", "itz")})
+    cushion = next(c for c in rep["candidates"] if c["name"] == "cushion")
+    ends = {e["value"]: e["per_group"]["5"]["rebound_pp"] for e in cushion["signature"]["cushion_wall_bond_scale"]["ends"]}
+    assert abs(ends[2.0]) < 0.01 and ends[0.2] == pytest.approx(6.0 * 0.8 / 0.6, abs=0.01)  # same seeds: no noise
+    assert rep["selected_effects"] == ["cushion"]
+    assert _total(rep["final_error"]) < 0.5 * _total(rep["base_error"])

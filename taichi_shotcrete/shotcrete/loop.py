@@ -13,6 +13,10 @@
    and each of its settings, every group is run at the base fit with that setting at the
    end of its plausible range farthest from "off", and without it, with the same seeds
    (common random numbers: the same packings), so signature = with - without, per group.
+   A setting whose "off" lies inside its range (the cushion's ratios, the angle's speed
+   coefficient) is run at both ends and its signature is the change from the low end to
+   the high end: an effect that acts on one side of "off" only (at the default preset a
+   stronger wall bond changes nothing, a weaker one does) is seen whichever side it is.
    These seeds follow the check runs' (check_seeds + 1, ...): a signature paired with the
    very runs the residual is measured from would share their seed noise with the residual
    and fit it (measured with the real simulator: pure-noise synthetic data were traced to
@@ -231,24 +235,37 @@ def surrogate_jacobian(surr: dict, groups: list[dict], u_star: np.ndarray, h: fl
     return J
 
 
+def signature_values(c) -> dict:
+    """The values each setting of candidate ``c`` is run at for its signature: the end of its
+    plausible range farthest from "off", and, where "off" lies inside the range (an effect
+    that can act either way, such as the cushion's wall/fresh-concrete ratios), the other end
+    too.  Setting -> tuple, farthest end first."""
+    out = {}
+    for s, (lo, hi) in c.ranges.items():
+        off = c.off[s]
+        far, near = (hi, lo) if abs(hi - off) >= abs(lo - off) else (lo, hi)
+        out[s] = (far, near) if lo < off < hi else (far,)
+    return out
+
+
 def signature_jobs(groups: list[dict], base: SprayConfig, fitted: dict, candidates: dict, n_sig: int,
                    arch: str, first_seed: int = 1) -> tuple[list[Job], list[tuple], list[Job], dict]:
     """The runs of step 3 (see ``candidate_signatures``): (runs with a candidate's setting,
-    their (name, setting, group) index, the paired runs at the fit, values: name -> {setting:
-    the value run}).  They depend on the fit only, so the loop can run them beside the check
-    runs that decide whether they are needed."""
+    their (name, setting, value, group) index, the paired runs at the fit, values: name ->
+    ``signature_values``).  They depend on the fit only, so the loop can run them beside the
+    check runs that decide whether they are needed."""
     fitted_cfgs = {g["group"]: fitted_config(base, g, fitted) for g in groups}
-    sig_values = {name: {s: (hi if abs(hi - c.off[s]) >= abs(lo - c.off[s]) else lo) for s, (lo, hi) in c.ranges.items()}
-                  for name, c in candidates.items()}
+    sig_values = {name: signature_values(c) for name, c in candidates.items()}
     sig_jobs, sig_index = [], []
     for name, c in candidates.items():
         for s in c.ranges:
-            v = sig_values[name][s]
-            for g in groups:
-                for sd in range(first_seed, first_seed + n_sig):
-                    sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
-                                        tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]}))
-                    sig_index.append((name, s, g["group"]))
+            for v in sig_values[name][s]:
+                for g in groups:
+                    for sd in range(first_seed, first_seed + n_sig):
+                        sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
+                                            tag={"phase": "signature", "effect": name, "setting": s,
+                                                 "group": g["group"]}))
+                        sig_index.append((name, s, v, g["group"]))
     pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "signature-off", "group": g["group"]})
              for g in groups for sd in range(first_seed, first_seed + n_sig)]
     return sig_jobs, sig_index, pjobs, sig_values
@@ -259,12 +276,15 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
                          first_seed: int = 1) -> tuple[dict, dict]:
     """Step 3: every candidate's signature at the base fit (module docstring).
 
-    Each setting of each candidate is run, per group, at the end of its plausible range
-    farthest from "off" with seeds ``first_seed`` .. ``first_seed + n_sig - 1``, and paired
+    Each setting of each candidate is run, per group, at the values of
+    ``signature_values`` with seeds ``first_seed`` .. ``first_seed + n_sig - 1``, and paired
     with runs at the fit with the same seeds (same packings); callers start after the check
-    runs' seeds, so no run is both in a signature and in the residual.  Returns (signatures: name ->
-    {setting: array (groups, 2) of with - without, rebound pp and range mm}, values: name ->
-    {setting: the value run})."""
+    runs' seeds, so no run is both in a signature and in the residual.  Returns (signatures:
+    name -> {setting: array (groups, 2), rebound pp and range mm}, ends: name -> {setting:
+    {value: array (groups, 2) of with - without}}).  A setting run at one end has that end's
+    with - without as its signature; one run at both ends (off inside the range) the change
+    from the low end to the high end, the secant over its plausible range, so an effect that
+    acts only on one side of "off" is seen whichever side that is."""
     from .executor import run_spray
 
     fn = fn or run_spray
@@ -280,18 +300,30 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
     acc: dict = {}
     for key, r in zip(sig_index, sres):
         acc.setdefault(key, []).append(r)
-    signatures = {}
+    signatures, ends = {}, {}
     for name, c in candidates.items():
-        signatures[name] = {}
+        signatures[name], ends[name] = {}, {}
         for s in c.ranges:
-            arr = []
-            for g in groups:
-                rr = acc[(name, s, g["group"])]
-                b0 = paired[g["group"]]
-                arr.append([np.mean([x["rebound_pct"] for x in rr]) - b0[0],
-                            np.mean([x["spray_range_mm"] for x in rr]) - b0[1]])
-            signatures[name][s] = np.array(arr)
-    return signatures, sig_values
+            per_end = {}
+            for v in sig_values[name][s]:
+                arr = []
+                for g in groups:
+                    rr = acc[(name, s, v, g["group"])]
+                    b0 = paired[g["group"]]
+                    arr.append([np.mean([x["rebound_pct"] for x in rr]) - b0[0],
+                                np.mean([x["spray_range_mm"] for x in rr]) - b0[1]])
+                per_end[v] = np.array(arr)
+            ends[name][s] = per_end
+            if len(per_end) == 1:
+                signatures[name][s] = next(iter(per_end.values()))
+            else:
+                lo, hi = sorted(per_end)
+                signatures[name][s] = per_end[hi] - per_end[lo]
+    return signatures, ends
+
+
+def _per_group(groups: list[dict], a: np.ndarray) -> dict:
+    return {str(g["group"]): {"rebound_pp": float(x[0]), "range_mm": float(x[1])} for g, x in zip(groups, a)}
 
 
 def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
@@ -381,17 +413,19 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             break
         base_rows = rep["groups"]
         log(f"loop: signatures of {', '.join(left)}")
-        signatures, sig_values = candidate_signatures(groups, base, rep["fitted"], left, n_sig, arch, store,
+        signatures, sig_ends = candidate_signatures(groups, base, rep["fitted"], left, n_sig, arch, store,
                                                       workers=workers, dask=dask, log=log, fn=fn,
                                                       first_seed=check_seeds + 1)
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
         ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha)
         for c in ranked:
             c["step"] = len(selected) + 1
-            c["signature"] = {s: {"value": sig_values[c["name"]][s],
-                                  "per_group": {str(g["group"]): {"rebound_pp": float(a[0]), "range_mm": float(a[1])}
-                                                for g, a in zip(groups, signatures[c["name"]][s])}}
-                              for s in signatures[c["name"]]}
+            c["signature"] = {}
+            for s, per_end in sig_ends[c["name"]].items():
+                ends = [{"value": float(v), "per_group": _per_group(groups, a)} for v, a in per_end.items()]
+                c["signature"][s] = ends[0] | {  # the end farthest from off first (the keys before the ends were run)
+                    "ends": ends, "ranked_on": ("with - without at the value" if len(ends) == 1 else
+                                                f"the change from {min(per_end):g} to {max(per_end):g} (both ends)")}
         all_candidates += ranked
         best = next((c for c in ranked if c["helps"]), None)
         log("loop: candidates " + "; ".join(f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
@@ -519,6 +553,9 @@ def _markdown(rep: dict) -> str:
         amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
         L.append(f"| {c['step']} | {c['name']} | {c['loo_score']:.3f} | {c['gain']:.3f} | {c['penalised_gain']:.3f} | "
                  f"{c['p_value']:.3f} | {amps} | {c['helps']}{' (added as asked)' if c.get('forced') else ''} |")
+    L += ["", "An amplitude is the multiple of a setting's signature that the ranking's fit takes: of its "
+          "with - without at the value run, or, for a setting run at both ends of its range, of the change from "
+          "the low end to the high end."]
     L += _signature_tables(rep)
     L += ["", "Structure of the residual at each step (F test on the factors, chi-square against the seed spread):", ""]
     for h in rep["history"]:
@@ -539,7 +576,8 @@ def _yes_no(v) -> str:
 def _signature_tables(rep: dict) -> list[str]:
     """Per group: the base residual and each ranked candidate's signature (with - without, same
     seeds), one table for the rebound [pp] and one for the range [mm]."""
-    cols = [(c["step"], c["name"], s, d) for c in rep["candidates"] for s, d in c.get("signature", {}).items()]
+    cols = [(c["step"], c["name"], s, e) for c in rep["candidates"] for s, d in c.get("signature", {}).items()
+            for e in d.get("ends", [d])]
     if not cols:
         return []
     L = []
