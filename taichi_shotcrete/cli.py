@@ -349,7 +349,8 @@ def cmd_loop(args) -> int:
                    max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
                    workers=args.workers, dask=_dask(args), arch=args.arch, log=_log, store=args.store,
                    measurement_sd=msd, signature_seeds=args.signature_seeds or (1 if args.quick else None),
-                   recalibrate=not args.rank_only, prefetch=not args.no_prefetch, add=forced)
+                   recalibrate=not args.rank_only, prefetch=not args.no_prefetch, add=forced,
+                   power_trials=args.power_trials)
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]
     print(f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}"
@@ -527,6 +528,10 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--candidates", default=None, metavar="NAME[,NAME...]",
                     help="candidate effects to try (default all: air_jet, cushion, itz, bond_on_impact, "
                          "rolling_resistance, angle_coupling); each costs its signature runs")
+    lp.add_argument("--power-trials", type=int, default=0, metavar="N",
+                    help="after the first ranking, estimate how strong each candidate must be to be found, from N "
+                         "synthetic residuals per case on the measured signatures and seed spread (no new runs; "
+                         "DIR/power.md; default 0: off)")
     lp.add_argument("--measurement-sd", default="0.3,3", metavar="PP,MM",
                     help="assumed sd of a measured rebound [pp] and range [mm] (default 0.3,3)")
     _add_batch(lp)

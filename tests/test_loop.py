@@ -415,3 +415,50 @@ def test_an_effect_on_one_side_of_off_is_traced_back(tmp_path):
     assert abs(ends[2.0]) < 0.01 and ends[0.2] == pytest.approx(6.0 * 0.8 / 0.6, abs=0.01)  # same seeds: no noise
     assert rep["selected_effects"] == ["cushion"]
     assert _total(rep["final_error"]) < 0.5 * _total(rep["base_error"])
+
+
+def test_structure_test_keeps_its_false_positive_rate_on_pure_noise():
+    """Pure Gaussian noise at the structure test's own sigma, with sensitivities J of both outputs: beyond
+    noise in about 12 % of trials (F test p < 0.05 on either output, chi-square p < 0.01).  Projecting J out
+    with the calibration's weights instead of 1 / sigma gave 40 % here (41 % with the default preset's J)."""
+    from taichi_shotcrete.shotcrete.loop import structure
+
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(16, 2))
+    se, msd = (1.8, 98.0), (0.3, 3.0)
+    sigma = np.hypot(se, msd)
+    zero = [{"rebound_pct": 0.0, "spray_range_mm": 0.0} for _ in DESIGN]
+    hits = 0
+    for _ in range(300):
+        r = rng.normal(size=(8, 2)) * sigma
+        data = [dict(g) | {"rebound_pct": x[0], "spray_range_mm": x[1]} for g, x in zip(DESIGN, r)]
+        hits += structure(data, {"groups": zero}, msd, seed_se=se, J=J)["beyond_noise"]
+    assert 0.04 < hits / 300 < 0.2
+
+
+def test_detection_power_finds_a_strong_signature_and_not_noise():
+    from taichi_shotcrete.shotcrete.power import detection_power
+
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(16, 2))
+    a = np.array([g["aggregate_mm"] for g in DESIGN], dtype=float)
+    sig = {"big": {"s": np.column_stack([0.8 * a, np.zeros(8)])},  # up to 12 pp where the aggregate is large
+           "other": {"s": np.column_stack([np.zeros(8), 40.0 * (np.arange(8) % 2 - 0.5)])}}
+    pw = detection_power(DESIGN, J, sig, (1.0, 10.0), (0.3, 3.0), n_sig=1, check_seeds=1, trials=12,
+                         strengths=(0.02, 2.0), permutations=60, log=lambda m: None)
+    row = {(r["view"], r["true"], r["strength"]): r for r in pw["rows"]}
+    assert row[("exact", "big", 2.0)]["correct_share"] >= 0.8
+    assert row[("exact", "big", 0.02)]["correct_share"] <= 0.25  # 0.2 pp at most: within the noise
+    assert row[("exact", "none", 0.0)]["big"] + row[("exact", "none", 0.0)]["other"] <= 3
+    assert pw["smallest_detected"]["exact"]["big"] == 2.0
+
+
+def test_loop_power_trials_writes_the_estimate(tmp_path):
+    data = make_data(tmp_path, "itz", {"itz_bond_scale": 0.4}, noise=0.05)
+    rep = loop(tmp_path, data, power_trials=3, candidates={k: v for k, v in __import__(
+        "taichi_shotcrete.effects", fromlist=["CANDIDATES"]).CANDIDATES.items() if k in ("itz", "air_jet")})
+    assert rep["power"]["trials"] == 3 and {r["true"] for r in rep["power"]["rows"]} == {"none", "itz", "air_jet"}
+    for f in ("power.md", "power.csv", "power_exact.png", "power_noisy.png"):
+        assert (tmp_path / "loop" / f).stat().st_size > 300
+    with pytest.raises(SettingError, match="--power-trials"):
+        loop(tmp_path, data, power_trials=-1)

@@ -109,12 +109,12 @@ def replicate_seed_se(groups: list[dict], base: SprayConfig, rep: dict, n_sig: i
 # where a spread comes from when the check has one seed per group and replicates at the fit are borrowed
 BORROWED_SOURCE = "check runs and the signature's runs at the fit"
 
-def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed_se=None) -> dict:
+def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed_se=None, J=None) -> dict:
     """Is there structure in the residuals beyond noise?
 
     The residual r (measured - model, per group and output) is first cleared of what
     re-tuning the fitted parameters could still remove (its least-squares projection on
-    their sensitivities J), leaving r_perp.  Then per output: an F test of r_perp on the
+    their sensitivities J, each output weighted by 1 / sigma when sigma is known), leaving r_perp.  Then per output: an F test of r_perp on the
     three design factors, and a chi-square of r_perp / sigma with n - d/2 degrees of
     freedom, sigma^2 = (standard error of the model's mean over seeds, pooled over the
     groups)^2 + (``measurement_sd``)^2.  The data do not carry their own scatter, so the
@@ -122,24 +122,31 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
     tests; ``--measurement-sd``).  Beyond noise: F p < 0.05 or chi-square p < 0.01 for
     either output (the F test alone with one check seed, whose spread is not measured,
     unless ``seed_se`` gives it: the standard errors, rebound pp and range mm, of the check
-    mean from replicates elsewhere, ``replicate_seed_se``)."""
+    mean from replicates elsewhere, ``replicate_seed_se``).  ``J``: the sensitivities, when
+    already computed (else from ``rep``'s surrogates, if it kept them)."""
     from scipy import stats
 
     n = len(groups)
     r = np.array([[g[k] - row[k] for k, _, _ in OUTPUTS] for g, row in zip(groups, rep["groups"])])
+    sig = [math.hypot(seed_se[oi] if seed_se is not None else pooled_seed_se(rep, key), measurement_sd[oi])
+           for oi, (key, _, _) in enumerate(OUTPUTS)]
     rs = _stack(r)
     d = 0
-    if "_surrogates" in rep:
+    if J is None and "_surrogates" in rep:
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
+    if J is not None:
         d = J.shape[1]
-        x, *_ = np.linalg.lstsq(J, rs, rcond=None)
+        # weighted by 1 / sigma of each output where the spread is known (generalised least squares): with the
+        # calibration's weights the projection fitted the noisier output and moved the other's residual, and pure
+        # noise came out beyond noise in 41 % of trials at the default preset (rebound chi-square; power.py)
+        w = _stack(np.tile(1.0 / np.array(sig), (n, 1))) if all(np.isfinite(sig)) and min(sig) > 0 else np.ones(2 * n)
+        x, *_ = np.linalg.lstsq(J * w[:, None], rs * w, rcond=None)
         rs = rs - J @ x
     r_perp = np.column_stack([rs[:n] * REBOUND_SCALE_PP, rs[n:] * RANGE_SCALE_MM])
     out = {"projected_out_parameters": d}
     for oi, (key, name, _) in enumerate(OUTPUTS):
         rr = r_perp[:, oi]
-        se_seed = seed_se[oi] if seed_se is not None else pooled_seed_se(rep, key)
-        se = math.hypot(se_seed, measurement_sd[oi]) * np.ones(n)
+        se = sig[oi] * np.ones(n)
         res = {"sigma": float(se[0]), "seed_spread_measured": bool(np.isfinite(se[0])),
                "seed_spread_source": "check runs" if seed_se is None else BORROWED_SOURCE,
                "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
@@ -346,7 +353,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
              points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
              alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
              fn=None, measurement_sd=MEASUREMENT_SD, signature_seeds: int | None = None,
-             recalibrate: bool = True, prefetch: bool = True, add: list[str] | None = None) -> dict:
+             recalibrate: bool = True, prefetch: bool = True, add: list[str] | None = None,
+             power_trials: int = 0) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
     ``prefetch``: each calibration's check runs share one batch with the runs of the next
@@ -356,7 +364,12 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     ``add``: candidate names to add in this order (a user's hypothesis), each recalibrated as a
     selected one is, whatever the structure test and the ranking say (both are still run and
     reported, and ``report.json`` lists them under ``forced``); after them the loop goes on as
-    usual while ``max_effects`` allows."""
+    usual while ``max_effects`` allows.
+
+    ``power_trials``: with N > 0, after the first ranking, how strong each candidate's effect
+    must be for the loop to find it, from N synthetic residuals per case built on the measured
+    signatures and seed spread (:mod:`.power`; no new runs): ``out_dir``/power.md, power.csv,
+    power_exact.png, power_noisy.png and ``report.json`` "power"."""
     from ..effects import CANDIDATES
     from .executor import run_spray
 
@@ -394,6 +407,9 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         return se
 
     selected: list[str] = []
+    power = None
+    if power_trials < 0:
+        raise SettingError("--power-trials", power_trials, "an integer >= 0 (0: no power estimate)")
     log(f"loop: base calibration ({', '.join(p.name for p in params)})")
     rep = calibrate(groups, base, out_dir / "base", params=params, keep_surrogates=True,
                     extra_jobs=next_signatures(candidates if max_effects >= 1 else {}), **common)
@@ -427,6 +443,9 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
                     "ends": ends, "ranked_on": ("with - without at the value" if len(ends) == 1 else
                                                 f"the change from {min(per_end):g} to {max(per_end):g} (both ends)")}
         all_candidates += ranked
+        if power_trials > 0 and not selected:
+            power = _power(groups, J, signatures, rep, borrowed, n_sig, check_seeds, measurement_sd, power_trials,
+                           penalty, alpha, out_dir, log)
         best = next((c for c in ranked if c["helps"]), None)
         log("loop: candidates " + "; ".join(f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
                                              f" p {c['p_value']:.3f}" for c in ranked))
@@ -496,6 +515,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
                                         "range_mm": g["spray_range_mm"] - r["spray_range_mm"]}
                            for g, r in zip(groups, base_rep["groups"])},
         "final_fitted": final["fitted"], "final_fitted_uncertainty": final.get("fitted_uncertainty", rep["fitted_uncertainty"]),
+        "power": power,
         "settings": {"points": points, "seeds": seeds, "check_seeds": check_seeds, "max_effects": max_effects,
                      "penalty": penalty, "alpha": alpha, "measurement_sd": list(measurement_sd),
                      "signature_seeds": n_sig},
@@ -504,6 +524,27 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     (out_dir / "report.md").write_text(_markdown(report))
     _plots(report, base_rep, rep, groups, out_dir)
     return report
+
+
+def _power(groups, J, signatures, rep, borrowed, n_sig, check_seeds, measurement_sd, trials, penalty, alpha,
+           out_dir, log) -> dict | None:
+    """The detection-power estimate at the base fit (:mod:`.power`), or None (logged) when the
+    seed spread of a check value is not known."""
+    from .power import detection_power, write_power
+
+    if check_seeds >= 2:
+        se = [pooled_seed_se(rep, k) for k, _, _ in OUTPUTS]
+    else:
+        se = borrowed[0] if borrowed[1] == 0 else None
+    if se is None or not all(np.isfinite(se)):
+        log("loop: no power estimate: the seed spread of a check value is not measured (one check seed and no "
+            "signature runs at the fit to borrow it from)")
+        return None
+    log(f"loop: detection power, {trials} synthetic residuals per case (no new runs)")
+    pw = detection_power(groups, J, signatures, se, measurement_sd, n_sig, check_seeds, trials=trials,
+                         penalty=penalty, alpha=alpha, log=log)
+    write_power(pw, out_dir)
+    return pw
 
 
 def refit_given_trials(rep: dict, cand) -> list[dict]:
