@@ -462,3 +462,25 @@ def test_loop_power_trials_writes_the_estimate(tmp_path):
         assert (tmp_path / "loop" / f).stat().st_size > 300
     with pytest.raises(SettingError, match="--power-trials"):
         loop(tmp_path, data, power_trials=-1)
+
+
+def test_ranking_in_sigma_units_is_the_ranking_of_rescaled_data():
+    """sigma = (2 pp, 50 mm): the same as ranking data with the rebound / 2 and the range / 5 (so
+    that 10 mm, the calibration's range unit, is one sigma) in the calibration's units."""
+    from taichi_shotcrete.shotcrete.loop import rank_units
+
+    rng = np.random.default_rng(8)
+    groups = [dict(g) | {"rebound_pct": x[0], "spray_range_mm": x[1]}
+              for g, x in zip(DESIGN, rng.normal(size=(8, 2)) * [3.0, 60.0])]
+    zero = [{"rebound_pct": 0.0, "spray_range_mm": 0.0} for _ in groups]
+    J = rng.normal(size=(16, 2))
+    sig = {"a": {"s": rng.normal(size=(8, 2)) * [2.0, 40.0]}, "b": {"s": rng.normal(size=(8, 2)) * [1.0, 90.0]}}
+    f = np.array([0.5, 0.2])
+    scaled = [g | {"rebound_pct": g["rebound_pct"] * f[0], "spray_range_mm": g["spray_range_mm"] * f[1]} for g in groups]
+    ref = rank_candidates(scaled, zero, J * np.repeat(f, 8)[:, None], {k: {s: v * f for s, v in d.items()}
+                                                                     for k, d in sig.items()}, permutations=50)
+    got = rank_candidates(groups, zero, J, sig, permutations=50, sigma=(2.0, 50.0))
+    for a, b in zip(sorted(ref, key=lambda c: c["name"]), sorted(got, key=lambda c: c["name"])):
+        assert a["loo_score"] == pytest.approx(b["loo_score"]) and a["p_value"] == b["p_value"]
+    assert got[0]["score_units"].startswith("sigma (2.00 pp, 50.0 mm)")
+    assert rank_units((float("nan"), 3.0))[0] is None and rank_units(None)[1].startswith("calibration")

@@ -24,8 +24,10 @@
 4. **Ranking.**  Linearised around the base fit, a candidate explains the residual as
    ``r ~ J dp + sum_s a_s * signature_s`` (J: the base parameters' sensitivities from the
    calibration surrogates, so a candidate is not credited with what re-tuning the base
-   parameters does).  Rebound in pp and range per 10 mm are stacked (the calibration's
-   weights).  Each candidate's score is the leave-one-group-out MAE of this fit; its gain
+   parameters does).  Rebound and range are stacked, each in units of its noise sd sigma
+   (the structure test's; with the calibration's 1 pp and 10 mm where sigma is not
+   measured: at the default preset a range scatters by 98 mm, and in the calibration's
+   units its noise would outweigh the rebound's 1.8 pp five to one).  Each candidate's score is the leave-one-group-out MAE of this fit; its gain
    is the base model's LOO error (J dp only) minus its own; a penalty of
    ``penalty`` x (base error) per extra parameter is subtracted; its p value is the share
    of 400 random permutations of its signatures over the groups that gain at least as
@@ -196,18 +198,34 @@ def _loo(r: np.ndarray, A: np.ndarray, n: int) -> tuple[float, np.ndarray]:
     return float(err.mean()), err
 
 
+def rank_units(sigma) -> tuple[np.ndarray | None, str]:
+    """The ranking's units per output: (weights on the calibration's stacked units, or None for
+    those, and their name).  With ``sigma`` (rebound pp, range mm) finite and > 0, each output
+    in units of its own sigma, so that each counts by its precision (the structure test's
+    weighting); else the calibration's 1 pp and 10 mm."""
+    if sigma is not None and all(np.isfinite(sigma)) and min(sigma) > 0:
+        return np.array([REBOUND_SCALE_PP / sigma[0], RANGE_SCALE_MM / sigma[1]]), \
+            f"sigma ({sigma[0]:.2f} pp, {sigma[1]:.1f} mm)"
+    return None, f"calibration ({REBOUND_SCALE_PP:g} pp, {RANGE_SCALE_MM:g} mm)"
+
+
 def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, signatures: dict,
-                    penalty: float = 0.1, alpha: float = 0.05, permutations: int = 400, seed: int = 0) -> list[dict]:
+                    penalty: float = 0.1, alpha: float = 0.05, permutations: int = 400, seed: int = 0,
+                    sigma=None) -> list[dict]:
     """Score every candidate (see the module docstring, step 4).  ``signatures``: name ->
-    {setting: array (groups, 2)}; ``J``: array (2 groups, base parameters)."""
+    {setting: array (groups, 2)}; ``J``: array (2 groups, base parameters); ``sigma``: the
+    noise sd of a residual, rebound pp and range mm (the units of ``rank_units``)."""
     n = len(groups)
-    r = _stack(np.array([[g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
-                         for g, b in zip(groups, base_rows)]))
+    w, units = rank_units(sigma)
+    wv = np.ones(2 * n) if w is None else np.repeat(w, n)
+    r = wv * _stack(np.array([[g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
+                              for g, b in zip(groups, base_rows)]))
+    J = J * wv[:, None]
     base_score, _ = _loo(r, J, n)
     out = []
     for name, sig in signatures.items():
         rng = np.random.default_rng(seed)  # the same permutations for every candidate: its p is its own
-        S = np.column_stack([_stack(np.asarray(s)) for s in sig.values()])
+        S = np.column_stack([wv * _stack(np.asarray(s)) for s in sig.values()])
         A = np.column_stack([J, S])
         score, err = _loo(r, A, n)
         x, *_ = np.linalg.lstsq(A, r, rcond=None)
@@ -222,7 +240,7 @@ def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, si
         p = (count + 1) / (permutations + 1)
         amps = {s: float(a) for s, a in zip(sig, x[J.shape[1]:])}
         out.append({"name": name, "loo_score": score, "base_loo_score": base_score, "gain": gain, "penalty": pen,
-                    "penalised_gain": gain - pen, "p_value": float(p), "amplitudes": amps,
+                    "penalised_gain": gain - pen, "p_value": float(p), "amplitudes": amps, "score_units": units,
                     "helps": bool(gain - pen > 0 and p < alpha)})
     out.sort(key=lambda c: -c["penalised_gain"])
     return out
@@ -433,7 +451,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
                                                       workers=workers, dask=dask, log=log, fn=fn,
                                                       first_seed=check_seeds + 1)
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
-        ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha)
+        st_sigma = [history[-1]["structure"][k]["sigma"] for _, k, _ in OUTPUTS]
+        ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha, sigma=st_sigma)
         for c in ranked:
             c["step"] = len(selected) + 1
             c["signature"] = {}
@@ -589,6 +608,8 @@ def _markdown(rep: dict) -> str:
               "Seed spread of a group's check mean: not measured (one check seed), so no gain can be said to "
               "exceed it; the structure test below borrows it from the signature's runs at the fit when they "
               "were run first (default), else is the F test alone"), "",
+         "Scores in units of " + (rep["candidates"][0].get("score_units", "calibration (1 pp, 10 mm)")
+                                  if rep["candidates"] else "-") + " per group and output.", "",
          "| step | candidate | LOO score | gain | penalised | p | amplitudes | helps |", "|---|---|---|---|---|---|---|---|"]
     for c in rep["candidates"]:
         amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
@@ -815,7 +836,8 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
                                    "spray_range_mm": r["spray_range_mm"] + rng.normal(0, 10 * noise_pp)}
                         for g, r in zip(groups, clean)]
                 st_res = structure(data, rep, measurement_sd)
-                ranked = rank_candidates(data, rep["groups"], J, signatures, penalty=penalty, alpha=alpha, seed=d)
+                ranked = rank_candidates(data, rep["groups"], J, signatures, penalty=penalty, alpha=alpha, seed=d,
+                                         sigma=[st_res[k]["sigma"] for _, k, _ in OUTPUTS])
                 best = next((c["name"] for c in ranked if c["helps"]), None) if st_res["beyond_noise"] else None
                 trials.append({"true": case, "settings": st, "strength": _label(st), "seed": sd, "noise_draw": d,
                                "beyond_noise": st_res["beyond_noise"], "selected": best or "none",

@@ -79,7 +79,7 @@ def detection_power(groups: list[dict], J: np.ndarray, signatures: dict, seed_se
                     k: {s: np.asarray(v, dtype=float) + rng.normal(size=(n, 2)) * sig_sd for s, v in sig.items()}
                     for k, sig in signatures.items()}
                 ranked = rank_candidates(data, zero, J, seen, penalty=penalty, alpha=alpha,
-                                         permutations=permutations, seed=t)
+                                         permutations=permutations, seed=t, sigma=sigma)
                 picked.append(next((c["name"] for c in ranked if c["helps"]), "none"))
             row = {"view": view, "true": name, "setting": setting or "-", "strength": a, "trials": trials,
                    "beyond_noise": beyond} | {k: picked.count(k) for k in names}
