@@ -876,7 +876,7 @@ def _label(st: dict) -> str:
     return ",".join(f"{k}={v:g}" for k, v in st.items()) or "-"
 
 
-def _confusion_plot(rows: list[dict], names: list[str], path) -> None:
+def _confusion_plot(rows: list[dict], names: list[str], path, title: str | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -893,6 +893,8 @@ def _confusion_plot(rows: list[dict], names: list[str], path) -> None:
     ax.set_xlabel("selected by the residual analysis")
     ax.set_ylabel("effect in the synthetic data")
     fig.colorbar(im, ax=ax, label="share of trials")
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

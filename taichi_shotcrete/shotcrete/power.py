@@ -128,5 +128,7 @@ def write_power(power: dict, out_dir) -> None:
                           for k, v in sm.items()), ""]
         plot_rows = [r | {"strength": f"{r['setting']} x {r['strength']:g}" if r["setting"] != "-" else "-"}
                      for r in rows if r["view"] == view]
-        _confusion_plot(plot_rows, names, out_dir / f"power_{view}.png")
+        _confusion_plot(plot_rows, names, out_dir / f"power_{view}.png",
+                        title=f"linear detection power, {view} signatures; sigma {sg[0]:.2f} pp, {sg[1]:.0f} mm;\n"
+                              f"strength x the signature measured at the base fit, {power['trials']} data sets a row")
     (out_dir / "power.md").write_text("\n".join(L))
