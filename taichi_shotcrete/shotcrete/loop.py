@@ -27,8 +27,8 @@
    parameters does).  Rebound and range are stacked, each in units of its noise sd sigma
    (the structure test's; with the calibration's 1 pp and 10 mm where sigma is not
    measured: at the default preset a range scatters by 98 mm, and in the calibration's
-   units its noise would outweigh the rebound's 1.8 pp five to one).  Each candidate's score is the leave-one-group-out MAE of this fit; its gain
-   is the base model's LOO error (J dp only) minus its own; a penalty of
+   units its noise would outweigh the rebound's 1.8 pp five to one).  Each candidate's
+   score is the leave-one-group-out MAE of this fit; its gain is the base model's LOO error (J dp only) minus its own; a penalty of
    ``penalty`` x (base error) per extra parameter is subtracted; its p value is the share
    of 400 random permutations of its signatures over the groups that gain at least as
    much (a structured signature must beat the same numbers in random places).
@@ -111,13 +111,14 @@ def replicate_seed_se(groups: list[dict], base: SprayConfig, rep: dict, n_sig: i
 # where a spread comes from when the check has one seed per group and replicates at the fit are borrowed
 BORROWED_SOURCE = "check runs and the signature's runs at the fit"
 
+
 def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed_se=None, J=None) -> dict:
     """Is there structure in the residuals beyond noise?
 
     The residual r (measured - model, per group and output) is first cleared of what
     re-tuning the fitted parameters could still remove (its least-squares projection on
-    their sensitivities J, each output weighted by 1 / sigma when sigma is known), leaving r_perp.  Then per output: an F test of r_perp on the
-    three design factors, and a chi-square of r_perp / sigma with n - d/2 degrees of
+    their sensitivities J, each output weighted by 1 / sigma when sigma is known), leaving
+    r_perp.  Then per output: an F test of r_perp on the three design factors, and a chi-square of r_perp / sigma with n - d/2 degrees of
     freedom, sigma^2 = (standard error of the model's mean over seeds, pooled over the
     groups)^2 + (``measurement_sd``)^2.  The data do not carry their own scatter, so the
     measurement's sd is an assumption (default 0.3 pp and 3 mm for a mean of 10 field
