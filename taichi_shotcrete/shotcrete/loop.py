@@ -28,8 +28,9 @@
    (the structure test's; with the calibration's 1 pp and 10 mm where sigma is not
    measured: at the default preset a range scatters by 98 mm, and in the calibration's
    units its noise would outweigh the rebound's 1.8 pp five to one).  Each candidate's
-   score is the leave-one-group-out MAE of this fit; its gain is the base model's LOO error (J dp only) minus its own; a penalty of
-   ``penalty`` x (base error) per extra parameter is subtracted; its p value is the share
+   score is the leave-one-group-out MAE of this fit; its gain is the base model's LOO
+   error (J dp only) minus its own; a penalty of ``penalty`` x (base error) per extra
+   parameter is subtracted; its p value is the share
    of 400 random permutations of its signatures over the groups that gain at least as
    much (a structured signature must beat the same numbers in random places).
 5. **Add the best** candidate whose penalised gain is > 0 and p < ``alpha``: recalibrate
