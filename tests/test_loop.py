@@ -484,3 +484,23 @@ def test_ranking_in_sigma_units_is_the_ranking_of_rescaled_data():
         assert a["loo_score"] == pytest.approx(b["loo_score"]) and a["p_value"] == b["p_value"]
     assert got[0]["score_units"].startswith("sigma (2.00 pp, 50.0 mm)")
     assert rank_units((float("nan"), 3.0))[0] is None and rank_units(None)[1].startswith("calibration")
+
+
+def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
+    """Data = minus a candidate's signature: with its amplitude free the fit takes -1 and explains
+    everything; held >= 0 (its off is an end of its range) it explains nothing."""
+    from taichi_shotcrete.shotcrete.loop import _fit
+
+    A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    r = np.array([1.0, -2.0, -1.0])
+    assert np.linalg.lstsq(A, r, rcond=None)[0][1] < 0  # free: column 1 takes a negative coefficient
+    assert _fit(A, r, nonneg=[1]) == pytest.approx([0.0, 0.0], abs=1e-12)  # held at 0, column 0 refitted alone
+    rng = np.random.default_rng(4)
+    sig = rng.normal(size=(8, 2)) * [3.0, 30.0]
+    groups = [dict(g) | {"rebound_pct": -x[0], "spray_range_mm": -x[1]} for g, x in zip(DESIGN, sig)]
+    zero = [{"rebound_pct": 0.0, "spray_range_mm": 0.0} for _ in groups]
+    J = np.zeros((16, 1))
+    free = rank_candidates(groups, zero, J, {"c": {"s": sig}}, permutations=20)[0]
+    held = rank_candidates(groups, zero, J, {"c": {"s": sig}}, permutations=20, one_sided={"c": {"s"}})[0]
+    assert free["amplitudes"]["s"] == pytest.approx(-1.0) and free["gain"] > 0.9 * free["base_loo_score"]
+    assert held["amplitudes"]["s"] == 0.0 and held["gain"] == pytest.approx(0.0, abs=1e-12) and not held["helps"]

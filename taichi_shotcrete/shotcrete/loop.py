@@ -28,7 +28,8 @@
    (the structure test's; with the calibration's 1 pp and 10 mm where sigma is not
    measured: at the default preset a range scatters by 98 mm, and in the calibration's
    units its noise would outweigh the rebound's 1.8 pp five to one).  Each candidate's
-   score is the leave-one-group-out MAE of this fit; its gain is the base model's LOO
+   score is the leave-one-group-out MAE of this fit (a setting whose "off" is an end of its
+   range keeps a_s >= 0: the opposite of its signature is nothing it can do); its gain is the base model's LOO
    error (J dp only) minus its own; a penalty of ``penalty`` x (base error) per extra
    parameter is subtracted; its p value is the share
    of 400 random permutations of its signatures over the groups that gain at least as
@@ -184,15 +185,30 @@ def _stack(per_group: np.ndarray) -> np.ndarray:
     return np.concatenate([per_group[:, 0] / REBOUND_SCALE_PP, per_group[:, 1] / RANGE_SCALE_MM])
 
 
-def _loo(r: np.ndarray, A: np.ndarray, n: int) -> tuple[float, np.ndarray]:
-    """Leave-one-group-out fit of r ~ A x (both outputs of a group left out together);
-    returns the weighted MAE and the per-group, per-output absolute errors."""
+def _fit(A: np.ndarray, r: np.ndarray, nonneg=()) -> np.ndarray:
+    """Least squares r ~ A x with x[k] >= 0 for k in ``nonneg``: the columns whose coefficient
+    comes out negative are held at 0 and the rest refitted, until none is (exact for one
+    such column, which is every candidate's case but the cushion's and the angle's)."""
+    free = np.ones(A.shape[1], dtype=bool)
+    while True:
+        x = np.zeros(A.shape[1])
+        if free.any():
+            x[free] = np.linalg.lstsq(A[:, free], r, rcond=None)[0]
+        bad = [k for k in nonneg if free[k] and x[k] < 0]
+        if not bad:
+            return x
+        free[bad] = False
+
+
+def _loo(r: np.ndarray, A: np.ndarray, n: int, nonneg=()) -> tuple[float, np.ndarray]:
+    """Leave-one-group-out fit of r ~ A x (both outputs of a group left out together; x[k] >=
+    0 for k in ``nonneg``); returns the weighted MAE and the per-group, per-output absolute errors."""
     err = np.zeros((n, 2))
     for k in range(n):
         test = np.array([k, k + n])
         train = np.setdiff1d(np.arange(2 * n), test)
         if A.shape[1]:
-            x, *_ = np.linalg.lstsq(A[train], r[train], rcond=None)
+            x = _fit(A[train], r[train], nonneg)
             pred = A[test] @ x
         else:
             pred = np.zeros(2)
@@ -213,10 +229,13 @@ def rank_units(sigma) -> tuple[np.ndarray | None, str]:
 
 def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, signatures: dict,
                     penalty: float = 0.1, alpha: float = 0.05, permutations: int = 400, seed: int = 0,
-                    sigma=None) -> list[dict]:
+                    sigma=None, one_sided: dict | None = None) -> list[dict]:
     """Score every candidate (see the module docstring, step 4).  ``signatures``: name ->
     {setting: array (groups, 2)}; ``J``: array (2 groups, base parameters); ``sigma``: the
-    noise sd of a residual, rebound pp and range mm (the units of ``rank_units``)."""
+    noise sd of a residual, rebound pp and range mm (the units of ``rank_units``);
+    ``one_sided``: name -> the settings whose "off" is an end of their range, whose amplitude
+    is held >= 0 (a negative one is an effect the candidate cannot make: a negative rolling
+    friction or air speed)."""
     n = len(groups)
     w, units = rank_units(sigma)
     wv = np.ones(2 * n) if w is None else np.repeat(w, n)
@@ -229,15 +248,16 @@ def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, si
         rng = np.random.default_rng(seed)  # the same permutations for every candidate: its p is its own
         S = np.column_stack([wv * _stack(np.asarray(s)) for s in sig.values()])
         A = np.column_stack([J, S])
-        score, err = _loo(r, A, n)
-        x, *_ = np.linalg.lstsq(A, r, rcond=None)
+        nonneg = [J.shape[1] + i for i, st in enumerate(sig) if st in (one_sided or {}).get(name, ())]
+        score, err = _loo(r, A, n, nonneg)
+        x = _fit(A, r, nonneg)
         gain = base_score - score
         pen = penalty * base_score * S.shape[1]
         count = 0
         for _ in range(permutations):
             perm = rng.permutation(n)
             Sp = np.concatenate([S[:n][perm], S[n:][perm]])
-            sp, _ = _loo(r, np.column_stack([J, Sp]), n)
+            sp, _ = _loo(r, np.column_stack([J, Sp]), n, nonneg)
             count += (base_score - sp) >= gain
         p = (count + 1) / (permutations + 1)
         amps = {s: float(a) for s, a in zip(sig, x[J.shape[1]:])}
@@ -454,7 +474,9 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
                                                       first_seed=check_seeds + 1)
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
         st_sigma = [history[-1]["structure"][k]["sigma"] for _, k, _ in OUTPUTS]
-        ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha, sigma=st_sigma)
+        one_sided = _one_sided(sig_ends)
+        ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha, sigma=st_sigma,
+                                 one_sided=one_sided)
         for c in ranked:
             c["step"] = len(selected) + 1
             c["signature"] = {}
@@ -466,7 +488,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         all_candidates += ranked
         if power_trials > 0 and not selected:
             power = _power(groups, J, signatures, rep, borrowed, n_sig, check_seeds, measurement_sd, power_trials,
-                           penalty, alpha, out_dir, log)
+                           penalty, alpha, out_dir, log, one_sided)
         best = next((c for c in ranked if c["helps"]), None)
         log("loop: candidates " + "; ".join(f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
                                              f" p {c['p_value']:.3f}" for c in ranked))
@@ -547,8 +569,13 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     return report
 
 
+def _one_sided(ends: dict) -> dict:
+    """name -> the settings run at one end only (``candidate_signatures``' ends)."""
+    return {name: {s for s, e in per.items() if len(e) == 1} for name, per in ends.items()}
+
+
 def _power(groups, J, signatures, rep, borrowed, n_sig, check_seeds, measurement_sd, trials, penalty, alpha,
-           out_dir, log) -> dict | None:
+           out_dir, log, one_sided=None) -> dict | None:
     """The detection-power estimate at the base fit (:mod:`.power`), or None (logged) when the
     seed spread of a check value is not known."""
     from .power import detection_power, write_power
@@ -563,7 +590,7 @@ def _power(groups, J, signatures, rep, borrowed, n_sig, check_seeds, measurement
         return None
     log(f"loop: detection power, {trials} synthetic residuals per case (no new runs)")
     pw = detection_power(groups, J, signatures, se, measurement_sd, n_sig, check_seeds, trials=trials,
-                         penalty=penalty, alpha=alpha, log=log)
+                         penalty=penalty, alpha=alpha, log=log, one_sided=one_sided)
     write_power(pw, out_dir)
     return pw
 
@@ -820,7 +847,7 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     rep = calibrate(groups, base, out_dir / "base", params=list(params), points=points, seeds=1,
                     check_seeds=check_seeds, keep_surrogates=True, **common)
     fit_base = base.with_settings(rep["fitted"])
-    signatures, _ = candidate_signatures(groups, base, rep["fitted"], CANDIDATES, signature_seeds, arch, store,
+    signatures, ends = candidate_signatures(groups, base, rep["fitted"], CANDIDATES, signature_seeds, arch, store,
                                          workers=workers, dask=dask, log=log, fn=fn, first_seed=check_seeds + 1)
     J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
     if measurement_sd is None:  # one simulator run per data set: its sd is one run's seed sd + the noise
@@ -839,7 +866,8 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
                         for g, r in zip(groups, clean)]
                 st_res = structure(data, rep, measurement_sd)
                 ranked = rank_candidates(data, rep["groups"], J, signatures, penalty=penalty, alpha=alpha, seed=d,
-                                         sigma=[st_res[k]["sigma"] for _, k, _ in OUTPUTS])
+                                         sigma=[st_res[k]["sigma"] for _, k, _ in OUTPUTS],
+                                         one_sided=_one_sided(ends))
                 best = next((c["name"] for c in ranked if c["helps"]), None) if st_res["beyond_noise"] else None
                 trials.append({"true": case, "settings": st, "strength": _label(st), "seed": sd, "noise_draw": d,
                                "beyond_noise": st_res["beyond_noise"], "selected": best or "none",

@@ -42,9 +42,10 @@ VIEWS = ("exact", "noisy")
 
 def detection_power(groups: list[dict], J: np.ndarray, signatures: dict, seed_se, measurement_sd,
                     n_sig: int, check_seeds: int, trials: int = 10, strengths=STRENGTHS, penalty: float = 0.1,
-                    alpha: float = 0.05, permutations: int = 100, seed: int = 2026, log=print) -> dict:
+                    alpha: float = 0.05, permutations: int = 100, seed: int = 2026, log=print,
+                    one_sided: dict | None = None) -> dict:
     """The estimate of the module docstring.  ``signatures``: name -> {setting: array (groups,
-    2), rebound pp and range mm}, as ranked; ``seed_se``: (rebound pp, range mm) standard error
+    2), rebound pp and range mm}, as ranked (``one_sided`` as in ``rank_candidates``); ``seed_se``: (rebound pp, range mm) standard error
     of a group's check value (mean of ``check_seeds`` runs).  Returns {"rows": one per view,
     case and strength, "smallest_detected": view -> {candidate: smallest strength found in at
     least half the trials, or None}, "sigma", "signature_sd", and the settings}."""
@@ -79,7 +80,7 @@ def detection_power(groups: list[dict], J: np.ndarray, signatures: dict, seed_se
                     k: {s: np.asarray(v, dtype=float) + rng.normal(size=(n, 2)) * sig_sd for s, v in sig.items()}
                     for k, sig in signatures.items()}
                 ranked = rank_candidates(data, zero, J, seen, penalty=penalty, alpha=alpha,
-                                         permutations=permutations, seed=t, sigma=sigma)
+                                         permutations=permutations, seed=t, sigma=sigma, one_sided=one_sided)
                 picked.append(next((c["name"] for c in ranked if c["helps"]), "none"))
             row = {"view": view, "true": name, "setting": setting or "-", "strength": a, "trials": trials,
                    "beyond_noise": beyond} | {k: picked.count(k) for k in names}
