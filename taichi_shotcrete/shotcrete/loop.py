@@ -144,8 +144,9 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
         # weighted by 1 / sigma of each output where the spread is known (generalised least squares): with the
         # calibration's weights the projection fitted the noisier output and moved the other's residual, and pure
         # noise came out beyond noise in 41 % of trials at the default preset (rebound chi-square; power.py)
-        w = _stack(np.tile(1.0 / np.array(sig), (n, 1))) if all(np.isfinite(sig)) and min(sig) > 0 else np.ones(2 * n)
-        x, *_ = np.linalg.lstsq(J * w[:, None], rs * w, rcond=None)
+        w = rank_units(sig)[0]
+        wv = np.ones(2 * n) if w is None else np.repeat(w, n)
+        x, *_ = np.linalg.lstsq(J * wv[:, None], rs * wv, rcond=None)
         rs = rs - J @ x
     r_perp = np.column_stack([rs[:n] * REBOUND_SCALE_PP, rs[n:] * RANGE_SCALE_MM])
     out = {"projected_out_parameters": d}
