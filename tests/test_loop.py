@@ -504,3 +504,24 @@ def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
     held = rank_candidates(groups, zero, J, {"c": {"s": sig}}, permutations=20, one_sided={"c": {"s"}})[0]
     assert free["amplitudes"]["s"] == pytest.approx(-1.0) and free["gain"] > 0.9 * free["base_loo_score"]
     assert held["amplitudes"]["s"] == 0.0 and held["gain"] == pytest.approx(0.0, abs=1e-12) and not held["helps"]
+
+
+def test_structure_projects_by_generalised_least_squares():
+    """residual_after_retuning = r - J x with x the least squares of (r / sigma) on (J / sigma), both in
+    the calibration's stacked units (rebound pp, range / 10 mm), computed here independently."""
+    from taichi_shotcrete.shotcrete.loop import structure
+
+    rng = np.random.default_rng(11)
+    J = rng.normal(size=(16, 2)) * 5.0
+    se, msd = (1.5, 60.0), (0.3, 3.0)
+    sigma = np.hypot(se, msd)
+    r = rng.normal(size=(8, 2)) * [4.0, 150.0]
+    data = [dict(g) | {"rebound_pct": x[0], "spray_range_mm": x[1]} for g, x in zip(DESIGN, r)]
+    zero = [{"rebound_pct": 0.0, "spray_range_mm": 0.0} for _ in DESIGN]
+    st = structure(data, {"groups": zero}, msd, seed_se=se, J=J)
+    rs = np.concatenate([r[:, 0], r[:, 1] / 10.0])
+    w = np.concatenate([np.full(8, 1.0 / sigma[0]), np.full(8, 10.0 / sigma[1])])
+    x = np.linalg.lstsq(J * w[:, None], rs * w, rcond=None)[0]
+    left = rs - J @ x
+    assert st["rebound_pp"]["residual_after_retuning"] == pytest.approx(left[:8])
+    assert st["range_mm"]["residual_after_retuning"] == pytest.approx(left[8:] * 10.0)
