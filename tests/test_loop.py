@@ -458,6 +458,9 @@ def test_loop_power_trials_writes_the_estimate(tmp_path):
     rep = loop(tmp_path, data, power_trials=3, candidates={k: v for k, v in __import__(
         "taichi_shotcrete.effects", fromlist=["CANDIDATES"]).CANDIDATES.items() if k in ("itz", "air_jet")})
     assert rep["power"]["trials"] == 3 and {r["true"] for r in rep["power"]["rows"]} == {"none", "itz", "air_jet"}
+    from taichi_shotcrete.shotcrete.loop import OUTPUTS
+    st = rep["history"][0]["structure"]  # the power estimate's noise is the base structure test's own
+    assert rep["power"]["sigma"] == pytest.approx([st[nm]["sigma"] for _, nm, _ in OUTPUTS], rel=1e-12)
     for f in ("power.md", "power.csv", "power_exact.png", "power_noisy.png"):
         assert (tmp_path / "loop" / f).stat().st_size > 300
     with pytest.raises(SettingError, match="--power-trials"):

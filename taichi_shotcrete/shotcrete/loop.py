@@ -133,8 +133,9 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
 
     n = len(groups)
     r = np.array([[g[k] - row[k] for k, _, _ in OUTPUTS] for g, row in zip(groups, rep["groups"])])
-    sig = [math.hypot(seed_se[oi] if seed_se is not None else pooled_seed_se(rep, key), measurement_sd[oi])
-           for oi, (key, _, _) in enumerate(OUTPUTS)]
+    se_used = [float(seed_se[oi]) if seed_se is not None else pooled_seed_se(rep, key)
+               for oi, (key, _, _) in enumerate(OUTPUTS)]
+    sig = [math.hypot(e, measurement_sd[oi]) for oi, e in enumerate(se_used)]
     rs = _stack(r)
     d = 0
     if J is None and "_surrogates" in rep:
@@ -153,7 +154,7 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
     for oi, (key, name, _) in enumerate(OUTPUTS):
         rr = r_perp[:, oi]
         se = sig[oi] * np.ones(n)
-        res = {"sigma": float(se[0]), "seed_spread_measured": bool(np.isfinite(se[0])),
+        res = {"sigma": float(se[0]), "seed_se": float(se_used[oi]), "seed_spread_measured": bool(np.isfinite(se[0])),
                "seed_spread_source": "check runs" if seed_se is None else BORROWED_SOURCE,
                "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
                "mae": float(np.abs(r[:, oi]).mean())}
@@ -488,7 +489,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
                                                 f"the change from {min(per_end):g} to {max(per_end):g} (both ends)")}
         all_candidates += ranked
         if power_trials > 0 and not selected:
-            power = _power(groups, J, signatures, rep, borrowed, n_sig, check_seeds, measurement_sd, power_trials,
+            power = _power(groups, J, signatures, st, n_sig, check_seeds, measurement_sd, power_trials,
                            penalty, alpha, out_dir, log, one_sided)
         best = next((c for c in ranked if c["helps"]), None)
         log("loop: candidates " + "; ".join(f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
@@ -575,17 +576,14 @@ def _one_sided(ends: dict) -> dict:
     return {name: {s for s, e in per.items() if len(e) == 1} for name, per in ends.items()}
 
 
-def _power(groups, J, signatures, rep, borrowed, n_sig, check_seeds, measurement_sd, trials, penalty, alpha,
+def _power(groups, J, signatures, st, n_sig, check_seeds, measurement_sd, trials, penalty, alpha,
            out_dir, log, one_sided=None) -> dict | None:
-    """The detection-power estimate at the base fit (:mod:`.power`), or None (logged) when the
-    seed spread of a check value is not known."""
+    """The detection-power estimate at the base fit (:mod:`.power`), with the seed spread the
+    base structure test ``st`` used, or None (logged) when that spread is not known."""
     from .power import detection_power, write_power
 
-    if check_seeds >= 2:
-        se = [pooled_seed_se(rep, k) for k, _, _ in OUTPUTS]
-    else:
-        se = borrowed[0] if borrowed[1] == 0 else None
-    if se is None or not all(np.isfinite(se)):
+    se = [st[nm]["seed_se"] for _, nm, _ in OUTPUTS]
+    if not all(np.isfinite(se)):
         log("loop: no power estimate: the seed spread of a check value is not measured (one check seed and no "
             "signature runs at the fit to borrow it from)")
         return None
@@ -808,6 +806,8 @@ DEFAULT_CASES = (
     ("rolling_resistance", {"rolling_friction": 0.1}),
     ("itz", {"itz_bond_scale": 0.2}),
     ("itz", {"itz_bond_scale": 0.5}),
+    ("bond_on_impact", {"bond_zone_fraction": 0.05}),
+    ("bond_on_impact", {"bond_zone_fraction": 0.3}),
     ("angle_coupling", {"angle_speed_coeff_per_deg": 0.05}),
     ("angle_coupling", {"angle_divergence_coeff": 1.0}),
     ("angle_coupling", {"angle_divergence_coeff": 0.5}),
