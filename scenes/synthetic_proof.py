@@ -2,7 +2,7 @@
 a known candidate effect (or none) at several strengths and simulator seeds, traced by the
 loop's structure test and ranking; writes the confusion table.
 
-    python scenes/synthetic_proof.py                       # quick preset (about 1 h on 2 cores from an empty store)
+    python scenes/synthetic_proof.py                       # quick preset (about 2 h on 2 cores from an empty store)
     python scenes/synthetic_proof.py --store outputs/calibrate/runs   # reuse a calibration's runs
 
 Same as ``shotcrete proof``; writes outputs/proof/confusion.csv, .md, .png and proof.json.
