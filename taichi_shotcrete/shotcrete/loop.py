@@ -850,6 +850,7 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     fit_base = base.with_settings(rep["fitted"])
     signatures, ends = candidate_signatures(groups, base, rep["fitted"], CANDIDATES, signature_seeds, arch, store,
                                          workers=workers, dask=dask, log=log, fn=fn, first_seed=check_seeds + 1)
+    one_sided = _one_sided(ends)
     J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
     if measurement_sd is None:  # one simulator run per data set: its sd is one run's seed sd + the noise
         one = [pooled_seed_se(rep, k) * math.sqrt(check_seeds) for k, _, _ in OUTPUTS]
@@ -868,7 +869,7 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
                 st_res = structure(data, rep, measurement_sd)
                 ranked = rank_candidates(data, rep["groups"], J, signatures, penalty=penalty, alpha=alpha, seed=d,
                                          sigma=[st_res[k]["sigma"] for _, k, _ in OUTPUTS],
-                                         one_sided=_one_sided(ends))
+                                         one_sided=one_sided)
                 best = next((c["name"] for c in ranked if c["helps"]), None) if st_res["beyond_noise"] else None
                 trials.append({"true": case, "settings": st, "strength": _label(st), "seed": sd, "noise_draw": d,
                                "beyond_noise": st_res["beyond_noise"], "selected": best or "none",
