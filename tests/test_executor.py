@@ -132,3 +132,25 @@ def test_settings_that_do_nothing_stay_out_of_the_key():
         off = cfg | {"deposit_local_damping": 0.0}
         assert Job(off | {k: v}, 1).key == Job(off, 1).key, k
     assert Job(off, 1).key != Job(cfg, 1).key
+
+
+def test_speed_coupling_at_the_reference_angle_is_the_run_without_it():
+    """At the reference angle the angle coupling's speed term is inert: the key is the run's
+    without it; at any other angle it is a different run."""
+    cfg = preset("default").as_dict()
+    assert cfg["angle_speed_coeff_per_deg"] == 0.0
+    at_ref = cfg | {"contraction_angle_deg": cfg["angle_ref_deg"]}
+    off_ref = cfg | {"contraction_angle_deg": cfg["angle_ref_deg"] + 2.0}
+    for k in (-0.05, 0.05):
+        assert Job(at_ref | {"angle_speed_coeff_per_deg": k}, 1).key == Job(at_ref, 1).key
+        assert Job(off_ref | {"angle_speed_coeff_per_deg": k}, 1).key != Job(off_ref, 1).key
+    # the divergence acts at every angle, the reference one included
+    assert Job(at_ref | {"angle_divergence_coeff": 0.5}, 1).key != Job(at_ref, 1).key
+    # and the exit speed it leaves is the same number, not a near one
+    from dataclasses import replace
+
+    p = preset("default")
+    ref = replace(p, contraction_angle_deg=p.angle_ref_deg)
+    for k in (-0.05, 0.05):
+        assert replace(ref, angle_speed_coeff_per_deg=k).exit_speed_m_s == ref.exit_speed_m_s
+        assert replace(p, contraction_angle_deg=8.0, angle_speed_coeff_per_deg=k).exit_speed_m_s != p.speed_m_s
