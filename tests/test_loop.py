@@ -233,12 +233,12 @@ def test_refit_takes_over_the_base_design_and_fit(tmp_path):
 
     def counted(cfg, seed, arch):
         calls.append(json.dumps([cfg, seed], sort_keys=True, default=float))
-        return fake_run(cfg, seed, arch)
+        return fake_run(cfg, seed, arch) | {"wall_time_s": 2.5}
 
     data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
-    rep = run_loop(data, preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=3, workers=0,
-                   log=lambda m: None, fn=counted, store=tmp_path / "runs", max_effects=1,
-                   measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    kw = dict(points=10, seeds=1, check_seeds=3, workers=0, log=lambda m: None, fn=counted, store=tmp_path / "runs",
+              max_effects=1, measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    rep = run_loop(data, preset("quick"), tmp_path / "loop", **kw)
     assert rep["selected_effects"] == ["bond_on_impact"]
     assert len(calls) == len(set(calls))  # nothing run twice
     base = json.loads((tmp_path / "loop" / "base" / "report.json").read_text())
@@ -259,6 +259,14 @@ def test_refit_takes_over_the_base_design_and_fit(tmp_path):
     # effect on: the signature's 24, the new points and the refit's check
     on = [c for c in calls if '"bond_zone_fraction": 1.0' not in c]
     assert len(calls) == 80 + 24 + 48 + n_new * 8 + 24 and len(on) == 24 + n_new * 8 + 24
+    # the report counts every run the loop used, with the runs' own wall times
+    c = rep["cost"]
+    assert c["runs"] == c["runs_now"] == len(calls) and c["core_s_now"] == c["core_s"] == 2.5 * len(calls)
+    # the same loop again: every run from the store, at the wall time it took when it was run
+    n = len(calls)
+    again = run_loop(data, preset("quick"), tmp_path / "again", **kw)["cost"]
+    assert len(calls) == n and again["runs"] == n and again["runs_now"] == 0 and again["core_s"] == 2.5 * n
+    assert "Cost: %d runs" % n in (tmp_path / "again" / "report.md").read_text()
 
 
 def test_prefetched_signatures_change_nothing_but_the_batches(tmp_path):

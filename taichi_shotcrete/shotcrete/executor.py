@@ -16,12 +16,14 @@ Where the runs execute:
   process.  Results come back to the client, which stores them.
 
 Progress (runs done, running, left, elapsed, estimate of the time left) goes to ``log``.
+What a whole job of many batches costs (a residual loop) is counted by :func:`record_runs`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+from contextlib import contextmanager
 import os
 import time
 from dataclasses import dataclass, field
@@ -173,6 +175,43 @@ def stored_result(store: str | Path, job: Job, stem=None) -> dict | None:
         return None  # a torn file cannot exist (rename), but a hand-edited one can: redo it
 
 
+#: The open run ledgers of :func:`record_runs`, innermost last.
+_LEDGERS: list[dict] = []
+
+
+@contextmanager
+def record_runs():
+    """Count every run the batches inside ask for, whether they run it or find it stored:
+    yields ``{key: {"wall_time_s": the run's own wall time, "ran": run by a batch inside}}``,
+    filled as the batches end (a failed run is left out)."""
+    ledger: dict = {}
+    _LEDGERS.append(ledger)
+    try:
+        yield ledger
+    finally:
+        _LEDGERS.remove(ledger)
+
+
+def current_ledger() -> dict | None:
+    """The innermost open ledger of :func:`record_runs`, or None."""
+    return _LEDGERS[-1] if _LEDGERS else None
+
+
+def ledger_cost(ledger: dict) -> dict:
+    """A ledger's totals: ``runs`` and ``core_s`` (every run asked for, its wall time on one
+    core), ``runs_now`` and ``core_s_now`` (those run inside, not taken from the store)."""
+    w = [v["wall_time_s"] for v in ledger.values()]
+    now = [v["wall_time_s"] for v in ledger.values() if v["ran"]]
+    return {"runs": len(w), "core_s": float(sum(w)), "runs_now": len(now), "core_s_now": float(sum(now))}
+
+
+def _enter_in_ledgers(results: dict, ran: set) -> None:
+    for ledger in _LEDGERS:
+        for k, r in results.items():
+            if k not in ledger and "failed" not in r:
+                ledger[k] = {"wall_time_s": float(r.get("wall_time_s", float("nan"))), "ran": k in ran}
+
+
 def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, log=print,
              fn=run_spray, label: str = "runs", allow_failures: bool = False, name=None) -> list[dict]:
     """Run every job not yet in ``store``; return the results in the order of ``jobs``.
@@ -288,10 +327,11 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
         for k, m in failures.items():
             results[k] = {"failed": m, "rebound_pct": nan, "spray_range_mm": nan, "particles": 0,
                           "wall_time_s": nan, "key": k}
+    _enter_in_ledgers(results, {j.key for j in todo})
     return [results[j.key] for j in jobs]
 
 
-__all__ = ["Job", "connect_dask", "run_jobs", "run_spray", "run_spray_subprocess"]
+__all__ = ["Job", "connect_dask", "current_ledger", "ledger_cost", "record_runs", "run_jobs", "run_spray", "run_spray_subprocess"]
 
 
 if __name__ == "__main__":  # python -m taichi_shotcrete.shotcrete.executor JOB.json RESULT.json

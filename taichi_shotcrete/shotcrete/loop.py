@@ -50,15 +50,17 @@ when the residual has structure and no candidate explains it.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SettingError
 from .calibrate import DEFAULT_PARAMS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, calibrate
-from .executor import Job, run_jobs, stored_result
+from .executor import Job, current_ledger, ledger_cost, record_runs, run_jobs, stored_result
 from .field import fitted_config, group_config
 from .settings import SprayConfig
 
@@ -391,6 +393,16 @@ def check_added(names: list[str], candidates: dict, recalibrate: bool = True) ->
     return list(names)
 
 
+def _counting_runs(f):
+    """Run ``f`` inside its own run ledger (``executor.record_runs``), which the report reads."""
+    @functools.wraps(f)
+    def counted(*args, **kwargs):
+        with record_runs():
+            return f(*args, **kwargs)
+    return counted
+
+
+@_counting_runs
 def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, candidates=None,
              points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
              alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
@@ -415,6 +427,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     from ..effects import CANDIDATES
     from .executor import run_spray
 
+    t_start = time.perf_counter()
     fn = fn or run_spray
     n_sig = check_seeds if signature_seeds is None else max(1, min(signature_seeds, check_seeds))
     candidates = dict(CANDIDATES if candidates is None else candidates)
@@ -561,6 +574,9 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
                            for g, r in zip(groups, base_rep["groups"])},
         "final_fitted": final["fitted"], "final_fitted_uncertainty": final.get("fitted_uncertainty", rep["fitted_uncertainty"]),
         "power": power,
+        # every run the loop used, stored before or run now, with its own wall time on one core
+        "cost": ledger_cost(current_ledger()) | {"elapsed_s": time.perf_counter() - t_start,
+                                                 "workers": "dask" if dask is not None else workers},
         "settings": {"points": points, "seeds": seeds, "check_seeds": check_seeds, "max_effects": max_effects,
                      "penalty": penalty, "alpha": alpha, "measurement_sd": list(measurement_sd),
                      "signature_seeds": n_sig},
@@ -656,6 +672,12 @@ def _markdown(rep: dict) -> str:
                  f"{s['rebound_pp']['sigma']:.2f} pp, {s['range_mm']['sigma']:.1f} mm, "
                  f"from the {s['rebound_pp'].get('seed_spread_source', 'check runs')} and the measurement sd)")
     L += ["", "Fitted: " + ", ".join(f"`{k}` = {v:.4g}" for k, v in rep["final_fitted"].items()), ""]
+    if rep.get("cost"):
+        c = rep["cost"]
+        L += [f"Cost: {c['runs']} runs, {c['core_s']:.0f} core-seconds ({c['core_s'] / 3600:.2f} core-hours) "
+              f"from the runs' own wall times; {c['runs_now']} of them ({c['core_s_now']:.0f} core-s) run by this "
+              f"call, the rest taken from the store; this call took {c['elapsed_s']:.0f} s on "
+              + (f"{c['workers']} local worker(s)" if c["workers"] != "dask" else "a Dask cluster") + ".", ""]
     return "\n".join(L)
 
 
