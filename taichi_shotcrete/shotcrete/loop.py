@@ -942,7 +942,7 @@ def _confusion_plot(rows: list[dict], names: list[str], path, title: str | None 
     for i, r in enumerate(rows):
         for j, n in enumerate(names):
             ax.text(j, i, str(r[n]), ha="center", va="center", color="white" if M[i, j] > 0.6 else "black")
-    ax.set_xticks(range(len(names)), names, rotation=20)
+    ax.set_xticks(range(len(names)), names, rotation=35, ha="right", rotation_mode="anchor")
     ax.set_yticks(range(len(rows)), [f"{r['true']} ({r['strength']})" for r in rows], fontsize=8)
     ax.set_xlabel("selected by the residual analysis")
     ax.set_ylabel("effect in the synthetic data")
