@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-from contextlib import contextmanager
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
