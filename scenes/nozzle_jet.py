@@ -2,8 +2,9 @@
 at 20 m/s into a plane wall, under gravity.
 
 This exercises the engine end to end (cone and plane walls, the two-level grid, gravity,
-removal of particles that leave the domain).  It has no cohesion yet (parallel bonds come
-with the bond issue), so nearly every ball bounces: it is not the paper's shotcrete scene.
+removal of particles that leave the domain).  Its balls have no cohesion (the parallel bonds
+are the shotcrete scene's, ``shotcrete run``), so nearly every ball bounces: it is not the
+paper's shotcrete scene.
 
     python scenes/nozzle_jet.py [--n 1500] [--distance 0.6] [--angle 6] [--out outputs/nozzle_jet]
 """
@@ -91,6 +92,8 @@ def main(argv=None) -> dict:
         "dt_s": float(sim.dt[None]),
         "removed": sim.removed_count,
         "removed_mass_kg": sim.removed_mass,
+        "in_domain": int(act.sum()),
+        "mass_kg": float(snap["m"].sum()),
         "near_wall_at_end": int(near.sum()),
         "mean_speed_at_end": float(np.linalg.norm(snap["v"][act], axis=1).mean()) if act.any() else 0.0,
         "cone_length_m": cone_len,

@@ -92,7 +92,9 @@ def test_nozzle_demo_scene(tmp_path):
     assert s["balls"] == 60
     assert (tmp_path / "summary.json").exists()
     # every ball is accounted for: still in the domain or removed with its mass
-    assert s["removed"] <= 60
+    assert s["in_domain"] + s["removed"] == 60
+    assert (s["removed_mass_kg"] > 0) == (s["removed"] > 0)
+    assert s["removed_mass_kg"] <= s["mass_kg"] * (1 + 1e-12)
 
 
 def test_nozzle_demo_rejects_bad_angle():

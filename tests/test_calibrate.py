@@ -39,12 +39,22 @@ def test_data_validation_names_line_and_column(tmp_path):
 
 
 def test_baselines_on_the_field_data():
-    """The bars the issue quotes, recomputed from Table 3 and Table 5."""
+    """The bars the issue quotes, recomputed from Table 3 and Table 5.
+
+    Table 3 is a 2^3 full factorial, so the 4-parameter regression's hat matrix has h_ii = 4/8
+    on every group and each leave-one-out residual is exactly twice the in-sample one
+    (e_loo = e / (1 - h_ii)): the leave-one-out MAE is twice the in-sample MAE.  The quoted
+    0.80 pp is 0.795 rounded (a tolerance of 0.005 around 0.80 sat on that rounding boundary
+    and failed on machines whose sum came out 0.79499999...)."""
     g = read_groups()
     rg = regression_mae(g)
-    assert rg["loo_rebound_pp"] == pytest.approx(0.80, abs=0.005)
-    assert rg["loo_range_mm"] == pytest.approx(11.5, abs=0.05)
-    assert rg["in_sample_rebound_pp"] < rg["loo_rebound_pp"]
+    X = np.array([[1.0, q["aggregate_mm"], q["spray_distance_m"], q["contraction_angle_deg"]] for q in g])
+    h = np.diag(X @ np.linalg.solve(X.T @ X, X.T))
+    np.testing.assert_allclose(h, 0.5, rtol=1e-12)
+    for name in ("rebound_pp", "range_mm"):
+        assert rg[f"loo_{name}"] == pytest.approx(2.0 * rg[f"in_sample_{name}"], rel=1e-9)
+    assert rg["loo_rebound_pp"] == pytest.approx(0.795, abs=1e-9)
+    assert rg["loo_range_mm"] == pytest.approx(11.5, abs=1e-9)
     pm = paper_mae(g)
     assert pm["in_sample_rebound_pp"] == pytest.approx(0.32, abs=0.005)
     assert pm["in_sample_range_mm"] == pytest.approx(11.9, abs=0.05)
