@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from taichi_shotcrete.errors import SettingError
-from taichi_shotcrete.shotcrete.calibrate import (Param, Surrogate, calibrate, paper_mae, parse_param,
+from taichi_shotcrete.calibration.calibrate import (Param, Surrogate, calibrate, paper_mae, parse_param,
                                                    regression_mae)
-from taichi_shotcrete.shotcrete.field import read_groups
+from taichi_shotcrete.batch.field import read_groups
 from taichi_shotcrete.shotcrete.settings import preset
 
 HEADER = "group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import taichi_shotcrete as ts
-from taichi_shotcrete.effects import CANDIDATES, AirJet, Gravity
+from taichi_shotcrete.calibration.candidates import CANDIDATES
+from taichi_shotcrete.effects import AirJet, Gravity
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.simulation import Simulation
 

@@ -13,12 +13,12 @@ import time
 import pytest
 
 from taichi_shotcrete.errors import SettingError
-from taichi_shotcrete.shotcrete.executor import Job, connect_dask, run_jobs
+from taichi_shotcrete.batch.executor import Job, connect_dask, run_jobs
 from taichi_shotcrete.shotcrete.settings import preset
 
 SCRIPT = textwrap.dedent('''
     import json, os, sys, time
-    from taichi_shotcrete.shotcrete.executor import Job, run_jobs
+    from taichi_shotcrete.batch.executor import Job, run_jobs
 
     LOG = sys.argv[1]
 
@@ -95,7 +95,7 @@ def test_bad_dask_address():
 
 def test_model_revision_separates_stored_runs(tmp_path, monkeypatch):
     """A run stored by an older revision of the code is not reused by a newer one."""
-    from taichi_shotcrete.shotcrete import executor
+    from taichi_shotcrete.batch import executor
 
     calls = []
 

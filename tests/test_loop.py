@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from taichi_shotcrete.errors import SettingError
-from taichi_shotcrete.shotcrete.field import read_groups
-from taichi_shotcrete.shotcrete.loop import rank_candidates, run_loop, synthesize, synthetic_proof
+from taichi_shotcrete.batch.field import read_groups
+from taichi_shotcrete.calibration.loop import rank_candidates, run_loop, synthesize, synthetic_proof
 from taichi_shotcrete.shotcrete.settings import preset
 
 
@@ -187,7 +187,7 @@ def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
     from types import SimpleNamespace
 
     from taichi_shotcrete.cli import _added
-    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
 
     data = make_data(tmp_path, None, noise=0.05)
     rep = loop(tmp_path, data, add=["rolling_resistance"])
@@ -214,7 +214,7 @@ def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
 
 
 def test_loop_tries_only_the_chosen_candidates(tmp_path):
-    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
 
     data = make_data(tmp_path, "itz", {"itz_bond_scale": 0.4}, noise=0.05)
     rep = loop(tmp_path, data, candidates={k: CANDIDATES[k] for k in ("itz", "air_jet")})
@@ -226,8 +226,8 @@ def test_refit_takes_over_the_base_design_and_fit(tmp_path):
     """The refit that adds an effect reuses the base calibration's design points and fit,
     with the effect off, as design points of its own: their runs come from the store (no
     run is made twice) and give the same figures; only the new Sobol points are run."""
-    from taichi_shotcrete.effects import CANDIDATES
-    from taichi_shotcrete.shotcrete.loop import refit_points
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.calibration.loop import refit_points
 
     calls = []
 
@@ -273,7 +273,7 @@ def test_prefetched_signatures_change_nothing_but_the_batches(tmp_path):
     """With prefetch (the default) each check batch also runs the next step's signature runs;
     the loop's report is the same as without it, no run is made twice, and the only runs it
     adds are signature runs (seeds after the check runs') of a step the check then skipped."""
-    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
 
     data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
     cands = {k: CANDIDATES[k] for k in ("bond_on_impact", "air_jet")}
@@ -306,7 +306,7 @@ def test_one_check_seed_leaves_the_seed_spread_unmeasured():
     weigh the residual against the measurement sd alone and call 1 pp of seed noise
     structure) is skipped and the F test on the factors decides.  With 3 seeds of 2 pp
     half-width the same residual's chi-square is run and small."""
-    from taichi_shotcrete.shotcrete.loop import structure
+    from taichi_shotcrete.calibration.loop import structure
 
     groups = read_groups()
     rng = np.random.default_rng(3)
@@ -331,8 +331,8 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     """With one check seed and prefetched signatures, the structure test takes the seed
     spread from every run at the fit (check seed 1, signature seed 2): the pooled sample
     variance over the groups of fake_run's values, over sqrt(1)."""
-    from taichi_shotcrete.effects import CANDIDATES
-    from taichi_shotcrete.shotcrete.field import group_config
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.batch.field import group_config
 
     data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
     logs = []
@@ -388,8 +388,8 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
 
 
 def test_signature_values_run_both_ends_when_off_is_inside_the_range():
-    from taichi_shotcrete.effects import CANDIDATES
-    from taichi_shotcrete.shotcrete.loop import signature_values
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.calibration.loop import signature_values
 
     assert signature_values(CANDIDATES["cushion"]) == {"cushion_wall_bond_scale": (2.0, 0.2),
                                                        "cushion_wall_damping_scale": (1.5, 0.5)}
@@ -408,7 +408,7 @@ def one_sided_cushion_run(cfg, seed, arch):
 
 
 def test_an_effect_on_one_side_of_off_is_traced_back(tmp_path):
-    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
 
     out = tmp_path / "data.csv"
     truth = BASE_TRUTH | {"cushion_wall_bond_scale": 0.3}
@@ -429,7 +429,7 @@ def test_structure_test_keeps_its_false_positive_rate_on_pure_noise():
     """Pure Gaussian noise at the structure test's own sigma, with sensitivities J of both outputs: beyond
     noise in about 12 % of trials (F test p < 0.05 on either output, chi-square p < 0.01).  Projecting J out
     with the calibration's weights instead of 1 / sigma gave 40 % here (41 % with the default preset's J)."""
-    from taichi_shotcrete.shotcrete.loop import structure
+    from taichi_shotcrete.calibration.loop import structure
 
     rng = np.random.default_rng(1)
     J = rng.normal(size=(16, 2))
@@ -445,7 +445,7 @@ def test_structure_test_keeps_its_false_positive_rate_on_pure_noise():
 
 
 def test_detection_power_finds_a_strong_signature_and_not_noise():
-    from taichi_shotcrete.shotcrete.power import detection_power
+    from taichi_shotcrete.calibration.power import detection_power
 
     rng = np.random.default_rng(5)
     J = rng.normal(size=(16, 2))
@@ -464,9 +464,9 @@ def test_detection_power_finds_a_strong_signature_and_not_noise():
 def test_loop_power_trials_writes_the_estimate(tmp_path):
     data = make_data(tmp_path, "itz", {"itz_bond_scale": 0.4}, noise=0.05)
     rep = loop(tmp_path, data, power_trials=3, candidates={k: v for k, v in __import__(
-        "taichi_shotcrete.effects", fromlist=["CANDIDATES"]).CANDIDATES.items() if k in ("itz", "air_jet")})
+        "taichi_shotcrete.calibration.candidates", fromlist=["CANDIDATES"]).CANDIDATES.items() if k in ("itz", "air_jet")})
     assert rep["power"]["trials"] == 3 and {r["true"] for r in rep["power"]["rows"]} == {"none", "itz", "air_jet"}
-    from taichi_shotcrete.shotcrete.loop import OUTPUTS
+    from taichi_shotcrete.calibration.loop import OUTPUTS
     st = rep["history"][0]["structure"]  # the power estimate's noise is the base structure test's own
     assert rep["power"]["sigma"] == pytest.approx([st[nm]["sigma"] for _, nm, _ in OUTPUTS], rel=1e-12)
     for f in ("power.md", "power.csv", "power_exact.png", "power_noisy.png"):
@@ -478,7 +478,7 @@ def test_loop_power_trials_writes_the_estimate(tmp_path):
 def test_ranking_in_sigma_units_is_the_ranking_of_rescaled_data():
     """sigma = (2 pp, 50 mm): the same as ranking data with the rebound / 2 and the range / 5 (so
     that 10 mm, the calibration's range unit, is one sigma) in the calibration's units."""
-    from taichi_shotcrete.shotcrete.loop import rank_units
+    from taichi_shotcrete.calibration.loop import rank_units
 
     rng = np.random.default_rng(8)
     groups = [dict(g) | {"rebound_pct": x[0], "spray_range_mm": x[1]}
@@ -500,7 +500,7 @@ def test_ranking_in_sigma_units_is_the_ranking_of_rescaled_data():
 def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
     """Data = minus a candidate's signature: with its amplitude free the fit takes -1 and explains
     everything; held >= 0 (its off is an end of its range) it explains nothing."""
-    from taichi_shotcrete.shotcrete.loop import _fit
+    from taichi_shotcrete.calibration.loop import _fit
 
     A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
     r = np.array([1.0, -2.0, -1.0])
@@ -520,7 +520,7 @@ def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
 def test_structure_projects_by_generalised_least_squares():
     """residual_after_retuning = r - J x with x the least squares of (r / sigma) on (J / sigma), both in
     the calibration's stacked units (rebound pp, range / 10 mm), computed here independently."""
-    from taichi_shotcrete.shotcrete.loop import structure
+    from taichi_shotcrete.calibration.loop import structure
 
     rng = np.random.default_rng(11)
     J = rng.normal(size=(16, 2)) * 5.0

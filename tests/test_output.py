@@ -224,7 +224,7 @@ def test_killed_run_resumes_to_the_same_figures(spray, tmp_path):
     import pyvista as pv
 
     from taichi_shotcrete.output.vtk import read_pvd
-    from taichi_shotcrete.shotcrete.replicates import summarize
+    from taichi_shotcrete.batch.replicates import summarize
 
     d = tmp_path / "run"
     sets = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]

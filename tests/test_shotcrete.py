@@ -192,7 +192,7 @@ def test_cli_run_bad_setting():
 
 
 def test_field_groups_read_and_validated(tmp_path):
-    from taichi_shotcrete.shotcrete.field import read_groups
+    from taichi_shotcrete.batch.field import read_groups
 
     g = read_groups()
     assert [r["group"] for r in g] == list(range(1, 9))
@@ -210,7 +210,7 @@ def test_quick_field_test_cli(tmp_path):
     """The quick field test: 8 groups x 2 seeds (a few minutes on 2 cores)."""
     import csv
 
-    from taichi_shotcrete.shotcrete.field import COLUMNS
+    from taichi_shotcrete.batch.field import COLUMNS
 
     p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "field-test", "--quick", "--seeds", "2",
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=1200)

@@ -13,7 +13,7 @@ import pytest
 
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete.settings import preset
-from taichi_shotcrete.shotcrete.sweep import _bootstrap_best, _curvature, _paired_trend, run_sweep
+from taichi_shotcrete.batch.sweep import _bootstrap_best, _curvature, _paired_trend, run_sweep
 
 TINY = ["--set", "batch_length_m=0.01", "--set", "relax_cycles=300", "--set", "settle_s=0.005",
         "--set", "max_time_s=0.06", "--set", "bond_strength_scale=30"]
@@ -79,8 +79,8 @@ def test_sweep_killed_and_restarted(tmp_path):
 def test_sweep_reads_a_shared_store(tmp_path):
     """``store=``: a sweep whose runs are all stored there runs none and tabulates those
     (the runs here are written by hand, with the keys the sweep's own jobs have)."""
-    from taichi_shotcrete.shotcrete.executor import Job
-    from taichi_shotcrete.shotcrete.sweep import STUDIES
+    from taichi_shotcrete.batch.executor import Job
+    from taichi_shotcrete.batch.sweep import STUDIES
 
     base, spec, store = preset("quick"), STUDIES["angle"], tmp_path / "shared"
     store.mkdir()

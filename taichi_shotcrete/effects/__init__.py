@@ -1,11 +1,11 @@
 """Optional physics, one force term per file; each adds into the force array.
 
-``CANDIDATES`` (``candidates.py``) lists the candidate effects of issue 7 (PHYSICS.md §5) with
-the scene settings each one controls, their "off" values and plausible ranges.
+A term has ``bind(sim)`` and a ``@ti.func force(sim, i)`` (``Simulation.add_force``).  The
+shotcrete scene's candidate effects (which settings switch each on) are listed above the
+engine, in ``taichi_shotcrete.calibration.candidates``.
 """
 
 from .air_jet import AirJet
-from .candidates import CANDIDATES, Candidate
 from .gravity import Gravity
 
-__all__ = ["CANDIDATES", "AirJet", "Candidate", "Gravity"]
+__all__ = ["AirJet", "Gravity"]

@@ -29,7 +29,7 @@ import numpy as np
 from ..errors import SettingError
 from .executor import Job, run_jobs
 from .replicates import ci95
-from .settings import SprayConfig
+from ..shotcrete.settings import SprayConfig
 
 CLASSES = ("5-11", "11-17", "17-25")
 STUDIES = {

@@ -28,7 +28,7 @@ def add_run_options(r: argparse.ArgumentParser) -> None:
 
 def apply_resume(args) -> None:
     """Take the settings of ``--resume DIR`` (its settings.json) into ``args``; checked."""
-    from .run import check_resume_dir
+    from ..output.run import check_resume_dir
 
     d = check_resume_dir(args.resume)
     for flag, val in (("--set", args.set), ("--out", args.out), ("--quick", args.quick)):
@@ -53,7 +53,7 @@ def apply_resume(args) -> None:
 
 def run_options(args, out: str) -> dict:
     """The checked output options of ``shotcrete run`` (``output.run.options``)."""
-    from .run import options
+    from ..output.run import options
 
     return options(out, vtu=args.vtu, vtu_every_s=args.vtu_every, checkpoint_every_s=args.checkpoint_every,
                    view=args.view, view_every_s=args.view_every)
@@ -75,7 +75,7 @@ def add_render_parser(sub) -> None:
 
 
 def cmd_render(args) -> int:
-    from .render import COLOR_BY, frames_of, render_run
+    from ..output.render import COLOR_BY, frames_of, render_run
 
     d = Path(args.run_dir)
     frames_of(d / "vtu")  # a clear error before any work when there is no series

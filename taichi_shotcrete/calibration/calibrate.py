@@ -46,10 +46,10 @@ import numpy as np
 
 from ..config import package_data
 from ..errors import SettingError
-from .executor import Job, _write_json, run_jobs
-from .field import fitted_config, group_config, read_groups
-from .replicates import ci95
-from .settings import SprayConfig
+from ..batch.executor import Job, _write_json, run_jobs
+from ..batch.field import fitted_config, group_config, read_groups
+from ..batch.replicates import ci95
+from ..shotcrete.settings import SprayConfig
 
 RANGE_SCALE_MM = 10.0  # 10 mm of range weigh as much as 1 pp of rebound
 REBOUND_SCALE_PP = 1.0
@@ -242,7 +242,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     ``extra_jobs(fitted) -> list[Job]``: runs that depend on the final fit only (the loop's
     next signatures), run in one batch with the last round's check runs so that no worker
     idles while the slowest check run finishes; their results go to the store only."""
-    from .executor import run_spray
+    from ..batch.executor import run_spray
 
     fn = fn or run_spray
     out_dir = Path(out_dir)

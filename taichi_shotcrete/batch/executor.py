@@ -101,8 +101,8 @@ def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, ou
     from .. import runtime
 
     runtime.init(arch=arch, threads=1)
-    from .scene import SprayScene
-    from .settings import SprayConfig
+    from ..shotcrete.scene import SprayScene
+    from ..shotcrete.settings import SprayConfig
 
     names = SprayConfig.__dataclass_fields__
     conf = SprayConfig(**{k: (tuple(v) if k == "mortar_radius_mm" else v) for k, v in cfg.items() if k in names})
@@ -129,7 +129,7 @@ def run_spray_subprocess(cfg: dict, seed: int, arch: str, **extra) -> dict:
     with tempfile.TemporaryDirectory(prefix="shotcrete_job_") as d:
         job, out = Path(d) / "job.json", Path(d) / "result.json"
         job.write_text(json.dumps({"cfg": cfg, "seed": int(seed), "arch": arch, "extra": extra}, default=float))
-        p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.shotcrete.executor", str(job), str(out)],
+        p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.batch.executor", str(job), str(out)],
                            capture_output=True, text=True)
         if p.returncode != 0 or not out.exists():
             raise RuntimeError(f"spraying run (seed {seed}) failed with exit code {p.returncode}:\n{p.stderr[-4000:]}")
@@ -334,7 +334,7 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
 __all__ = ["Job", "connect_dask", "current_ledger", "ledger_cost", "record_runs", "run_jobs", "run_spray", "run_spray_subprocess"]
 
 
-if __name__ == "__main__":  # python -m taichi_shotcrete.shotcrete.executor JOB.json RESULT.json
+if __name__ == "__main__":  # python -m taichi_shotcrete.batch.executor JOB.json RESULT.json
     import sys
 
     spec = json.loads(Path(sys.argv[1]).read_text())

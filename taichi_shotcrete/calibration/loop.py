@@ -60,9 +60,9 @@ import numpy as np
 
 from ..errors import SettingError
 from .calibrate import DEFAULT_PARAMS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, calibrate
-from .executor import Job, current_ledger, ledger_cost, record_runs, run_jobs, stored_result
-from .field import fitted_config, group_config
-from .settings import SprayConfig
+from ..batch.executor import Job, current_ledger, ledger_cost, record_runs, run_jobs, stored_result
+from ..batch.field import fitted_config, group_config
+from ..shotcrete.settings import SprayConfig
 
 OUTPUTS = (("rebound_pct", "rebound_pp", REBOUND_SCALE_PP), ("spray_range_mm", "range_mm", RANGE_SCALE_MM))
 FACTORS = ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")
@@ -336,7 +336,7 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
     with - without as its signature; one run at both ends (off inside the range) the change
     from the low end to the high end, the secant over its plausible range, so an effect that
     acts only on one side of "off" is seen whichever side that is."""
-    from .executor import run_spray
+    from ..batch.executor import run_spray
 
     fn = fn or run_spray
     sig_jobs, sig_index, pjobs, sig_values = signature_jobs(groups, base, fitted, candidates, n_sig, arch, first_seed)
@@ -424,8 +424,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     must be for the loop to find it, from N synthetic residuals per case built on the measured
     signatures and seed spread (:mod:`.power`; no new runs): ``out_dir``/power.md, power.csv,
     power_exact.png, power_noisy.png and ``report.json`` "power"."""
-    from ..effects import CANDIDATES
-    from .executor import run_spray
+    from .candidates import CANDIDATES
+    from ..batch.executor import run_spray
 
     t_start = time.perf_counter()
     fn = fn or run_spray
@@ -773,8 +773,8 @@ def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | Non
     say which effect made it."""
     import csv
 
-    from ..effects import CANDIDATES
-    from .executor import run_spray
+    from .candidates import CANDIDATES
+    from ..batch.executor import run_spray
 
     fn = fn or run_spray
     settings = dict(settings or {})
@@ -858,8 +858,8 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     confusion.md, confusion.png and proof.json; returns the report."""
     import csv
 
-    from ..effects import CANDIDATES
-    from .executor import run_spray
+    from .candidates import CANDIDATES
+    from ..batch.executor import run_spray
 
     fn = fn or run_spray
     out_dir = Path(out_dir)

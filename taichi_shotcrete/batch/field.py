@@ -11,7 +11,7 @@ from pathlib import Path
 from ..config import package_data
 from ..errors import SettingError
 from .replicates import ci95
-from .settings import SprayConfig
+from ..shotcrete.settings import SprayConfig
 
 COLUMNS = ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "rebound_pct",
            "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "measured_rebound_pct",

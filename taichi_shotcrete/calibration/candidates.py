@@ -7,7 +7,7 @@ Every effect is off by default, so a run with default settings is the paper's mo
 
 Usage::
 
-    from taichi_shotcrete.effects import CANDIDATES
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
     for name, c in CANDIDATES.items():
         for setting, (lo, hi) in c.ranges.items():
             ...  # sweep cfg.with_settings({setting: value}) for value in [lo, hi]

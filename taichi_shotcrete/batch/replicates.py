@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .settings import SprayConfig
+from ..shotcrete.settings import SprayConfig
 
 FIGURES = ("rebound_pct", "spray_range_mm", "rebound_mortar_pct", "rebound_aggregate_pct",
            "mass_sprayed_kg", "mass_stuck_kg")

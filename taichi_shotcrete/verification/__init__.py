@@ -14,9 +14,9 @@ from typing import Callable
 
 import numpy as np
 
-from . import runtime
-from .materials import LinearContact, Material, MaterialTable
-from .walls import Cone, Plane
+from .. import runtime
+from ..materials import LinearContact, Material, MaterialTable
+from ..walls import Cone, Plane
 
 R = 2.5e-3  # [m] ball radius used by the single-contact cases
 RHO = 1500.0  # [kg/m^3]
@@ -56,7 +56,7 @@ def _table(contact: LinearContact, wall: LinearContact | None = None) -> Materia
 
 
 def _sim(table, domain=((-0.1, -0.1, -0.1), (0.1, 0.1, 0.1)), capacity=16, dt=None, **kw):
-    from .simulation import Simulation
+    from ..simulation import Simulation
 
     runtime.ensure_init()
     return Simulation(table, domain, capacity=capacity, dt=dt, **kw)
@@ -250,7 +250,7 @@ def case_rolling() -> CaseResult:
     mu, v0, g = 0.3, 0.3, 9.81
     table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=mu, beta=0.3, beta_s=0.3))
     sim = _sim(table, domain=((-0.2, -0.2, -0.2), (0.5, 0.2, 0.2)), dt=5e-6)
-    from .effects import Gravity
+    from ..effects import Gravity
 
     sim.add_force(Gravity((0, 0, -g)))
     m = RHO * 4 / 3 * math.pi * R**3
@@ -271,7 +271,7 @@ def case_coulomb() -> CaseResult:
     mu, v0, g = 0.3, 0.3, 9.81
     table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=mu, beta=0.0))
     sim = _sim(table, domain=((-0.2, -0.2, -0.2), (0.5, 0.2, 0.2)), dt=5e-6)
-    from .effects import Gravity
+    from ..effects import Gravity
 
     sim.add_force(Gravity((0, 0, -g)))
     m = RHO * 4 / 3 * math.pi * R**3
@@ -295,7 +295,7 @@ def case_coulomb() -> CaseResult:
 # ---------------------------------------------------------------- neighbour search
 def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int,
                serial: bool | None = None) -> CaseResult:
-    from .neighbor.brute import brute_force_pairs
+    from ..neighbor.brute import brute_force_pairs
 
     rng = np.random.default_rng(seed)
     r_small = 1e-3
@@ -362,8 +362,8 @@ CASES: dict[str, Callable[[], CaseResult]] = {
 
 def check_names(names: list[str] | None) -> list[str]:
     """The case names to run (all by default); an unknown one raises, naming the known ones."""
-    from .errors import SettingError
-    from .materials import did_you_mean
+    from ..errors import SettingError
+    from ..materials import did_you_mean
 
     names = names or list(CASES)
     for n in names:
@@ -384,7 +384,7 @@ COH = 1e6  # cohesion [Pa]
 
 def _bond_table(fa_deg: float = 0.0, kn_contact: float = KN, local_damping: float = 0.0,
                 ten: float = TEN, coh: float = COH):
-    from .materials import ParallelBond
+    from ..materials import ParallelBond
 
     mats = [Material("mortar", RHO, local_damping), Material("wall", RHO), Material("aggregate", 2500.0)]
     t = MaterialTable(mats)
@@ -558,7 +558,7 @@ def case_bond_freq() -> CaseResult:
 def case_bond_wall() -> CaseResult:
     """A mortar ball bonded under a ceiling holds against gravity (F̄n = -m g), and breaks off
     in tension when gravity is ramped past sigma_c A / m."""
-    from .effects import Gravity
+    from ..effects import Gravity
 
     sim = _sim(_bond_table(local_damping=0.7), capacity=2, dt=2e-6, max_bonds=2)
     grav = Gravity((0, 0, -9.81))

@@ -28,13 +28,13 @@ def _add_runtime(p: argparse.ArgumentParser) -> None:
 
 
 def _init(args) -> None:
-    from . import runtime
+    from .. import runtime
 
     runtime.init(arch=args.arch, precision=args.precision, threads=args.threads)
 
 
 def cmd_verify(args) -> int:
-    from .verification import check_names, run_cases
+    from ..verification import check_names, run_cases
 
     names = check_names(args.names)
     _init(args)
@@ -60,7 +60,7 @@ def cmd_verify(args) -> int:
 
 
 def _parse_sets(items: list[str]) -> dict:
-    from .errors import SettingError
+    from ..errors import SettingError
 
     out = {}
     for it in items or []:
@@ -75,25 +75,25 @@ def cmd_run(args) -> int:
     """One spray setting, N seeds: DIR/summary.json, DIR/settings.json, DIR/runs/*.json."""
     import os
 
-    from .shotcrete.replicates import run_seeds, summarize
+    from ..batch.replicates import run_seeds, summarize
 
     if args.scene not in ("spray",):
-        from .errors import SettingError
+        from ..errors import SettingError
 
         raise SettingError("SCENE", args.scene, "spray")
     if args.resume:  # continue a killed run with its stored settings (output/cli.py)
-        from .output.cli import apply_resume
+        from .output import apply_resume
 
         apply_resume(args)
     if args.seeds < 1:
-        from .errors import SettingError
+        from ..errors import SettingError
 
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
     cfg = getattr(args, "resume_cfg", None)  # set by --resume
     if cfg is None:
         cfg = _base_config(args)
     out = args.out or os.path.join("outputs", "run")
-    from .output.cli import run_options, stored
+    from .output import run_options, stored
 
     output = run_options(args, out)
     os.makedirs(out, exist_ok=True)
@@ -107,7 +107,7 @@ def cmd_run(args) -> int:
                      log=lambda m: print(m, file=sys.stderr, flush=True), frames=args.frames, output=output,
                      trace=args.trace)
     if args.trace:
-        from .output.trace import plot_traces
+        from ..output.trace import plot_traces
 
         csvs = sorted(Path(out, "trace").glob("seed_*.csv"))
         if csvs:
@@ -130,8 +130,8 @@ def cmd_field_test(args) -> int:
     """The 8 field groups: DIR/field_test.csv and DIR/field_test.png."""
     import os
 
-    from .errors import SettingError
-    from .shotcrete.field import run_field_test
+    from ..errors import SettingError
+    from ..batch.field import run_field_test
 
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
@@ -161,8 +161,8 @@ def _base_config(args):
 
 def _fit_params(args) -> list:
     """``--param`` specs (each setting once), or the calibration's default parameters."""
-    from .errors import SettingError
-    from .shotcrete.calibrate import DEFAULT_PARAMS, parse_param
+    from ..errors import SettingError
+    from ..calibration.calibrate import DEFAULT_PARAMS, parse_param
 
     params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
     names = [p.name for p in params]
@@ -179,15 +179,15 @@ def _base_points(args, params) -> int:
 
 def _preset_with_params(args):
     """The preset, then ``--params FILE`` ('calibrated-quick': the package's first fit)."""
-    from .shotcrete.settings import preset
+    from ..shotcrete.settings import preset
 
     cfg = preset("quick" if args.quick else "default")
     if getattr(args, "params", None):
-        from .shotcrete.calibrate import read_params_file
+        from ..calibration.calibrate import read_params_file
 
         path = args.params
         if path == "calibrated-quick":
-            from .config import package_data
+            from ..config import package_data
 
             path = package_data("calibrated_quick.toml")
         cfg = cfg.with_settings(read_params_file(path))
@@ -198,7 +198,7 @@ def _dask(args):
     addr = getattr(args, "dask", None)
     if not addr:
         return None
-    from .shotcrete.executor import connect_dask
+    from ..batch.executor import connect_dask
 
     client = connect_dask(addr)
     print(f"shotcrete: runs go to the Dask cluster at {client.scheduler.address} "
@@ -214,9 +214,9 @@ def cmd_calibrate(args) -> int:
     """Fit the model to measured data: DIR/report.json, report.md, fitted.toml, trials.csv."""
     import os
 
-    from .errors import SettingError
-    from .shotcrete.calibrate import calibrate
-    from .shotcrete.field import read_groups
+    from ..errors import SettingError
+    from ..calibration.calibrate import calibrate
+    from ..batch.field import read_groups
 
     groups = read_groups(args.data)
     params = _fit_params(args)
@@ -262,7 +262,7 @@ def cmd_sweep(args) -> int:
     """The paper's Table 7 / Table 8 studies: DIR/sweep_<study>.csv, .json, .md, .png."""
     import os
 
-    from .shotcrete.sweep import CLASSES, run_sweep
+    from ..batch.sweep import CLASSES, run_sweep
 
     base = _base_config(args)
     out = args.out or os.path.join("outputs", f"sweep_{args.study}")
@@ -293,9 +293,9 @@ def cmd_sweep(args) -> int:
 
 def _candidates(text: str | None) -> dict | None:
     """--candidates NAME[,NAME...]: the candidate effects a loop tries (None: all of them)."""
-    from .effects import CANDIDATES
-    from .errors import SettingError
-    from .materials import did_you_mean
+    from ..calibration.candidates import CANDIDATES
+    from ..errors import SettingError
+    from ..materials import did_you_mean
 
     if text is None:
         return None
@@ -310,9 +310,9 @@ def _candidates(text: str | None) -> dict | None:
 
 def _added(args, candidates: dict | None) -> list[str]:
     """--add NAME[,NAME...]: effects the loop adds whatever the ranking says (checked before any run)."""
-    from .effects import CANDIDATES
-    from .errors import SettingError
-    from .shotcrete.loop import check_added
+    from ..calibration.candidates import CANDIDATES
+    from ..errors import SettingError
+    from ..calibration.loop import check_added
 
     if args.add is None:
         return []
@@ -326,9 +326,9 @@ def cmd_loop(args) -> int:
     """Residual analysis: DIR/report.json, report.md, residuals.png, before_after.png."""
     import os
 
-    from .errors import SettingError
-    from .shotcrete.field import read_groups
-    from .shotcrete.loop import run_loop
+    from ..errors import SettingError
+    from ..batch.field import read_groups
+    from ..calibration.loop import run_loop
 
     groups = read_groups(args.data)
     params = _fit_params(args)
@@ -365,9 +365,9 @@ def cmd_loop(args) -> int:
 
 def cmd_synth(args) -> int:
     """Synthetic measured data from the simulator with an effect on (field-data schema)."""
-    from .errors import SettingError
-    from .shotcrete.field import read_groups
-    from .shotcrete.loop import synthesize
+    from ..errors import SettingError
+    from ..batch.field import read_groups
+    from ..calibration.loop import synthesize
 
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
@@ -387,9 +387,9 @@ def cmd_proof(args) -> int:
     import os
     from pathlib import Path
 
-    from .errors import SettingError
-    from .shotcrete.field import read_groups
-    from .shotcrete.loop import synthetic_proof
+    from ..errors import SettingError
+    from ..batch.field import read_groups
+    from ..calibration.loop import synthetic_proof
 
     groups = read_groups(args.data)
     params = _fit_params(args)
@@ -455,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--trace", action="store_true",
                    help="write each seed's figures over time (rebound, range, deposit speeds at every stuck "
                         "check) to OUT/trace/seed_K.csv and draw OUT/trace.png")
-    from .output.cli import add_render_parser, add_run_options
+    from .output import add_render_parser, add_run_options
 
     add_run_options(r)
     _add_runtime(r)
@@ -585,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
     import contextlib
     import os
 
-    from .errors import SettingError
+    from ..errors import SettingError
 
     args = build_parser().parse_args(argv)
     machine = getattr(args, "json", False)
