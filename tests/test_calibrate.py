@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from taichi_shotcrete.errors import SettingError
-from taichi_shotcrete.calibration.calibrate import (Param, Surrogate, calibrate, paper_mae, parse_param,
-                                                   regression_mae)
+from taichi_shotcrete.calibration.baselines import paper_mae, regression_mae
+from taichi_shotcrete.calibration.calibrate import calibrate
+from taichi_shotcrete.calibration.surrogate import Param, Surrogate, parse_param
 from taichi_shotcrete.batch.field import read_groups
 from taichi_shotcrete.shotcrete.settings import preset
 
@@ -171,7 +172,8 @@ def test_quick_calibration_cli_with_real_runs(tmp_path):
 
 
 def test_packaged_calibration_is_read_by_params():
-    from taichi_shotcrete.cli import _base_config, build_parser
+    from taichi_shotcrete.cli import build_parser
+    from taichi_shotcrete.cli.common import base_config as _base_config
 
     args = build_parser().parse_args(["run", "--quick", "--params", "calibrated-quick", "--set", "friction_scale=1.1"])
     cfg = _base_config(args)

@@ -12,7 +12,9 @@ import pytest
 
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.batch.field import read_groups
-from taichi_shotcrete.calibration.loop import rank_candidates, run_loop, synthesize, synthetic_proof
+from taichi_shotcrete.calibration.loop import run_loop
+from taichi_shotcrete.calibration.ranking import rank_candidates
+from taichi_shotcrete.calibration.synthetic import synthesize, synthetic_proof
 from taichi_shotcrete.shotcrete.settings import preset
 
 
@@ -171,7 +173,7 @@ def test_synthetic_proof_confusion_table(tmp_path):
 
 def test_loop_candidates_option():
     """--candidates picks the effects a loop tries; a misspelt name is refused before any run."""
-    from taichi_shotcrete.cli import _candidates
+    from taichi_shotcrete.cli.loop import _candidates
 
     assert _candidates(None) is None
     assert list(_candidates("itz, bond_on_impact")) == ["itz", "bond_on_impact"]
@@ -186,7 +188,7 @@ def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
     test and the ranking add nothing; the report says it was asked for."""
     from types import SimpleNamespace
 
-    from taichi_shotcrete.cli import _added
+    from taichi_shotcrete.cli.loop import _added
     from taichi_shotcrete.calibration.candidates import CANDIDATES
 
     data = make_data(tmp_path, None, noise=0.05)
@@ -306,7 +308,7 @@ def test_one_check_seed_leaves_the_seed_spread_unmeasured():
     weigh the residual against the measurement sd alone and call 1 pp of seed noise
     structure) is skipped and the F test on the factors decides.  With 3 seeds of 2 pp
     half-width the same residual's chi-square is run and small."""
-    from taichi_shotcrete.calibration.loop import structure
+    from taichi_shotcrete.calibration.residual import structure
 
     groups = read_groups()
     rng = np.random.default_rng(3)
@@ -389,7 +391,7 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
 
 def test_signature_values_run_both_ends_when_off_is_inside_the_range():
     from taichi_shotcrete.calibration.candidates import CANDIDATES
-    from taichi_shotcrete.calibration.loop import signature_values
+    from taichi_shotcrete.calibration.ranking import signature_values
 
     assert signature_values(CANDIDATES["cushion"]) == {"cushion_wall_bond_scale": (2.0, 0.2),
                                                        "cushion_wall_damping_scale": (1.5, 0.5)}
@@ -429,7 +431,7 @@ def test_structure_test_keeps_its_false_positive_rate_on_pure_noise():
     """Pure Gaussian noise at the structure test's own sigma, with sensitivities J of both outputs: beyond
     noise in about 12 % of trials (F test p < 0.05 on either output, chi-square p < 0.01).  Projecting J out
     with the calibration's weights instead of 1 / sigma gave 40 % here (41 % with the default preset's J)."""
-    from taichi_shotcrete.calibration.loop import structure
+    from taichi_shotcrete.calibration.residual import structure
 
     rng = np.random.default_rng(1)
     J = rng.normal(size=(16, 2))
@@ -466,7 +468,7 @@ def test_loop_power_trials_writes_the_estimate(tmp_path):
     rep = loop(tmp_path, data, power_trials=3, candidates={k: v for k, v in __import__(
         "taichi_shotcrete.calibration.candidates", fromlist=["CANDIDATES"]).CANDIDATES.items() if k in ("itz", "air_jet")})
     assert rep["power"]["trials"] == 3 and {r["true"] for r in rep["power"]["rows"]} == {"none", "itz", "air_jet"}
-    from taichi_shotcrete.calibration.loop import OUTPUTS
+    from taichi_shotcrete.calibration.residual import OUTPUTS
     st = rep["history"][0]["structure"]  # the power estimate's noise is the base structure test's own
     assert rep["power"]["sigma"] == pytest.approx([st[nm]["sigma"] for _, nm, _ in OUTPUTS], rel=1e-12)
     for f in ("power.md", "power.csv", "power_exact.png", "power_noisy.png"):
@@ -478,7 +480,7 @@ def test_loop_power_trials_writes_the_estimate(tmp_path):
 def test_ranking_in_sigma_units_is_the_ranking_of_rescaled_data():
     """sigma = (2 pp, 50 mm): the same as ranking data with the rebound / 2 and the range / 5 (so
     that 10 mm, the calibration's range unit, is one sigma) in the calibration's units."""
-    from taichi_shotcrete.calibration.loop import rank_units
+    from taichi_shotcrete.calibration.residual import rank_units
 
     rng = np.random.default_rng(8)
     groups = [dict(g) | {"rebound_pct": x[0], "spray_range_mm": x[1]}
@@ -500,7 +502,7 @@ def test_ranking_in_sigma_units_is_the_ranking_of_rescaled_data():
 def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
     """Data = minus a candidate's signature: with its amplitude free the fit takes -1 and explains
     everything; held >= 0 (its off is an end of its range) it explains nothing."""
-    from taichi_shotcrete.calibration.loop import _fit
+    from taichi_shotcrete.calibration.ranking import _fit
 
     A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
     r = np.array([1.0, -2.0, -1.0])
@@ -520,7 +522,7 @@ def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
 def test_structure_projects_by_generalised_least_squares():
     """residual_after_retuning = r - J x with x the least squares of (r / sigma) on (J / sigma), both in
     the calibration's stacked units (rebound pp, range / 10 mm), computed here independently."""
-    from taichi_shotcrete.calibration.loop import structure
+    from taichi_shotcrete.calibration.residual import structure
 
     rng = np.random.default_rng(11)
     J = rng.normal(size=(16, 2)) * 5.0

@@ -136,7 +136,7 @@ def run_spray_subprocess(cfg: dict, seed: int, arch: str, **extra) -> dict:
         return json.loads(out.read_text())
 
 
-def _write_json(path: Path, data: dict, indent: int | None = None) -> None:
+def write_json(path: Path, data: dict, indent: int | None = None) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename (never a torn file)."""
     tmp = path.with_suffix(".json.tmp")
     with open(tmp, "w") as f:
@@ -266,7 +266,7 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
 
         def finished(job: Job, res: dict, running: int) -> None:
             res = dict(res) | {"key": job.key, "tag": job.tag, "seed": job.seed, "model_revision": MODEL_REVISION}
-            _write_json(store / f"{stem(job)}.json", res)
+            write_json(store / f"{stem(job)}.json", res)
             results[job.key] = res
             done = len(results)
             el = time.perf_counter() - t0
@@ -338,4 +338,4 @@ if __name__ == "__main__":  # python -m taichi_shotcrete.batch.executor JOB.json
     import sys
 
     spec = json.loads(Path(sys.argv[1]).read_text())
-    _write_json(Path(sys.argv[2]), run_spray(spec["cfg"], spec["seed"], spec["arch"], **spec.get("extra", {})))
+    write_json(Path(sys.argv[2]), run_spray(spec["cfg"], spec["seed"], spec["arch"], **spec.get("extra", {})))

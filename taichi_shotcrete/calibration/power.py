@@ -49,7 +49,8 @@ def detection_power(groups: list[dict], J: np.ndarray, signatures: dict, seed_se
     of a group's check value (mean of ``check_seeds`` runs).  Returns {"rows": one per view,
     case and strength, "smallest_detected": view -> {candidate: smallest strength found in at
     least half the trials, or None}, "sigma", "signature_sd", and the settings}."""
-    from .loop import rank_candidates, structure
+    from .ranking import rank_candidates
+    from .residual import structure
 
     if trials < 1:
         raise ValueError("trials must be >= 1")
@@ -99,7 +100,7 @@ def detection_power(groups: list[dict], J: np.ndarray, signatures: dict, seed_se
 def write_power(power: dict, out_dir) -> None:
     """``out_dir``/power.csv, power.md and power_exact.png, power_noisy.png (share of trials
     selecting each candidate, per true case)."""
-    from .loop import _confusion_plot
+    from .report import _confusion_plot
 
     out_dir = Path(out_dir)
     rows, names = power["rows"], power["names"]

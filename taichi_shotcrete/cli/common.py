@@ -1,0 +1,130 @@
+"""What the subcommands share: the option table and the helper that adds options from it, the
+runtime options, ``--set`` parsing, the base configuration (preset, ``--params``, ``--set``),
+the calibration parameters, the Dask client and the log."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+#: Every option more than one subcommand has: flags and add_argument keywords (the help a
+#: subcommand words differently is given where it adds the option, ``add_options``).
+OPTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
+    "set": (("--set",), {"action": "append", "metavar": "KEY=VALUE",
+                         "help": "change a scene setting for all runs"}),
+    "params": (("--params",), {"default": None,
+                               "help": "calibrated settings, e.g. outputs/calibrate/fitted.toml"}),
+    "quick": (("--quick",), {"action": "store_true", "help": "small batch preset"}),
+    "out": (("--out",), {"default": None, "help": "output folder"}),
+    "seeds": (("--seeds",), {"type": int, "default": 3, "help": "replicates per point (default 3)"}),
+    "check_seeds": (("--check-seeds",), {"type": int, "default": None,
+                                         "help": "seeds of the check runs (3; quick 2)"}),
+    "data": (("--data",), {"default": None,
+                           "help": "CSV in the field-test schema (default: the paper's Table 3)"}),
+    "param": (("--param",), {"action": "append", "metavar": "NAME=LO:HI[:log|lin]",
+                             "help": "base parameters to fit"}),
+    "points": (("--points",), {"type": int, "default": None, "help": "design points of the base calibration"}),
+    "store": (("--store",), {"default": None,
+                             "help": "folder of stored runs (default OUT/runs; share it with calibrate)"}),
+    "workers": (("--workers",), {"type": int, "default": 2, "help": "parallel runs in the local pool (default 2)"}),
+    "dask": (("--dask",), {"default": None, "metavar": "ADDRESS",
+                           "help": "run on an existing Dask cluster: scheduler address (tcp://host:8786) or "
+                                   "scheduler file"}),
+    "arch": (("--arch",), {"default": "cpu", "choices": ["cpu", "cuda", "gpu", "vulkan"],
+                           "help": "Taichi backend (default cpu)"}),
+    "threads": (("--threads",), {"type": int, "default": None, "help": "CPU threads (default: all cores)"}),
+    "precision": (("--precision",), {"default": "f64", "choices": ["f32", "f64"], "help": "real type (default f64)"}),
+}
+
+#: the option groups: a batch of runs, the Taichi runtime, a base calibration (loop, proof)
+BATCH = ("workers", "dask")
+RUNTIME = ("arch", "threads", "precision")
+BASE_FIT = ("data", "param", "points", "store", "params", "set")
+
+
+def add_options(p: argparse.ArgumentParser, *names: str, **help_or_kw) -> None:
+    """Add the options ``names`` of :data:`OPTIONS` to ``p``.  A keyword named like an option
+    gives its help (a string) or keywords that replace the table's (a dict)."""
+    for name in names:
+        flags, kw = OPTIONS[name]
+        over = help_or_kw.get(name)
+        kw = kw | ({"help": over} if isinstance(over, str) else (over or {}))
+        p.add_argument(*flags, **kw)
+    unknown = set(help_or_kw) - set(names)
+    if unknown:
+        raise TypeError(f"add_options: help for options not added: {sorted(unknown)}")
+
+
+def init_runtime(args) -> None:
+    from .. import runtime
+
+    runtime.init(arch=args.arch, precision=args.precision, threads=args.threads)
+
+
+def parse_sets(items: list[str]) -> dict:
+    from ..errors import SettingError
+
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise SettingError("--set", it, "key=value, e.g. spray_distance_m=0.8")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def base_config(args):
+    """The preset, then ``--params FILE`` (a calibration's fitted.toml), then ``--set``."""
+    return preset_with_params(args).with_settings(parse_sets(args.set))
+
+
+def fit_params(args) -> list:
+    """``--param`` specs (each setting once), or the calibration's default parameters."""
+    from ..errors import SettingError
+    from ..calibration.surrogate import DEFAULT_PARAMS, parse_param
+
+    params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
+    names = [p.name for p in params]
+    if len(set(names)) != len(names):
+        raise SettingError("--param", ", ".join(names), "each setting once")
+    return params
+
+
+def base_points(args, params) -> int:
+    """Design points of a base calibration run by ``loop`` and ``proof`` (the same design, so
+    a proof tests the loop's own procedure and shares its stored runs)."""
+    return args.points or (len(params) + 6 if args.quick else 4 * len(params) + 4)
+
+
+def preset_with_params(args):
+    """The preset, then ``--params FILE`` ('calibrated-quick': the package's first fit)."""
+    from ..shotcrete.settings import preset
+
+    cfg = preset("quick" if args.quick else "default")
+    if getattr(args, "params", None):
+        from ..calibration.calibrate import read_params_file
+
+        path = args.params
+        if path == "calibrated-quick":
+            from ..config import package_data
+
+            path = package_data("calibrated_quick.toml")
+        cfg = cfg.with_settings(read_params_file(path))
+    return cfg
+
+
+def dask_client(args):
+    addr = getattr(args, "dask", None)
+    if not addr:
+        return None
+    from ..batch.executor import connect_dask
+
+    client = connect_dask(addr)
+    print(f"shotcrete: runs go to the Dask cluster at {client.scheduler.address} "
+          f"({len(client.scheduler_info().get('workers', {}))} worker(s))", file=sys.stderr, flush=True)
+    return client
+
+
+def log(m: str) -> None:
+    print(m, file=sys.stderr, flush=True)
