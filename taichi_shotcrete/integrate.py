@@ -34,3 +34,52 @@ def local_damping(force, vel, alpha):
         for c in ti.static(range(3)):
             out[c] = force[c] - alpha * ti.abs(force[c]) * sign0(vel[c])
     return out
+
+
+@ti.func
+def advance(sim: ti.template(), i):
+    """One step of slot i of ``sim`` (a :class:`~taichi_shotcrete.simulation.Simulation`): the
+    forces of this step are complete.
+
+    For i below the number of walls, the wall's accumulated force is published
+    (``wall_force``) and the wall moves with its velocity.  An active particle that is not
+    fixed gets the damped force and torque (its material's local damping, or its own
+    ``alpha_p`` >= 0), then moves; one that has left the domain box is removed and counted
+    with its mass; one that has travelled more than half the skin from its position at the
+    last list build, relative to the lists' common drift (``neighbor/grid.py``), asks for a
+    rebuild.  Force and torque are cleared for the next step.
+    """
+    st = sim.state
+    dt = sim.dt[None]
+    lo = sim.lo[None]
+    hi = sim.hi[None]
+    half = 0.5 * sim.nbr.skin[None]
+    nw = sim.walls.count[None]
+    if i < nw:
+        sim.wall_force[i] = sim.wall_acc[i]
+        sim.wall_acc[i] = ti.Vector([0.0, 0.0, 0.0])
+        sim.walls.translate(i, dt)
+    if i < st.n_used[None] and st.active[i] != 0:
+        if st.fixed[i] == 0:
+            alpha = sim.tables.local_damping[st.mat[i]]
+            if st.alpha_p[i] >= 0.0:  # a per-particle value (the scene's deposit damping)
+                alpha = st.alpha_p[i]
+            F = local_damping(st.f[i], st.v[i], alpha)
+            T = local_damping(st.t[i], st.w[i], alpha)
+            st.v[i] += F / st.m[i] * dt
+            st.w[i] += T / st.inertia[i] * dt
+        st.x[i] += st.v[i] * dt
+        p = st.x[i]
+        if (p < lo).any() or (p > hi).any():
+            st.active[i] = 0
+            sim.removed_n[None] += 1
+            sim.removed_m[None] += st.m[i]
+        else:
+            # travel relative to the common drift since the build; tau counts the time since
+            # the build up to the start of this step
+            ref = sim.nbr.x_build[i] + sim.nbr.drift[None] * (sim.nbr.tau[None] + dt)
+            if (p - ref).norm_sqr() > half * half:
+                sim.rebuild[None] = 1
+    if i < st.n_used[None]:
+        st.f[i] = ti.Vector([0.0, 0.0, 0.0])
+        st.t[i] = ti.Vector([0.0, 0.0, 0.0])

@@ -246,7 +246,7 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
         # velocities, as one process would compute it, instead of from this rank's particles
         inside = ~((x0 < sim.lo_host).any(1) | (x0 > sim.hi_host).any(1))
         drift = NeighborSearch.drift_of(v0, inside)
-        sim.external_drift = drift
+        sim.set_list_drift(drift)
         sim.prepare()
         dt = float(sim.dt[None])
         regroups = 1

@@ -201,7 +201,7 @@ class RollRig:
         sim.push_parameters()
         sim.state.clear()
         sim.add_particles(x, self.R, "ball", v=v, w=w)
-        sim.hist_w.fill(0.0)
+        sim.contact_loops.hist_w.fill(0.0)
         if sim.nbr is not None:
             sim.nbr.hist.fill(0.0)
 
@@ -338,9 +338,9 @@ def test_cushion_and_rolling_reach_the_contact_table(base_scene):
             assert t.bond(ix(a), ix(b)) == t0.bond(ix(a), ix(b))
         assert t.pair(ix(a), ix("nozzle")) == t0.pair(ix(a), ix("nozzle"))
     # ... and the Taichi fields the step reads
-    mur = s.sim.p_mur.to_numpy()
-    bn = s.sim.p_bn.to_numpy()
-    ten = s.sim.pb_ten.to_numpy()
+    mur = s.sim.tables.rolling_friction.to_numpy()
+    bn = s.sim.tables.beta.to_numpy()
+    ten = s.sim.bond_store.ten.to_numpy()
     assert mur[ix("mortar"), ix("aggregate")] == 0.1 and mur[ix("mortar"), ix("nozzle")] == 0.0
     assert bn[ix("aggregate"), ix("wall")] == 0.5 * t0.pair(ix("aggregate"), ix("wall")).beta
     assert ten[ix("mortar"), ix("wall")] == 0.25 * mw0.ten
@@ -356,7 +356,7 @@ def test_itz_scales_only_the_aggregate_mortar_bond(base_scene):
     assert (am.kn, am.ks, am.lam) == (am0.kn, am0.ks, am0.lam)
     for a, b in (("mortar", "mortar"), ("mortar", "wall")):
         assert t.bond(ix(a), ix(b)) == t0.bond(ix(a), ix(b))
-    ten = s.sim.pb_ten.to_numpy()  # the Taichi field the bond law reads, both orders of the pair
+    ten = s.sim.bond_store.ten.to_numpy()  # the Taichi field the bond law reads, both orders of the pair
     assert ten[ix("aggregate"), ix("mortar")] == ten[ix("mortar"), ix("aggregate")] == 0.3 * am0.ten
     assert ten[ix("mortar"), ix("mortar")] == t0.bond(ix("mortar"), ix("mortar")).ten
 
@@ -384,9 +384,9 @@ def test_itz_bond_breaks_at_the_scaled_strength(base_scene):
     dt = float(sim.dt[None])
     peak = 0.0
     for _ in range(200000):
-        if int(sim.b_state[0, 0]) != 1:
+        if int(sim.bond_store.status[0, 0]) != 1:
             break
-        peak = max(peak, -float(sim.b_fn[0, 0]))
+        peak = max(peak, -float(sim.bond_store.fn[0, 0]))
         sim.step(1)
     assert sim.bond_counts()["broken_tension"] == 1
     inc = bp.kn * area * udot * dt

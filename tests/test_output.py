@@ -190,7 +190,7 @@ def test_checkpoint_restores_every_field(spray, tmp_path):
     np.testing.assert_array_equal(scene._stuck_since, since)
     for k, f in checkpoint.fields(scene.sim).items():
         np.testing.assert_array_equal(f.to_numpy(), before[k], err_msg=k)
-    assert {"sim:hist_w", "nbr:hist", "nbr:x_build", "nbr.fine:count", "state:x", "sim:b_fn"} <= set(before)
+    assert {"contacts:hist_w", "nbr:hist", "nbr:x_build", "nbr.fine:count", "state:x", "bonds:fn"} <= set(before)
     assert info["bytes"] > 0
     other = _cfg().with_settings({"speed_m_s": "25"})
     from taichi_shotcrete.shotcrete.scene import SprayScene

@@ -252,10 +252,10 @@ def test_rest_and_deposit_local_damping(tmp_path):
     sc.relax()
     sc.launch()
     k = sc.table.index("mortar"), sc.table.index("aggregate")
-    assert [float(sc.sim.alpha[i]) for i in k] == [0.0, 0.0]  # the jet is launched undamped
+    assert [float(sc.sim.tables.local_damping[i]) for i in k] == [0.0, 0.0]  # the jet is launched undamped
     out = sc.run(trace_csv=str(tmp_path / "trace.csv"))
     assert out["arrived_s"] is not None
-    assert [float(sc.sim.alpha[i]) for i in k] == pytest.approx([0.7, 0.7])
+    assert [float(sc.sim.tables.local_damping[i]) for i in k] == pytest.approx([0.7, 0.7])
     # the trace (shotcrete run --trace): its last row is the state the run measured at its stop
     from taichi_shotcrete.output.trace import plot_traces, read_trace
     from taichi_shotcrete.shotcrete.scene import TRACE_COLUMNS

@@ -1,10 +1,23 @@
-"""Contact laws, one file each, as pure ``@ti.func`` functions.
+"""Contact laws and the loops that apply them.
 
-* :mod:`.linear` -- PFC ``linear`` (springs, slider, dashpots).
+* :mod:`.linear` -- PFC ``linear`` (springs, slider, dashpots): the law of every contact;
+* :mod:`.parallel_bond` -- the linear parallel bond (Potyondy & Cundall 2004);
+* :mod:`.rolling` -- rolling resistance (constant directional torque), a contact term;
+* :mod:`.tables` -- the material table's numbers in fields, per material pair;
+* :mod:`.pairs` -- the particle-particle and particle-wall loops, written once;
+* :mod:`.bonds` -- the bond store: slots, formation, the bond loop.
+
+A contact term adds to the linear law's force and torques on the contacts where it acts.
+Adding one: a file with its law and a class built from (state, tables, wall_acc) with
+``needed(materials)``, ``pair(...)`` and ``wall(...)`` (``rolling.py`` is the example), one
+line in ``TERMS``, and its test.
 """
 
 from .linear import linear_force, rotate_into_plane, stiffness
+from .rolling import RollingResistance, rolling_torque
 
-LAWS = {"linear": linear_force}
+#: optional contact terms by name: a simulation compiles in those its material table needs
+#: (``Simulation(..., terms=...)`` overrides)
+TERMS = {"rolling": RollingResistance}
 
-__all__ = ["LAWS", "linear_force", "rotate_into_plane", "stiffness"]
+__all__ = ["TERMS", "RollingResistance", "linear_force", "rolling_torque", "rotate_into_plane", "stiffness"]

@@ -91,33 +91,3 @@ def linear_force(gap, n, vrel, fs_old, kn, ks, mu, beta_n, beta_s, no_tension, m
     elif beta_s > 0.0:
         fs_total = fs + 2.0 * beta_s * ti.sqrt(m_c * ks) * vt
     return -fn * n + fs_total, fs, fn
-
-
-@ti.func
-def rolling_torque(n, w_rel, mu_r, r_eff, fn, inv_inertia_sum, dt):
-    """Rolling resistance, constant directional torque ("CDT"), on piece A [N m].
-
-    ``M_r = -mu_r R_eff F_n w_r / |w_r|`` with w_r the rolling part of the relative angular
-    velocity w_rel = w_A - w_B (its component along the normal, twisting, removed),
-    R_eff = R_A R_B / (R_A + R_B) (ball-wall: R_ball) and F_n the elastic normal force
-    kn (-g) >= 0 (the force that also bounds Coulomb friction).  Piece B gets -M_r.
-    Source: Ai, Chen, Rotter & Ooi (2011), Powder Technol. 206, 269, "model A" eq. (8);
-    LIGGGHTS ``rolling_friction cdt``.
-
-    Cap: the torque alone changes w_rel by M dt (1/I_A + 1/I_B) in one step, so its magnitude
-    is limited to |w_r| / (dt (1/I_A + 1/I_B)) (``inv_inertia_sum`` = 1/I_A + 1/I_B; ball-wall:
-    1/I_ball).  The torque then brings the relative rolling to zero within a step at most and
-    never reverses it: no chatter about zero spin once a ball has stopped rolling.
-
-    Args:
-        n: unit contact normal; w_rel: w_A - w_B [rad/s]; mu_r: rolling friction [-];
-        r_eff: effective radius [m]; fn: normal force [N]; inv_inertia_sum [1/(kg m^2)];
-        dt: time step [s].
-    """
-    out = ti.Vector([0.0, 0.0, 0.0])
-    wr = w_rel - w_rel.dot(n) * n
-    wm = wr.norm()
-    if wm > 0.0 and fn > 0.0:
-        m = ti.min(mu_r * r_eff * fn, wm / (inv_inertia_sum * dt))
-        out = -m / wm * wr
-    return out

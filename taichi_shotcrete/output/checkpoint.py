@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import SettingError
 
-FORMAT = 1
+FORMAT = 2  # 2: the simulation's fields under their owners (tables, contacts, bonds, checks)
 
 
 def _is_field(v) -> bool:
@@ -42,7 +42,10 @@ def _is_field(v) -> bool:
 
 def owners(sim) -> dict[str, object]:
     """The objects whose Taichi fields make up the state, by a stable name."""
-    out: dict[str, object] = {"sim": sim, "state": sim.state, "walls": sim.walls}
+    out: dict[str, object] = {"sim": sim, "state": sim.state, "walls": sim.walls, "tables": sim.tables,
+                              "contacts": sim.contact_loops, "checks": sim.checks}
+    if sim.bond_store is not None:
+        out["bonds"] = sim.bond_store
     if sim.nbr is not None:
         out["nbr"] = sim.nbr
         for lvl in ("fine", "coarse"):
@@ -55,11 +58,13 @@ def owners(sim) -> dict[str, object]:
 
 
 def fields(sim) -> dict[str, object]:
-    """Every Taichi field of :func:`owners`, as ``owner:attribute`` -> field."""
-    out = {}
+    """Every Taichi field of :func:`owners`, as ``owner:attribute`` -> field (a field two
+    owners hold, such as the walls' force accumulator, under the first owner only)."""
+    out, seen = {}, set()
     for oname, obj in owners(sim).items():
         for attr, v in sorted(vars(obj).items()):
-            if _is_field(v):
+            if _is_field(v) and id(v) not in seen:
+                seen.add(id(v))
                 out[f"{oname}:{attr}"] = v
     return out
 

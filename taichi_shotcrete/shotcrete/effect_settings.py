@@ -1,7 +1,7 @@
 """How the scene applies the candidate effects of issue 7 (all off by default).
 
 The settings are in :class:`~.settings.SprayConfig` (block "candidate effects (issue 7)");
-the registry of them is :data:`taichi_shotcrete.effects.CANDIDATES`.  Each function here is
+the registry of them is :data:`taichi_shotcrete.calibration.candidates.CANDIDATES`.  Each function here is
 the identity at the default settings, so a default run is the paper's model.
 
 * Air jet (``air_jet_speed_m_s``, ``air_jet_core_B``, ``air_jet_spread``, ``air_drag_still``):

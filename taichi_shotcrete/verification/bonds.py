@@ -51,10 +51,10 @@ def _load_until_break(sim, max_steps: int):
     """Step until the bond breaks; returns the last intact bond record and steps taken."""
     last = None
     for k in range(max_steps):
-        if int(sim.b_state[0, 0]) != 1:  # particle 0 owns the pair's only bond
+        if int(sim.bond_store.status[0, 0]) != 1:  # particle 0 owns the pair's only bond
             return last, k
-        last = {"fn": float(sim.b_fn[0, 0]), "fs": np.array(sim.b_fs[0, 0].to_numpy()),
-                "mt": float(sim.b_mt[0, 0]), "mb": np.array(sim.b_mb[0, 0].to_numpy())}
+        last = {"fn": float(sim.bond_store.fn[0, 0]), "fs": np.array(sim.bond_store.fs[0, 0].to_numpy()),
+                "mt": float(sim.bond_store.mt[0, 0]), "mb": np.array(sim.bond_store.mb[0, 0].to_numpy())}
         sim.step(1)
     return last, max_steps
 

@@ -1,0 +1,179 @@
+"""The time step's bound and the host's run-time checks.
+
+* :func:`critical_dt`: PFC's estimate of the critical time step from the stiffest pair each
+  particle's material has (bonds included), before the run;
+* :class:`StateChecks`: every ``check_every`` steps, NaN/inf in positions and velocities, and
+  the time step against the stability limit of each particle with the contacts and bonds it
+  has now; both raise a :class:`~taichi_shotcrete.errors.SimulationError` naming the setting.
+"""
+
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from .contact.linear import stiffness
+from .errors import SimulationError
+
+
+def critical_dt(materials, state) -> tuple[float, int]:
+    """PFC-style critical time step estimate and the particle that sets it.
+
+    dt_crit = min_i f_i min( sqrt(m_i / kn_i), sqrt(I_i / (ks_i R_i^2)) ), with kn_i, ks_i the
+    stiffest pair the particle's material has (a bond adds k̄n Ā, k̄s Ā, and k̄n Ī against
+    bending), and f = sqrt(1 + beta^2) - beta the dashpot correction (PFC divides the
+    stiffness by f^2).  (inf, -1) with no particle.
+    """
+    n = state.count
+    if n == 0:
+        return math.inf, -1
+    m = state.m.to_numpy()[:n]
+    rr = state.r.to_numpy()[:n]
+    inertia = state.inertia.to_numpy()[:n]
+    mat = state.mat.to_numpy()[:n]
+    act = state.active.to_numpy()[:n]
+    best, who = math.inf, -1
+    nm = len(materials.materials)
+    for a in sorted(set(mat[act != 0].tolist())):
+        sel = np.flatnonzero((mat == a) & (act != 0))
+        kn = np.zeros(len(sel))
+        ks = np.zeros(len(sel))
+        beta = 0.0
+        for b in range(nm):
+            if not materials.has_pair(a, b):
+                continue
+            p = materials.pair(a, b)
+            if p.emod > 0:
+                kn_b = math.pi * rr[sel] * p.emod  # ball-wall form, the stiffest
+                ks_b = kn_b / p.kratio
+            else:
+                kn_b = np.full(len(sel), p.kn)
+                ks_b = np.full(len(sel), p.ks)
+            bond = materials.bond(a, b)
+            if bond is not None:
+                area = math.pi * (bond.lam * rr[sel]) ** 2
+                kn_b = kn_b + bond.kn * area
+                ks_b = ks_b + bond.ks * area
+                # rotation against bending: I / (k̄n Ī) expressed as an equivalent ks R^2
+                ib = 0.25 * math.pi * (bond.lam * rr[sel]) ** 4
+                ks_b = np.maximum(ks_b, bond.kn * ib / rr[sel] ** 2)
+            kn = np.maximum(kn, kn_b)
+            ks = np.maximum(ks, ks_b)
+            beta = max(beta, p.beta, p.beta_s)
+        f = math.sqrt(1 + beta * beta) - beta
+        with np.errstate(divide="ignore"):
+            dtt = np.where(kn > 0, np.sqrt(m[sel] / np.where(kn > 0, kn, 1)), np.inf)
+            dtr = np.where(ks > 0, np.sqrt(inertia[sel] / np.where(ks > 0, ks * rr[sel] ** 2, 1)), np.inf)
+        d = f * np.minimum(dtt, dtr)
+        k = int(np.argmin(d))
+        if d[k] < best:
+            best, who = float(d[k]), int(sel[k])
+    return best, who
+
+
+@ti.data_oriented
+class StateChecks:
+    """The host's checks of a running simulation (module docstring).
+
+    Args:
+        state, walls, tables: the particles, walls and pair tables.
+        bonds: the bond store, or None.
+    The neighbour lists are set with :meth:`attach` before the first check.
+    """
+
+    def __init__(self, state, walls, tables, bonds, capacity: int, real) -> None:
+        self.state = state
+        self.walls = walls
+        self.tables = tables
+        self.bonds = bonds
+        self.has_bonds = bonds is not None
+        self.bad = ti.field(ti.i32, ())
+        self.ksum = ti.field(real, capacity)  # total normal stiffness of each particle's contacts [N/m]
+        self.n_contacts = ti.field(ti.i32, (2,))
+        self.nbr = None
+
+    def attach(self, nbr) -> None:
+        self.nbr = nbr
+
+    @ti.kernel
+    def scan(self) -> ti.i32:
+        """Index of the first particle with a non-finite x, v or w (-1 if none); fills ``ksum``
+        and ``n_contacts`` (particle-particle, particle-wall overlaps)."""
+        st = self.state
+        tb = self.tables
+        nbr = self.nbr
+        self.bad[None] = 2147483647
+        self.n_contacts[0] = 0
+        self.n_contacts[1] = 0
+        for i in range(st.n_used[None]):
+            self.ksum[i] = 0.0
+        for i in range(st.n_used[None]):
+            if st.active[i] != 0:
+                ok = True
+                for c in ti.static(range(3)):
+                    for a in ti.static([st.x[i][c], st.v[i][c], st.w[i][c]]):
+                        if ti.math.isnan(a) or ti.math.isinf(a):
+                            ok = False
+                if not ok:
+                    ti.atomic_min(self.bad[None], i)
+        for i in range(st.n_used[None]):
+            if st.active[i] != 0:
+                ai = st.mat[i]
+                for k in range(nbr.nbr_n[i]):
+                    j = nbr.nbr[i, k]
+                    gap = (st.x[j] - st.x[i]).norm() - st.r[i] - st.r[j]
+                    if st.active[j] != 0 and gap < 0.0:
+                        aj = st.mat[j]
+                        kn, ks = stiffness(tb.kn[ai, aj], tb.ks[ai, aj], tb.emod[ai, aj], tb.kratio[ai, aj],
+                                           st.r[i], st.r[j], False)
+                        self.ksum[i] += kn
+                        self.ksum[j] += kn
+                        self.n_contacts[0] += 1
+                for w in range(self.walls.count[None]):
+                    sd, n, q = self.walls.surface(w, st.x[i])
+                    if sd - st.r[i] < 0.0:
+                        aw = self.walls.mat[w]
+                        kn, ks = stiffness(tb.kn[ai, aw], tb.ks[ai, aw], tb.emod[ai, aw], tb.kratio[ai, aw],
+                                           st.r[i], st.r[i], True)
+                        self.ksum[i] += kn
+                        self.n_contacts[1] += 1
+                if ti.static(self.has_bonds):
+                    self.bonds.add_stiffness(i, self.ksum)
+        out = -1
+        if self.bad[None] != 2147483647:
+            out = self.bad[None]
+        return out
+
+    def check(self, steps: int, time: float, dt: float) -> None:
+        """NaN/inf and dt against the contacts' total stiffness; raises on either.
+
+        The stability limit of the central-difference scheme for a particle against the
+        contacts it has is dt < 2 sqrt(m / sum kn); above it the run raises.
+        """
+        bad = self.scan()
+        st = self.state
+        if bad >= 0:
+            raise SimulationError(
+                f"step {steps} (t = {time:.6g} s): particle {bad} has a non-finite "
+                f"position or velocity (x = {tuple(st.x[bad])}); lower setting 'dt' "
+                f"(now {dt:.4g} s) or check the contact parameters"
+            )
+        n = st.count
+        ks = self.ksum.to_numpy()[:n]
+        if ks.max(initial=0.0) > 0:
+            m = st.m.to_numpy()[:n]
+            with np.errstate(divide="ignore"):
+                lim = np.where(ks > 0, 2.0 * np.sqrt(m / np.where(ks > 0, ks, 1.0)), np.inf)
+            i = int(np.argmin(lim))
+            if dt > lim[i]:
+                raise SimulationError(
+                    f"step {steps} (t = {time:.6g} s): setting 'dt' = {dt:.4g} s "
+                    f"exceeds the stability limit {lim[i]:.4g} s of particle {i} against its "
+                    f"contacts (total stiffness {ks[i]:.4g} N/m); lower 'dt'"
+                )
+
+    def contacts(self) -> tuple[int, int]:
+        """(particle-particle overlaps, particle-wall overlaps) now."""
+        self.scan()
+        return int(self.n_contacts[0]), int(self.n_contacts[1])

@@ -1,0 +1,304 @@
+"""The bond store: parallel-bond parameters per material pair, bond slots per particle, how
+bonds form, the bond loop, installation and counts.
+
+The law is ``contact/parallel_bond.py`` (Potyondy & Cundall 2004, ``docs/physics.md`` §2).
+
+Storage.  Each bond is kept by its owner particle in one of ``max_bonds`` slots (checked:
+a particle that needs more raises naming the setting).  A slot holds the partner (a particle
+index j >= 0, or -(w + 1) for wall w), its status (``INTACT``, ``BROKEN_TENSION``,
+``BROKEN_SHEAR``) and the bond's force and moments on the partner: F̄n [N], F̄s [N],
+M̄t [N m], M̄b [N m].
+
+Table.  One field per :class:`~taichi_shotcrete.materials.ParallelBond` attribute, indexed
+``[material_a, material_b]``: ``kn``, ``ks`` [Pa/m], ``ten``, ``coh`` [Pa], ``lam`` [-],
+``mcf`` [-], ``form_on_contact`` (0/1), and ``tan_fa`` = tan(``fa_deg``) [-]; ``on`` is 1 for
+a pair that bonds.
+
+Formation.  A bond forms (forces from zero) when a pair whose ``form_on_contact`` is 1 is
+in contact and both particles are ``bondable`` (``ParticleState.bondable``; a wall always
+is), unless the owner already has a slot with that partner (intact, or broken and still
+touching), or by :meth:`BondStore.install` (PFC ``bond gap``).  A broken bond is forgotten
+once its pieces separate.
+"""
+
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from ..errors import SimulationError
+from ..materials import MaterialTable
+from .parallel_bond import (BROKEN_SHEAR, BROKEN_TENSION, INTACT, bond_failure, bond_geometry, bond_stresses,
+                            bond_update)
+
+#: the table's fields that come straight from ``ParallelBond`` attributes of the same name
+TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf")
+
+
+@ti.data_oriented
+class BondStore:
+    """Bond parameters, slots and loops for ``capacity`` particles (module docstring).
+
+    Args:
+        state: the particles (:class:`~taichi_shotcrete.state.ParticleState`).
+        walls: the walls (:class:`~taichi_shotcrete.walls.WallSet`).
+        wall_acc: the walls' force accumulators ((walls, 3) field): a particle-wall bond adds
+            its force on the wall there.
+        max_bonds: slots per owner particle (>= 1).
+        n_mat: materials of the pair table.
+    """
+
+    def __init__(self, state, walls, wall_acc, capacity: int, max_bonds: int, n_mat: int, real) -> None:
+        self.state = state
+        self.walls = walls
+        self.wall_acc = wall_acc
+        self.max_bonds = max_bonds
+        self.n_mat = n_mat
+        for k in (*TABLE_KEYS, "tan_fa"):
+            setattr(self, k, ti.field(real, (n_mat, n_mat)))
+        self.on = ti.field(ti.i32, (n_mat, n_mat))
+        self.form_on_contact = ti.field(ti.i32, (n_mat, n_mat))
+        nb = max(max_bonds, 1)
+        self.n_used = ti.field(ti.i32, capacity)
+        self.partner = ti.field(ti.i32, (capacity, nb))
+        self.status = ti.field(ti.i32, (capacity, nb))
+        self.fn = ti.field(real, (capacity, nb))
+        self.fs = ti.Vector.field(3, real, (capacity, nb))
+        self.mt = ti.field(real, (capacity, nb))
+        self.mb = ti.Vector.field(3, real, (capacity, nb))
+        self.need = ti.field(ti.i32, ())
+        self.worst = ti.field(ti.i32, ())
+        self.formed = ti.field(ti.i32, ())
+        self.broken = ti.field(ti.i32, (4,))
+        self.intact = ti.field(ti.i32, ())
+
+    # ------------------------------------------------------------------ table
+    def push(self, materials: MaterialTable, np_real) -> None:
+        """Copy the material table's bond parameters in (no recompilation)."""
+        M = self.n_mat
+        pb = {k: np.zeros((M, M), dtype=np_real) for k in (*TABLE_KEYS, "tan_fa")}
+        on = np.zeros((M, M), dtype=np.int32)
+        form = np.zeros((M, M), dtype=np.int32)
+        nm = len(materials.materials)
+        for i in range(nm):
+            for j in range(nm):
+                b = materials.bond(i, j)
+                if b is None:
+                    continue
+                on[i, j] = 1
+                form[i, j] = int(b.form_on_contact)
+                for k in TABLE_KEYS:
+                    pb[k][i, j] = getattr(b, k)
+                pb["tan_fa"][i, j] = math.tan(math.radians(b.fa_deg))
+        for k, arr in pb.items():
+            getattr(self, k).from_numpy(arr)
+        self.on.from_numpy(on)
+        self.form_on_contact.from_numpy(form)
+
+    # ------------------------------------------------------------------ formation
+    @ti.func
+    def on_contact(self, i, j, ai, aj):
+        """A contact of owner i with partner j (particle, or -(w+1) for wall w) of materials
+        ai, aj: bond them if the pair forms bonds on contact."""
+        if self.form_on_contact[ai, aj] != 0:
+            self.form(i, j)
+
+    @ti.func
+    def form(self, i, j):
+        """Give owner i a bond with partner j unless it has one (intact, or broken and still
+        touching) or either is not ``bondable``.  Forces start at zero."""
+        found = self.state.bondable[i] == 0 or (j >= 0 and self.state.bondable[j] == 0)
+        for s in range(self.n_used[i]):
+            if self.partner[i, s] == j:
+                found = True
+        if not found:
+            s = self.n_used[i]
+            if s < self.max_bonds:
+                self.partner[i, s] = j
+                self.status[i, s] = INTACT
+                self.fn[i, s] = 0.0
+                self.fs[i, s] = ti.Vector([0.0, 0.0, 0.0])
+                self.mt[i, s] = 0.0
+                self.mb[i, s] = ti.Vector([0.0, 0.0, 0.0])
+                self.n_used[i] = s + 1
+                self.formed[None] += 1
+            else:
+                if s + 1 > self.need[None]:
+                    self.worst[None] = i
+                ti.atomic_max(self.need[None], s + 1)
+
+    # ------------------------------------------------------------------ the bond loop
+    @ti.func
+    def forces_of(self, i, dt):
+        """Forces and moments of owner i's bonds on i (partner's share by atomic add)."""
+        st = self.state
+        fi = ti.Vector([0.0, 0.0, 0.0])
+        mi = ti.Vector([0.0, 0.0, 0.0])
+        xi = st.x[i]
+        ri = st.r[i]
+        ai = st.mat[i]
+        s = 0
+        while s < self.n_used[i]:
+            j = self.partner[i, s]
+            n = ti.Vector([0.0, 0.0, 1.0])
+            gap = 0.0
+            arm_i = ti.Vector([0.0, 0.0, 0.0])
+            arm_j = ti.Vector([0.0, 0.0, 0.0])
+            vrel = ti.Vector([0.0, 0.0, 0.0])
+            wrel = -st.w[i]
+            rmin = ri
+            aj = 0
+            alive = True
+            if j >= 0:
+                alive = st.active[j] != 0
+                dx = st.x[j] - xi
+                d = dx.norm()
+                if d > 0.0:
+                    n = dx / d
+                gap = d - ri - st.r[j]
+                arm_i = (ri + 0.5 * gap) * n
+                arm_j = arm_i - dx
+                vrel = (st.v[j] + st.w[j].cross(arm_j)) - (st.v[i] + st.w[i].cross(arm_i))
+                wrel = st.w[j] - st.w[i]
+                rmin = ti.min(ri, st.r[j])
+                aj = st.mat[j]
+            else:
+                w = -j - 1
+                sd, nw, q = self.walls.surface(w, xi)
+                n = nw
+                gap = sd - ri
+                arm_i = (ri + 0.5 * gap) * n
+                vrel = self.walls.vel[w] - (st.v[i] + st.w[i].cross(arm_i))
+                aj = self.walls.mat[w]
+            remove = not alive
+            if alive and self.status[i, s] == INTACT:
+                rbar = self.lam[ai, aj] * rmin
+                area, inertia, polar = bond_geometry(rbar)
+                fn, fs, mt, mb = bond_update(n, vrel, wrel, dt, self.fn[i, s], self.fs[i, s],
+                                             self.mt[i, s], self.mb[i, s], self.kn[ai, aj],
+                                             self.ks[ai, aj], area, inertia, polar)
+                sigma, tau = bond_stresses(fn, fs, mt, mb, rbar, area, inertia, polar, self.mcf[ai, aj])
+                mode = bond_failure(sigma, tau, fn, area, self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj])
+                if mode != 0:
+                    self.status[i, s] = mode
+                    self.broken[mode] += 1
+                    fn = 0.0
+                    fs = ti.Vector([0.0, 0.0, 0.0])
+                    mt = 0.0
+                    mb = ti.Vector([0.0, 0.0, 0.0])
+                self.fn[i, s] = fn
+                self.fs[i, s] = fs
+                self.mt[i, s] = mt
+                self.mb[i, s] = mb
+                fB = fn * n + fs  # on the partner
+                mB = mt * n + mb
+                fi -= fB
+                mi += -mB - arm_i.cross(fB)
+                if j >= 0:
+                    st.f[j] += fB
+                    st.t[j] += mB + arm_j.cross(fB)
+                else:
+                    self.wall_acc[-j - 1] += fB
+            elif alive and gap > 0.0:
+                remove = True  # a broken bond is forgotten once its pieces separate
+            if remove:
+                last = self.n_used[i] - 1
+                self.partner[i, s] = self.partner[i, last]
+                self.status[i, s] = self.status[i, last]
+                self.fn[i, s] = self.fn[i, last]
+                self.fs[i, s] = self.fs[i, last]
+                self.mt[i, s] = self.mt[i, last]
+                self.mb[i, s] = self.mb[i, last]
+                self.n_used[i] = last
+            else:
+                s += 1
+        return fi, mi
+
+    @ti.func
+    def add_stiffness(self, i, ksum: ti.template()):
+        """Add the normal stiffness k̄n Ā [N/m] of owner i's intact bonds to ``ksum`` of both
+        pieces (the host's stability check, ``checks.py``)."""
+        st = self.state
+        for b in range(self.n_used[i]):
+            j = self.partner[i, b]
+            if self.status[i, b] == INTACT:
+                aj = 0
+                rmin = st.r[i]
+                if j >= 0:
+                    aj = st.mat[j]
+                    rmin = ti.min(rmin, st.r[j])
+                else:
+                    aj = self.walls.mat[-j - 1]
+                rbar = self.lam[st.mat[i], aj] * rmin
+                kb = self.kn[st.mat[i], aj] * 3.141592653589793 * rbar * rbar
+                ksum[i] += kb
+                if j >= 0:
+                    ksum[j] += kb
+
+    # ------------------------------------------------------------------ installation, counts
+    @ti.kernel
+    def _install(self, nbr: ti.template(), gmin: ti.f64, gmax: ti.f64):
+        st = self.state
+        for i in range(st.n_used[None]):
+            if st.active[i] != 0:
+                ai = st.mat[i]
+                for k in range(nbr.nbr_n[i]):
+                    j = nbr.nbr[i, k]
+                    if st.active[j] != 0 and self.on[ai, st.mat[j]] != 0:
+                        gap = (st.x[j] - st.x[i]).norm() - st.r[i] - st.r[j]
+                        if gmin <= gap and gap <= gmax:
+                            self.form(i, j)
+                for w in range(self.walls.count[None]):
+                    if self.on[ai, self.walls.mat[w]] != 0:
+                        sd, n, q = self.walls.surface(w, st.x[i])
+                        gap = sd - st.r[i]
+                        if gmin <= gap and gap <= gmax:
+                            self.form(i, -(w + 1))
+
+    def install(self, nbr, gap_min: float, gap_max: float) -> int:
+        """Bond every pair (and particle-wall contact) whose materials bond and whose gap lies
+        in [gap_min, gap_max] [m] now, from the Verlet lists ``nbr``; returns the bonds formed."""
+        before = int(self.formed[None])
+        self._install(nbr, max(gap_min, -1e30), gap_max)
+        return int(self.formed[None]) - before
+
+    def check_capacity(self, steps: int) -> None:
+        """Raise, naming ``max_bonds``, when a particle needed more slots than there are."""
+        need = int(self.need[None])
+        if need > self.max_bonds:
+            raise SimulationError(
+                f"step {steps}: particle {int(self.worst[None])} needs {need} bond slots but "
+                f"setting 'max_bonds' = {self.max_bonds}; raise it to at least {need}"
+            )
+
+    @ti.kernel
+    def _count_intact(self) -> ti.i32:
+        self.intact[None] = 0
+        for i in range(self.state.n_used[None]):
+            for s in range(self.n_used[i]):
+                if self.status[i, s] == INTACT:
+                    self.intact[None] += 1
+        return self.intact[None]
+
+    def counts(self) -> dict[str, int]:
+        """Bonds formed so far, intact now, and broken in tension / shear so far."""
+        return {
+            "formed": int(self.formed[None]),
+            "intact": int(self._count_intact()),
+            "broken_tension": int(self.broken[BROKEN_TENSION]),
+            "broken_shear": int(self.broken[BROKEN_SHEAR]),
+        }
+
+    def export(self, n: int) -> dict[str, np.ndarray]:
+        """Every slot in use among the first ``n`` particles (``Simulation.bonds``)."""
+        cnt = self.n_used.to_numpy()[:n]
+        own = np.repeat(np.arange(n), cnt)
+        slot = np.concatenate([np.arange(c) for c in cnt]) if n else np.zeros(0, int)
+        out = {"owner": own, "partner": self.partner.to_numpy()[own, slot],
+               "state": self.status.to_numpy()[own, slot]}
+        out["fn"] = self.fn.to_numpy()[own, slot]
+        out["fs"] = self.fs.to_numpy()[own, slot]
+        out["mt"] = self.mt.to_numpy()[own, slot]
+        out["mb"] = self.mb.to_numpy()[own, slot]
+        return out
