@@ -1,5 +1,7 @@
 """The time step's bound and the host's run-time checks.
 
+* :func:`check_arguments`, :func:`validate_pairs`, :func:`check_dt`: a simulation's arguments,
+  its material pairs and its time step, before the first step;
 * :func:`critical_dt`: PFC's estimate of the critical time step from the stiffest pair each
   particle's material has (bonds included), before the run;
 * :class:`StateChecks`: every ``check_every`` steps, NaN/inf in positions and velocities, and
@@ -14,7 +16,7 @@ import numpy as np
 import taichi as ti
 
 from .contact.linear import stiffness
-from .errors import SimulationError
+from .errors import SettingError, SimulationError
 
 
 def critical_dt(materials, state) -> tuple[float, int]:
@@ -70,6 +72,70 @@ def critical_dt(materials, state) -> tuple[float, int]:
         if d[k] < best:
             best, who = float(d[k]), int(sel[k])
     return best, who
+
+
+def check_arguments(materials, domain, dt, check_every, dt_safety, skin, radius_range, max_neighbors,
+                    max_bonds) -> tuple[np.ndarray, np.ndarray]:
+    """The ``Simulation`` arguments, checked before anything is allocated; returns the
+    domain's corners (lo, hi) [m]."""
+    lo, hi = (np.asarray(d, dtype=float).reshape(3) for d in domain)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+        raise SettingError("domain", (tuple(lo), tuple(hi)), "a box with hi > lo on every axis [m]")
+    if dt is not None and not (dt > 0 and math.isfinite(dt)):
+        raise SettingError("dt", dt, "a finite value > 0 [s]")
+    if not (isinstance(check_every, int) and check_every >= 1):
+        raise SettingError("check_every", check_every, "an integer >= 1 (steps)")
+    if not (0 < dt_safety <= 1):
+        raise SettingError("dt_safety", dt_safety, "0 < dt_safety <= 1")
+    if skin is not None and not (skin > 0):
+        raise SettingError("skin", skin, "a value > 0 [m]")
+    if radius_range is not None:
+        a, b = radius_range
+        if not (0 < a <= b):
+            raise SettingError("radius_range", radius_range, "0 < R_min <= R_max [m]")
+    if not (isinstance(max_neighbors, int) and max_neighbors >= 1):
+        raise SettingError("max_neighbors", max_neighbors, "an integer >= 1")
+    if not (isinstance(max_bonds, int) and max_bonds >= 0):
+        raise SettingError("max_bonds", max_bonds, "an integer >= 0 (bond slots per particle)")
+    if materials.any_bond and max_bonds == 0:
+        raise SettingError("max_bonds", 0, "an integer >= 1, since the material table defines bonds")
+    return lo, hi
+
+
+def validate_pairs(materials, state, walls) -> None:
+    """Every material pair that can touch (the particles' and the walls' present) has a contact
+    model; raises naming the first missing one."""
+    snap_mat = state.mat.to_numpy()[: state.count]
+    snap_act = state.active.to_numpy()[: state.count]
+    pmats = sorted(set(snap_mat[snap_act != 0].tolist()))
+    wmats = sorted({int(walls.mat[k]) for k in range(len(walls.walls))})
+    names = materials.names
+    for a in pmats:
+        for b in pmats + wmats:
+            if not materials.has_pair(a, b):
+                raise SettingError(
+                    f"contacts.{names[min(a, b)]}_{names[max(a, b)]}",
+                    None,
+                    "contact parameters for every material pair that can touch",
+                )
+
+
+def check_dt(materials, state, dt_requested: float | None) -> None:
+    """A requested time step at most the critical estimate (:func:`critical_dt`); with none
+    requested, a stiffness to estimate it from."""
+    crit, who = critical_dt(materials, state)
+    if dt_requested is None:
+        if not math.isfinite(crit):
+            raise SettingError("dt", None, "a value [s]: no stiffness is set to estimate it from")
+        return
+    if dt_requested > crit:
+        mat = materials.names[int(state.mat[who])]
+        raise SettingError(
+            "dt",
+            dt_requested,
+            f"<= {crit:.4g} s, the critical time step estimate",
+            f"set by particle {who} ({mat}, R = {float(state.r[who]):.4g} m)",
+        )
 
 
 @ti.data_oriented

@@ -24,6 +24,10 @@ cores; both do the same arithmetic in the same order (bitwise equal on one threa
 Structure (capacities, number of wall slots, which force and contact terms) is fixed when the
 simulation is built; numbers (dt, stiffnesses, friction, damping, gravity) live in fields and
 can change between runs without recompiling.
+
+This file is longer than 500 lines because :class:`Simulation` is the engine's whole public
+face (set-up, the step path, bonds, queries) in one class; what it runs lives in
+``contact/``, ``checks.py``, ``integrate.py`` and ``neighbor/``.
 """
 
 
@@ -35,7 +39,7 @@ import numpy as np
 import taichi as ti
 
 from . import runtime
-from .checks import StateChecks, critical_dt
+from .checks import StateChecks, check_arguments, check_dt, critical_dt, validate_pairs
 from .contact import TERMS
 from .contact.bonds import BondStore
 from .contact.pairs import ContactLoops
@@ -100,27 +104,8 @@ class Simulation:
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
-        lo, hi = (np.asarray(d, dtype=float).reshape(3) for d in domain)
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
-            raise SettingError("domain", (tuple(lo), tuple(hi)), "a box with hi > lo on every axis [m]")
-        if dt is not None and not (dt > 0 and math.isfinite(dt)):
-            raise SettingError("dt", dt, "a finite value > 0 [s]")
-        if not (isinstance(check_every, int) and check_every >= 1):
-            raise SettingError("check_every", check_every, "an integer >= 1 (steps)")
-        if not (0 < dt_safety <= 1):
-            raise SettingError("dt_safety", dt_safety, "0 < dt_safety <= 1")
-        if skin is not None and not (skin > 0):
-            raise SettingError("skin", skin, "a value > 0 [m]")
-        if radius_range is not None:
-            a, b = radius_range
-            if not (0 < a <= b):
-                raise SettingError("radius_range", radius_range, "0 < R_min <= R_max [m]")
-        if not (isinstance(max_neighbors, int) and max_neighbors >= 1):
-            raise SettingError("max_neighbors", max_neighbors, "an integer >= 1")
-        if not (isinstance(max_bonds, int) and max_bonds >= 0):
-            raise SettingError("max_bonds", max_bonds, "an integer >= 0 (bond slots per particle)")
-        if materials.any_bond and max_bonds == 0:
-            raise SettingError("max_bonds", 0, "an integer >= 1, since the material table defines bonds")
+        lo, hi = check_arguments(materials, domain, dt, check_every, dt_safety, skin, radius_range, max_neighbors,
+                                 max_bonds)
         self.max_bonds = max_bonds
         rt = runtime.current()
         self.serial = bool(serial) if serial is not None else (
@@ -238,45 +223,27 @@ class Simulation:
         before the first step."""
         self.list_drift = np.asarray(drift, dtype=float).reshape(3)
 
+    def set_materials(self, materials: MaterialTable) -> None:
+        """Run on with another table of the same materials (same names, in the same order):
+        its numbers are pushed into the fields, nothing recompiles."""
+        if materials.names != self.materials.names or materials.max_materials != self.materials.max_materials:
+            raise SettingError("materials", materials.names,
+                               f"the materials the simulation was built with: {', '.join(self.materials.names)}")
+        self.materials = materials
+        self.push_parameters()
+
     def push_parameters(self) -> None:
         """Copy the material table into the Taichi fields (no recompilation)."""
         self.tables.push(self.materials, self.rolling)
         if self.bond_store is not None:
             self.bond_store.push(self.materials, runtime.np_real())
 
-    def _validate_pairs(self) -> None:
-        snap_mat = self.state.mat.to_numpy()[: self.state.count]
-        snap_act = self.state.active.to_numpy()[: self.state.count]
-        pmats = sorted(set(snap_mat[snap_act != 0].tolist()))
-        wmats = sorted({int(self.walls.mat[k]) for k in range(len(self.walls.walls))})
-        names = self.materials.names
-        for a in pmats:
-            for b in pmats + wmats:
-                if not self.materials.has_pair(a, b):
-                    raise SettingError(
-                        f"contacts.{names[min(a, b)]}_{names[max(a, b)]}",
-                        None,
-                        "contact parameters for every material pair that can touch",
-                    )
-
     def critical_dt(self) -> tuple[float, int]:
         """PFC-style critical time step estimate and the particle that sets it (``checks.py``)."""
         return critical_dt(self.materials, self.state)
 
     def _check_dt(self) -> None:
-        crit, who = self.critical_dt()
-        if self.dt_requested is None:
-            if not math.isfinite(crit):
-                raise SettingError("dt", None, "a value [s]: no stiffness is set to estimate it from")
-            return
-        if self.dt_requested > crit:
-            mat = self.materials.names[int(self.state.mat[who])]
-            raise SettingError(
-                "dt",
-                self.dt_requested,
-                f"<= {crit:.4g} s, the critical time step estimate",
-                f"set by particle {who} ({mat}, R = {float(self.state.r[who]):.4g} m)",
-            )
+        check_dt(self.materials, self.state, self.dt_requested)
 
     def prepare(self) -> None:
         """Validate and build everything needed to step (called by the first step)."""
@@ -285,7 +252,7 @@ class Simulation:
         n = self.state.count
         if n == 0:
             raise SettingError("particles", 0, "at least one particle before stepping")
-        self._validate_pairs()
+        validate_pairs(self.materials, self.state, self.walls)
         self.push_parameters()
         self._check_dt()
         crit, _ = self.critical_dt()

@@ -9,6 +9,8 @@ contact table and the launch velocities as documented.  Bad settings name the se
 
 import math
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -305,15 +307,23 @@ def test_default_scene_has_no_candidate_effect(base_scene):
 
     s = base_scene
     ref = paper_contact_table(s.cfg.stiffness_unit, s.cfg.strength_unit, s.cfg.local_damping)
-    t = s.table
+    t = s.table  # the relaxation's table: bonds do not form yet
     for a in ("aggregate", "mortar", "wall"):
         for b in ("aggregate", "mortar", "wall"):
             i, j = ref.index(a), ref.index(b)
             if ref.has_pair(i, j):
                 assert t.pair(t.index(a), t.index(b)) == ref.pair(i, j)
-                assert t.bond(t.index(a), t.index(b)) == ref.bond(i, j)
+                rb = ref.bond(i, j)
+                assert t.bond(t.index(a), t.index(b)) == (None if rb is None else replace(rb, form_on_contact=False))
     assert s.air_jet in s.sim.body_terms and s.air_jet.params["u0"] == 0.0 and not s.air_jet.on
+    s = scene()  # launched: the module's base scene stays as built
     s.launch()
+    t = s.table  # the spray's table: Table 6 as read, bonds form on contact
+    for a in ("aggregate", "mortar", "wall"):
+        for b in ("aggregate", "mortar", "wall"):
+            i, j = ref.index(a), ref.index(b)
+            if ref.has_pair(i, j):
+                assert t.bond(t.index(a), t.index(b)) == ref.bond(i, j)
     v = s.sim.state.v.to_numpy()[: len(s.r)]
     assert np.all(v[:, 0] == s.cfg.speed_m_s) and np.all(v[:, 1:] == 0.0)
     assert not s.air_jet.on

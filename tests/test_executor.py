@@ -95,7 +95,7 @@ def test_bad_dask_address():
 
 def test_model_revision_separates_stored_runs(tmp_path, monkeypatch):
     """A run stored by an older revision of the code is not reused by a newer one."""
-    from taichi_shotcrete.batch import executor
+    from taichi_shotcrete.shotcrete import store_keys
 
     calls = []
 
@@ -108,7 +108,7 @@ def test_model_revision_separates_stored_runs(tmp_path, monkeypatch):
     run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
     run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
     assert calls == [3]  # stored, skipped
-    monkeypatch.setattr(executor, "MODEL_REVISION", 2)
+    monkeypatch.setattr(store_keys, "MODEL_REVISION", 2)
     assert job.key != k1
     res = run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
     assert calls == [3, 3] and res[0]["model_revision"] == 2

@@ -56,7 +56,7 @@ def test_vtu_round_trip(spray, tmp_path):
     scene = spray["scene"]
     snap = scene.sim.state.snapshot()
     series = VtuSeries(tmp_path)
-    path = series.write_frame(scene)
+    path = series.write_frame(scene.sim, scene.particle_states(snap))
     m = meshio.read(path)
     act = np.flatnonzero(snap["active"] != 0)
     assert m.cells[0].type == "vertex" and len(m.cells[0].data) == len(act)
@@ -178,14 +178,16 @@ def test_checkpoint_restores_every_field(spray, tmp_path):
     scene = spray["scene"]
     since = scene._stuck_since.copy()  # the deposit damping's clock: some particles stuck, some not
     assert np.isfinite(since).any() and np.isinf(since).any()
-    info = checkpoint.save(tmp_path / "c.npz", scene, {"arrived_at": None, "next_frame": 0.0, "n_frames": 0})
+    info = checkpoint.save(tmp_path / "c.npz", scene.sim, {"arrived_at": None, "next_frame": 0.0, "n_frames": 0},
+                           *scene.checkpoint_state())
     before = {k: f.to_numpy() for k, f in checkpoint.fields(scene.sim).items()}
     t, steps = scene.sim.time, scene.sim.steps
     scene.sim.state.x.fill(0)
     scene.sim.nbr.hist.fill(1)
     scene.sim.time = 0.0
     scene._stuck_since = None
-    got = checkpoint.load(tmp_path / "c.npz", scene)
+    got = checkpoint.load(tmp_path / "c.npz", scene.sim, expect={"seed": scene.seed})
+    scene.restore_checkpoint_state(got["arrays"], got["values"])
     assert got["loop"]["n_frames"] == 0 and scene.sim.time == t and scene.sim.steps == steps
     np.testing.assert_array_equal(scene._stuck_since, since)
     for k, f in checkpoint.fields(scene.sim).items():
@@ -193,12 +195,10 @@ def test_checkpoint_restores_every_field(spray, tmp_path):
     assert {"contacts:hist_w", "nbr:hist", "nbr:x_build", "nbr.fine:count", "state:x", "bonds:fn"} <= set(before)
     assert info["bytes"] > 0
     other = _cfg().with_settings({"speed_m_s": "25"})
-    from taichi_shotcrete.shotcrete.scene import SprayScene
-
-    wrong = SprayScene.__new__(SprayScene)
-    wrong.cfg, wrong.seed, wrong.sim = other, 1, scene.sim
     with pytest.raises(SettingError, match="--resume"):
-        checkpoint.load(tmp_path / "c.npz", wrong)
+        checkpoint.load(tmp_path / "c.npz", scene.sim, expect={"cfg": other.as_dict(), "seed": scene.seed})
+    with pytest.raises(SettingError, match="--resume"):
+        checkpoint.load(tmp_path / "c.npz", scene.sim, expect={"cfg": scene.cfg.as_dict(), "seed": scene.seed + 1})
 
 
 def _cli(*args, **kw):

@@ -112,7 +112,7 @@ def test_mass_bookkeeping_every_chunk():
 def test_arrival_waits_for_slow_particles_unless_few():
     """The run does not wait for slow particles (< late_speed_m_s) while they are at most
     late_max_fraction of the batch, and waits for fast ones down to 0.5 % of it."""
-    from taichi_shotcrete.shotcrete.scene import arrived
+    from taichi_shotcrete.shotcrete.stop_rules import arrived
 
     cfg = preset("quick")  # late_speed_m_s 5, late_max_fraction 0.05
     m = np.full(1000, 1e-3)
@@ -143,7 +143,7 @@ def test_arrival_waits_for_slow_particles_unless_few():
 def test_deposit_at_rest_sees_a_sliding_layer():
     """Rattling in all directions is rest; a part of the layer sliding down the wall is not,
     even when most of the deposit is still (median speed 0)."""
-    from taichi_shotcrete.shotcrete.scene import deposit_at_rest
+    from taichi_shotcrete.shotcrete.stop_rules import deposit_at_rest
 
     cfg = preset("quick")  # rest_speed_m_s 0.5, rest_com_speed_m_s 0.05
     rng = np.random.default_rng(1)
@@ -289,12 +289,14 @@ def test_deposit_damping_waits_until_a_particle_has_stayed_stuck():
     leaving the deposit starts its clock again; and only within deposit_layer_m of the wall."""
     from types import SimpleNamespace
 
+    from taichi_shotcrete.shotcrete.geometry import SprayGeometry
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
     got = []
     sim = SimpleNamespace(time=0.0, state=SimpleNamespace(capacity=4, alpha_p=SimpleNamespace(
         from_numpy=lambda a: got.append(a.copy()))))
-    fake = SimpleNamespace(cfg=preset("quick").with_settings({"deposit_local_damping": "0.7"}), sim=sim)
+    cfg = preset("quick").with_settings({"deposit_local_damping": "0.7"})
+    fake = SimpleNamespace(cfg=cfg, sim=sim, _stuck_since=None, geometry=SprayGeometry.of(cfg, 1e-4))
     assert fake.cfg.deposit_damping_delay_s == 0.002
     seq = [(0.000, [1, 1, 0]), (0.001, [1, 0, 0]), (0.002, [1, 1, 0]), (0.003, [1, 1, 1]),
            (0.0045, [1, 1, 1])]
@@ -306,7 +308,7 @@ def test_deposit_damping_waits_until_a_particle_has_stayed_stuck():
                       [True, True, False]]
     assert got[-1][3] == -1.0 and got[-1][0] == pytest.approx(0.7)  # beyond the particles: the material's
     # ... and only within deposit_layer_m (0.1 m) of the wall: a rope reaching out stays free
-    fake.wall_normal = np.array([-1.0, 0.0, 0.0])
+    assert fake.geometry.wall_normal == pytest.approx([-1.0, 0.0, 0.0], abs=1e-12)
     D = fake.cfg.spray_distance_m
     x = np.array([[D - 0.01, 0, 0], [D - 0.5, 0, 0], [D - 0.099, 0.2, 0]])
     sim.time = 0.01

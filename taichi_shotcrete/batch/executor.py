@@ -30,44 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import SettingError
-
-
-#: What a run computes from its settings and seed, as a number: bump it when the code changes
-#: a run's result without adding a setting, so stored runs of the old code are not reused.
-#: Keys hash the revision from revision 2 on; revision 1 keys (every run stored before the
-#: revision existed) hash the settings, seed and backend alone.  A change that comes with a
-#: new setting changes the keys anyway (the settings dict holds every setting): the "late"
-#: rule came with ``late_speed_m_s``.
-MODEL_REVISION = 1
-
-#: Settings added after runs were first stored, with the value that leaves a run as it was
-#: (an effect switched off).  At that value they are left out of the key, so adding a
-#: setting does not orphan the stored runs that do not use it.
-ADDED_SETTINGS_OFF = {"itz_bond_scale": 1.0}
-
-#: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
-#: then they are left out of the key, so changing them does not orphan the stored runs.
-INERT_WHILE = {"deposit_damping_delay_s": ("deposit_local_damping", 0.0),
-               "deposit_layer_m": ("deposit_local_damping", 0.0)}
-
-
-#: Settings that do nothing while the other settings are so that ``test(cfg)`` holds
-#: (``{setting: (off value, test)}``): then the key holds their off value, so the run is the
-#: stored run without them.  The angle coupling's exit speed, speed_m_s (1 + k (angle -
-#: angle_ref_deg)), is speed_m_s exactly at the reference angle, whatever k is.
-OFF_WHEN = {"angle_speed_coeff_per_deg":
-            (0.0, lambda cfg: cfg.get("contraction_angle_deg") == cfg.get("angle_ref_deg"))}
-
-
-def key_settings(cfg: dict) -> dict:
-    """The settings that enter a run's store key: those that can change its result."""
-    out = {k: v for k, v in cfg.items()
-           if not (k in ADDED_SETTINGS_OFF and v == ADDED_SETTINGS_OFF[k])
-           and not (k in INERT_WHILE and cfg.get(INERT_WHILE[k][0]) == INERT_WHILE[k][1])}
-    for k, (off, test) in OFF_WHEN.items():
-        if k in out and test(cfg):
-            out[k] = off
-    return out
+from ..shotcrete import store_keys
+from ..shotcrete.job import run_spray
 
 
 @dataclass(frozen=True)
@@ -86,32 +50,11 @@ class Job:
 
     @property
     def key(self) -> str:
-        what = {"cfg": key_settings(self.cfg), "seed": int(self.seed), "arch": self.arch}
-        if MODEL_REVISION > 1:
-            what["revision"] = MODEL_REVISION
+        what = {"cfg": store_keys.key_settings(self.cfg), "seed": int(self.seed), "arch": self.arch}
+        if store_keys.MODEL_REVISION > 1:
+            what["revision"] = store_keys.MODEL_REVISION
         text = json.dumps(what, sort_keys=True, default=float)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
-
-
-def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, output: dict | None = None,
-              trace_csv: str | None = None) -> dict:
-    """Run one spraying simulation in this process (the unit of work of every batch), with
-    its optional outputs: side/front frames into ``frames_dir``; ``output``: VTU series,
-    checkpoints, live view (``output/run.py``); ``trace_csv``: the figures over time."""
-    from .. import runtime
-
-    runtime.init(arch=arch, threads=1)
-    from ..shotcrete.scene import SprayScene
-    from ..shotcrete.settings import SprayConfig
-
-    names = SprayConfig.__dataclass_fields__
-    conf = SprayConfig(**{k: (tuple(v) if k == "mortar_radius_mm" else v) for k, v in cfg.items() if k in names})
-    outputs = None
-    if output is not None:
-        from ..output.run import RunOutputs
-
-        outputs = RunOutputs(output)
-    return SprayScene(conf, seed).run(progress=False, frames_dir=frames_dir, output=outputs, trace_csv=trace_csv)
 
 
 def run_spray_subprocess(cfg: dict, seed: int, arch: str, **extra) -> dict:
@@ -265,7 +208,7 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
                 f" details in {store / (stem(job) + '.failed.txt')}")
 
         def finished(job: Job, res: dict, running: int) -> None:
-            res = dict(res) | {"key": job.key, "tag": job.tag, "seed": job.seed, "model_revision": MODEL_REVISION}
+            res = dict(res) | {"key": job.key, "tag": job.tag, "seed": job.seed, "model_revision": store_keys.MODEL_REVISION}
             write_json(store / f"{stem(job)}.json", res)
             results[job.key] = res
             done = len(results)
@@ -331,7 +274,7 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
     return [results[j.key] for j in jobs]
 
 
-__all__ = ["Job", "connect_dask", "current_ledger", "ledger_cost", "record_runs", "run_jobs", "run_spray", "run_spray_subprocess"]
+__all__ = ["Job", "connect_dask", "current_ledger", "ledger_cost", "record_runs", "run_jobs", "run_spray_subprocess"]
 
 
 if __name__ == "__main__":  # python -m taichi_shotcrete.batch.executor JOB.json RESULT.json

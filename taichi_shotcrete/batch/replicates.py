@@ -65,7 +65,8 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
     ``out_dir/runs/seed_<k>.json``; seeds already stored are not run again.  With ``frames``,
     seed 1 draws side/front views into ``out_dir/frames``; with ``trace``, every seed run
     writes its figures over time to ``out_dir/trace/seed_<k>.csv``."""
-    from .executor import Job, run_jobs, run_spray
+    from ..shotcrete.job import run_spray
+    from .executor import Job, run_jobs
 
     runs_dir = Path(out_dir) / "runs"
     stamp_runs(runs_dir, cfg, arch, out_dir)

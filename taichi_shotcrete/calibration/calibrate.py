@@ -80,7 +80,7 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     ``extra_jobs(fitted) -> list[Job]``: runs that depend on the final fit only (the loop's
     next signatures), run in one batch with the last round's check runs so that no worker
     idles while the slowest check run finishes; their results go to the store only."""
-    from ..batch.executor import run_spray
+    from ..shotcrete.job import run_spray
 
     fn = fn or run_spray
     out_dir = Path(out_dir)

@@ -116,7 +116,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     signatures and seed spread (:mod:`.power`; no new runs): ``out_dir``/power.md, power.csv,
     power_exact.png, power_noisy.png and ``report.json`` "power"."""
     from .candidates import CANDIDATES
-    from ..batch.executor import run_spray
+    from ..shotcrete.job import run_spray
 
     t_start = time.perf_counter()
     fn = fn or run_spray

@@ -134,7 +134,7 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
     with - without as its signature; one run at both ends (off inside the range) the change
     from the low end to the high end, the secant over its plausible range, so an effect that
     acts only on one side of "off" is seen whichever side that is."""
-    from ..batch.executor import run_spray
+    from ..shotcrete.job import run_spray
 
     fn = fn or run_spray
     sig_jobs, sig_index, pjobs, sig_values = signature_jobs(groups, base, fitted, candidates, n_sig, arch, first_seed)

@@ -34,7 +34,7 @@ def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | Non
     import csv
 
     from .candidates import CANDIDATES
-    from ..batch.executor import run_spray
+    from ..shotcrete.job import run_spray
 
     fn = fn or run_spray
     settings = dict(settings or {})
@@ -119,7 +119,7 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     import csv
 
     from .candidates import CANDIDATES
-    from ..batch.executor import run_spray
+    from ..shotcrete.job import run_spray
 
     fn = fn or run_spray
     out_dir = Path(out_dir)

@@ -37,9 +37,7 @@ def apply_resume(args) -> None:
     from ..shotcrete.settings import SprayConfig
 
     st = json.loads((d / "settings.json").read_text())
-    names = SprayConfig.__dataclass_fields__
-    cfg = SprayConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in st.items() if k in names})
-    args.resume_cfg = cfg.validate()
+    args.resume_cfg = SprayConfig.from_dict(st).validate()
     args.quick = st.get("preset") == "quick"
     args.seeds = int(st.get("seeds", args.seeds))
     args.out = str(d)

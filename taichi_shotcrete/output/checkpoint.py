@@ -11,10 +11,10 @@ What is saved, so that a resumed run takes exactly the steps an uninterrupted on
 * the Python-side numbers of the simulation (``time``, ``steps``, particle count, number of
   builds, ``dt_requested``, the writers' next times, the force terms' host copies such as
   ``Gravity.g_host``);
-* the scene's run-loop state (``left_nozzle``, the deposit damping's stuck-since times,
-  ``arrived_at``, the frame counter, mass
-  removed before launch, relaxation report, timings, the RNG state where the scene keeps a
-  generator) and the settings, which must match on resume.
+* the caller's arrays and values (the scene's: ``left_nozzle``, the deposit damping's
+  stuck-since times, mass removed before launch, relaxation report, timings, its settings and
+  seed, which must match on resume) and its run-loop state (``arrived_at``, the frame counter,
+  ...).
 
 A checkpoint is taken only at a chunk boundary of ``SprayScene.run`` (before the next
 ``sim.step(chunk)``) and written (``np.savez_compressed``) to a temporary name, then renamed (``os.replace``).
@@ -81,35 +81,28 @@ def _jsonable(v):
     return v
 
 
-def save(path: str | os.PathLike, scene, loop: dict) -> dict:
-    """Write the scene's full state and the run-loop state ``loop`` (JSON-able) to ``path``.
+def save(path: str | os.PathLike, sim, loop: dict, scene_arrays: dict | None = None,
+         scene_values: dict | None = None) -> dict:
+    """Write the simulation's full state, the caller's arrays and values (the scene's part:
+    ``SprayScene.checkpoint_state``) and the run-loop state ``loop`` (JSON-able) to ``path``.
 
     Returns ``{"path", "bytes", "seconds"}``.
     """
     t0 = time.perf_counter()
-    sim = scene.sim
     if not sim.prepared:
         raise SettingError("checkpoint", str(path), "a checkpoint of a prepared (launched) run")
     arrays = {f"f/{k}": fld.to_numpy() for k, fld in fields(sim).items()}
-    arrays["scene/left_nozzle"] = np.asarray(scene.left_nozzle)
-    since = getattr(scene, "_stuck_since", None)  # the deposit damping's clock (scene._damp_deposit)
-    if since is not None:
-        arrays["scene/stuck_since"] = np.asarray(since, dtype=np.float64)
+    for k, a in (scene_arrays or {}).items():
+        arrays[f"scene/{k}"] = np.asarray(a)
     py = {
         "format": FORMAT,
-        "cfg": _jsonable(scene.cfg.as_dict()),
-        "seed": int(scene.seed),
         "sim": {"time": sim.time, "steps": sim.steps, "count": sim.state.count,
                 "builds": sim.nbr.builds, "dt_requested": sim.dt_requested,
                 "writers_next": [w.next_time for w in sim.writers]},
         "terms": [_jsonable({k: v for k, v in vars(t).items() if k.endswith("_host")}) for t in sim.forces],
-        "scene": {"mass_removed_before_launch": scene.mass_removed_before_launch,
-                  "relax_report": _jsonable(scene.relax_report), "timings": _jsonable(scene.timings)},
+        "scene": _jsonable(scene_values or {}),
         "loop": _jsonable(loop),
     }
-    rng = getattr(scene, "rng", None)
-    if rng is not None and hasattr(rng, "bit_generator"):
-        py["scene"]["rng_state"] = _jsonable(rng.bit_generator.state)
     arrays["py"] = np.frombuffer(json.dumps(py).encode(), dtype=np.uint8)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -125,22 +118,23 @@ def read_info(path: str | os.PathLike) -> dict:
         return json.loads(bytes(z["py"]).decode())
 
 
-def load(path: str | os.PathLike, scene) -> dict:
-    """Restore a checkpoint into a scene built with the same settings and seed, prepared and
-    launched (``sim.prepare(); scene.launch()``); returns the saved loop state.
+def load(path: str | os.PathLike, sim, expect: dict | None = None) -> dict:
+    """Restore a checkpoint into a simulation built with the same settings, prepared and
+    launched (``SprayScene.relaunch_from_checkpoint``); ``expect``: values the saved scene
+    values must equal (the settings and the seed).  Returns the saved ``loop`` state, the
+    writers' next times and the scene's ``arrays`` and ``values``.
 
     Every field is overwritten, including the neighbour lists and the ``rebuild`` flag, so the
     next step does what the uninterrupted run's next step did (no extra rebuild).
     """
-    sim = scene.sim
     with np.load(path) as z:
         py = json.loads(bytes(z["py"]).decode())
         if py.get("format") != FORMAT:
             raise SettingError("checkpoint", str(path), f"a checkpoint of format {FORMAT}")
-        want = _jsonable(scene.cfg.as_dict())
-        if py["cfg"] != want or py["seed"] != scene.seed:
-            raise SettingError("--resume", str(path), "a checkpoint of the same settings and seed",
-                               "the run folder's settings.json does not match this checkpoint")
+        for k, v in (expect or {}).items():
+            if py["scene"].get(k) != _jsonable(v):
+                raise SettingError("--resume", str(path), "a checkpoint of the same settings and seed",
+                                   "the run folder's settings.json does not match this checkpoint")
         flds = fields(sim)
         stored = {k[2:] for k in z.files if k.startswith("f/")}
         if stored != set(flds):
@@ -153,8 +147,7 @@ def load(path: str | os.PathLike, scene) -> dict:
                 raise SettingError("checkpoint", str(path), "a checkpoint of the same capacities",
                                    f"field {k} has shape {a.shape}")
             fld.from_numpy(a)
-        scene.left_nozzle = np.array(z["scene/left_nozzle"], dtype=bool)
-        scene._stuck_since = np.array(z["scene/stuck_since"]) if "scene/stuck_since" in z.files else None
+        scene_arrays = {k[len("scene/"):]: np.array(z[k]) for k in z.files if k.startswith("scene/")}
     s = py["sim"]
     sim.time, sim.steps = float(s["time"]), int(s["steps"])
     sim.state.count = int(s["count"])
@@ -163,10 +156,4 @@ def load(path: str | os.PathLike, scene) -> dict:
     for t, host in zip(sim.forces, py["terms"]):
         for k, v in host.items():
             setattr(t, k, tuple(v) if isinstance(v, list) else v)
-    sc = py["scene"]
-    scene.mass_removed_before_launch = float(sc["mass_removed_before_launch"])
-    scene.relax_report = sc["relax_report"]
-    scene.timings = dict(sc["timings"])
-    if "rng_state" in sc and getattr(scene, "rng", None) is not None:
-        scene.rng.bit_generator.state = sc["rng_state"]
-    return {"loop": py["loop"], "writers_next": s["writers_next"]}
+    return {"loop": py["loop"], "writers_next": s["writers_next"], "arrays": scene_arrays, "values": py["scene"]}

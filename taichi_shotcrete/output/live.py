@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .vtk import STATE_NAMES, particle_states
+from .vtk import STATE_NAMES
 
 # colours of the states (RGB 0..1): in nozzle grey, in flight blue, stuck green, rebounded red
 STATE_RGB = np.array([[0.55, 0.55, 0.55], [0.12, 0.47, 0.71], [0.17, 0.63, 0.17], [0.84, 0.15, 0.16]])
@@ -34,21 +34,26 @@ class LiveView:
     """A GGUI side view of the jet, the nozzle and the target wall, coloured by state.
 
     Args:
-        scene: the running :class:`~taichi_shotcrete.shotcrete.scene.SprayScene`.
+        sim: the running simulation.
+        info: the scene's geometry (``SprayScene.output_info``: ``x_pipe_m``,
+            ``spray_distance_m``, ``wall_normal``, ``speed_m_s``).
         folder: where off-screen frames go (``view_NNNN.png``).
+        states_of: ``states_of(snapshot)`` -> each particle's state code (``STATE_NAMES``).
         every_s: simulated seconds between saved off-screen frames.
         show: open a window; ``None``: when a display exists.
         res: window size in pixels.
     """
 
-    def __init__(self, scene, folder: str | os.PathLike, every_s: float = 0.005, show: bool | None = None,
-                 res: tuple[int, int] = (960, 540)) -> None:
-        self.scene = scene
+    def __init__(self, sim, info: dict, folder: str | os.PathLike, states_of, every_s: float = 0.005,
+                 show: bool | None = None, res: tuple[int, int] = (960, 540)) -> None:
+        self.sim = sim
+        self.info = dict(info)
+        self.states_of = states_of
         self.folder = Path(folder)
         self.every = float(every_s)
         self.show = has_display() if show is None else bool(show)
         self.res = res
-        self.next_time = scene.sim.time
+        self.next_time = sim.time
         self.saved: list[str] = []
         self.window = None
         self.backend = None
@@ -57,7 +62,7 @@ class LiveView:
     def _open(self) -> None:
         import taichi as ti
 
-        cap = self.scene.sim.state.capacity
+        cap = self.sim.state.capacity
         # Dear ImGui (inside GGUI) writes imgui.ini into the working folder when the window is
         # destroyed; close() removes it unless it was there before
         self.ini_existed = os.path.exists("imgui.ini")
@@ -83,7 +88,7 @@ class LiveView:
 
         from .vtk import walls_mesh
 
-        m = walls_mesh(self.scene.sim)
+        m = walls_mesh(self.sim)
         pts = m.points.astype(np.float32)
         tri = m.cells[0].data.astype(np.int32).reshape(-1)
         self.wv = ti.Vector.field(3, ti.f32, max(len(pts), 1))
@@ -103,8 +108,7 @@ class LiveView:
         self.n_wall_idx = len(tri)
 
     def _set_camera(self) -> None:
-        s = self.scene
-        x0, x1 = float(s.x_pipe), float(s.cfg.spray_distance_m)
+        x0, x1 = float(self.info["x_pipe_m"]), float(self.info["spray_distance_m"])
         xc = 0.5 * (x0 + x1)
         span = x1 - x0
         # far and narrow (10 deg): nearly a parallel projection, the target wall seen edge-on
@@ -114,18 +118,18 @@ class LiveView:
         self.camera.fov(10)
         self.gscene.set_camera(self.camera)
 
-    def update(self, scene=None, force: bool = False) -> str | None:
+    def update(self, force: bool = False) -> str | None:
         """Redraw (window) and save a frame when due (off screen); returns the saved path."""
         if self.closed:
             return None
-        sim = self.scene.sim
+        sim = self.sim
         due = force or sim.time >= self.next_time - 1e-12
         if not (self.show or due):
             return None
         if self.backend is None:
             self._open()
         snap = sim.state.snapshot()
-        state = particle_states(self.scene, snap)
+        state = self.states_of(snap)
         path = None
         if due:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -154,7 +158,7 @@ class LiveView:
         elif path:
             from .render import render_arrays
 
-            render_arrays(snap, state, self.scene, path, time_s=sim.time, size=self.res)
+            render_arrays(snap, state, sim, self.info, path, time_s=sim.time, size=self.res)
         if path:
             self.saved.append(path)
             self.next_time = sim.time + self.every if self.every > 0 else sim.time
@@ -162,7 +166,7 @@ class LiveView:
 
     def _draw_ggui(self, snap: dict, state: np.ndarray) -> None:
         act = np.flatnonzero(snap["active"] != 0)
-        cap = self.scene.sim.state.capacity
+        cap = self.sim.state.capacity
         pos = np.zeros((cap, 3), np.float32)
         col = np.zeros((cap, 3), np.float32)
         rad = np.zeros(cap, np.float32)
@@ -185,7 +189,7 @@ class LiveView:
         self.canvas.scene(self.gscene)
         g = self.window.get_gui()
         with g.sub_window("time", 0.01, 0.01, 0.55, 0.12) as w:
-            w.text(f"t = {self.scene.sim.time * 1e3:.1f} ms")
+            w.text(f"t = {self.sim.time * 1e3:.1f} ms")
             w.text("  ".join(f"{k}: {n}" for k, n in zip(STATE_NAMES, np.bincount(state[act], minlength=4))))
 
     def close(self) -> None:

@@ -64,7 +64,8 @@ class _Views:
             self.cmap, self.clim = "viridis", (0.0, 1.1 * info["speed_m_s"])
         D = info["spray_distance_m"]
         self.n = np.asarray(info["wall_normal"], float)
-        self.p0 = np.array([D, 0.0, 0.0])
+        # the wall's point (a scene.json written before it was stored: on the axis at D)
+        self.p0 = np.asarray(info.get("wall_point_m", [D, 0.0, 0.0]), float)
         # side view: everything from the pipe's back plate to the wall
         self.side = pv.Plotter(off_screen=True, window_size=list(side_size))
         self.side.set_background("white")
@@ -216,16 +217,14 @@ def render_run(run_dir: str | os.PathLike, movie: bool = False, color_by: str = 
             "setup_s": t_setup, "per_frame_s": per_frame}
 
 
-def render_arrays(snap: dict, state: np.ndarray, scene, path: str, time_s: float,
+def render_arrays(snap: dict, state: np.ndarray, sim, info: dict, path: str, time_s: float,
                   size: tuple[int, int] = SIDE_SIZE) -> str:
-    """One side view of a live state (the live view's fallback without GGUI)."""
+    """One side view of a live state (the live view's fallback without GGUI): ``sim``'s walls,
+    ``info`` the scene's geometry (``scene.json``)."""
     from .vtk import walls_mesh
 
     pv = _pv()
-    m = walls_mesh(scene.sim)
-    walls = pv.from_meshio(m)
-    info = {"x_pipe_m": scene.x_pipe, "spray_distance_m": scene.cfg.spray_distance_m,
-            "wall_normal": list(scene.wall_normal), "speed_m_s": scene.cfg.speed_m_s}
+    walls = pv.from_meshio(walls_mesh(sim))
     views = _Views(info, walls, "state", side_size=size)
     try:
         act = snap["active"] != 0

@@ -1,6 +1,9 @@
 """What a spray run writes while it runs: the VTU series, checkpoints, the live view.
 
-:class:`RunOutputs` is handed to ``SprayScene.run(output=...)``, which calls
+:class:`RunOutputs` is handed to ``SprayScene.run(output=...)``, which calls the hooks below
+with itself; of the scene they use its ``sim`` and the methods ``output_info``,
+``particle_states``, ``checkpoint_state``, ``restore_checkpoint_state`` and
+``relaunch_from_checkpoint`` (the writers themselves take arrays).  The hooks:
 
 * ``resume(scene)`` first: restores the checkpoint if there is one (returns the run-loop
   state) or returns ``None`` (the scene then relaxes and launches as usual);
@@ -68,10 +71,10 @@ class RunOutputs:
         if not path or not os.path.exists(path):
             return None
         sim = scene.sim
-        scene._bonds_forming(False)  # as relax() leaves it, before launch() switches bonds on
-        sim.prepare()
-        scene.launch()
-        got = checkpoint.load(path, scene)
+        scene.relaunch_from_checkpoint()
+        _, values = scene.checkpoint_state()
+        got = checkpoint.load(path, sim, expect={"cfg": values["cfg"], "seed": values["seed"]})
+        scene.restore_checkpoint_state(got["arrays"], got["values"])
         self.resumed_from = sim.time
         self.writers_next = got["writers_next"]
         self.log(f"  seed {scene.seed}: resumed from {path} at t = {sim.time:.6g} s (step {sim.steps})")
@@ -84,11 +87,11 @@ class RunOutputs:
             self.next_checkpoint = (math.floor(sim.time / every + 1e-9) + 1) * every
         if self.o.get("vtu_dir"):
             self.series = VtuSeries(self.o["vtu_dir"], resume_time=self.resumed_from)
-            self.series.write_static(scene)
+            self.series.write_static(sim, scene.output_info())
             if self.resumed_from is None:
-                self.series.write_frame(scene)  # t = 0, the launched batch
+                self._frame(scene)  # t = 0, the launched batch
             every_vtu = self.o["vtu_every_s"]
-            sim.add_writer(lambda s: self.series.write_frame(scene), every_vtu)
+            sim.add_writer(lambda s: self._frame(scene), every_vtu)
             if self.resumed_from is not None and self.writers_next:
                 sim.writers[-1].next_time = self.writers_next[-1]
             else:  # frame 0 is written above: the next at t = every (every step when 0)
@@ -96,26 +99,31 @@ class RunOutputs:
         if self.o.get("view_dir"):
             from .live import LiveView
 
-            self.view = LiveView(scene, self.o["view_dir"], every_s=self.o["view_every_s"])
+            self.view = LiveView(sim, scene.output_info(), self.o["view_dir"], scene.particle_states,
+                                 every_s=self.o["view_every_s"])
 
     def chunk(self, scene, loop: dict) -> None:
         sim = scene.sim
         path = self.o.get("checkpoint")
         if path and sim.time >= self.next_checkpoint - 1e-12:
-            info = checkpoint.save(path, scene, loop)
+            info = checkpoint.save(path, sim, loop, *scene.checkpoint_state())
             self.checkpoints.append(info)
             every = self.o["checkpoint_every_s"]
             self.next_checkpoint = (math.floor(sim.time / every + 1e-9) + 1) * every
         if self.view is not None:
-            self.view.update(scene)
+            self.view.update()
+
+    def _frame(self, scene) -> str:
+        sim = scene.sim
+        return self.series.write_frame(sim, scene.particle_states(sim.state.snapshot()))
 
     def finished(self, scene) -> None:
         if self.series is not None:
             last = self.series.frames[-1][0] if self.series.frames else -1.0
             if scene.sim.time > last:
-                self.series.write_frame(scene)
+                self._frame(scene)
         if self.view is not None:
-            self.view.update(scene, force=True)
+            self.view.update(force=True)
             self.view.close()
         path = self.o.get("checkpoint")
         if path and os.path.exists(path):

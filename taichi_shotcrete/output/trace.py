@@ -1,12 +1,38 @@
 """The figures of a run over time (``shotcrete run --trace``): rebound rate, spray range and
 the deposit's speeds at every stuck check, read from the per-seed CSVs the scene writes
-(``SprayScene.run(trace_csv=...)``) and drawn in one figure, so a user can see when the
+(``SprayScene.run(trace_csv=...)`` through :class:`TraceWriter`) and drawn in one figure, so a user can see when the
 figures settle and whether the stop rule fired on a plateau or in mid-swing."""
 
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
+
+import numpy as np
+
+
+class TraceWriter:
+    """A CSV of figures over time, one row a call, flushed as written (a killed run leaves its
+    rows so far).  Floats are written with 9 significant digits (a time step is ~1e-7 s)."""
+
+    def __init__(self, path: str, columns: tuple[str, ...]) -> None:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        self.f = open(path, "w", newline="")  # noqa: SIM115 - closed by close(), the run's end
+        self.w = csv.writer(self.f)
+        self.w.writerow(columns)
+        self.f.flush()
+
+    def row(self, values) -> None:
+        self.w.writerow([f"{q:.9g}" if isinstance(q, float) else q for q in map(_plain, values)])
+        self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def _plain(q):
+    return float(q) if isinstance(q, (float, np.floating)) else int(q) if isinstance(q, (np.integer,)) else q
 
 
 def read_trace(path) -> dict[str, list[float]]:

@@ -57,27 +57,6 @@ def _atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def particle_states(scene, snap: dict) -> np.ndarray:
-    """State code of every particle (:data:`STATE_NAMES`) from ``measure.classify``.
-
-    Stuck and in-nozzle come from the classification; of the others, an active particle
-    moving towards the wall (v . -n_wall > 0) is in flight, the rest have rebounded.  A
-    particle past the outlet (x > 0) that the scene has not yet marked as left counts as in
-    flight (the scene updates that mark once per chunk of steps).
-    """
-    from ..shotcrete import measure
-
-    cls = measure.classify(scene)
-    n = len(snap["x"])
-    out = np.full(n, REBOUNDED, dtype=np.int32)
-    towards = snap["v"] @ (-np.asarray(scene.wall_normal)) > 0.0
-    out[towards & ~cls["stuck"]] = IN_FLIGHT
-    nozzle = cls["in_nozzle"] & (snap["x"][:, 0] <= 0.0)
-    out[nozzle] = IN_NOZZLE
-    out[cls["stuck"]] = STUCK
-    return out
-
-
 def contact_counts(sim, snap: dict) -> np.ndarray:
     """Overlapping particles and walls of every particle now (numpy, from the Verlet pairs)."""
     n = len(snap["x"])
@@ -153,7 +132,7 @@ def bonds_mesh(sim, snap: dict):
     """meshio mesh of the bond slots in use: line cells, cell data (module docstring)."""
     import meshio
 
-    b = sim.bonds() if sim.max_bonds > 0 else {k: np.zeros(0, int) for k in ("owner", "partner", "state")}
+    b = sim.bonds()
     x, act = snap["x"], snap["active"] != 0
     own, par = np.asarray(b["owner"], np.int64), np.asarray(b["partner"], np.int64)
     keep = act[own] & np.where(par >= 0, act[np.maximum(par, 0)], True)
@@ -240,29 +219,21 @@ class VtuSeries:
                     self.frames.append((t, d[0], d[1]))
         self.walls_written = (self.folder / WALLS_NAME).exists() and resume_time is not None
 
-    def write_static(self, scene) -> None:
-        """Walls and nozzle (``walls.vtu``) and the renderer's ``scene.json``, once."""
+    def write_static(self, sim, info: dict) -> None:
+        """Walls and nozzle (``walls.vtu``) and the renderer's ``scene.json`` (``info``: the
+        scene's geometry and colour ranges, with the state names added), once."""
         if self.walls_written:
             return
-        sim = scene.sim
         _atomic_write_mesh(self.folder / WALLS_NAME, walls_mesh(sim))
-        c = scene.cfg
-        info = {"x_pipe_m": float(scene.x_pipe), "x_cone_m": float(scene.x_cone),
-                "spray_distance_m": float(c.spray_distance_m), "wall_normal": [float(a) for a in scene.wall_normal],
-                "pipe_radius_m": c.pipe_radius_mm / 1e3, "outlet_radius_m": c.outlet_radius_mm / 1e3,
-                "speed_m_s": float(c.speed_m_s), "r_max_m": float(np.max(scene.r)),
-                "states": list(STATE_NAMES), "seed": int(scene.seed)}
-        _atomic_write_text(self.folder / SCENE_NAME, json.dumps(info, indent=1))
+        _atomic_write_text(self.folder / SCENE_NAME, json.dumps(dict(info) | {"states": list(STATE_NAMES)}, indent=1))
         self.walls_written = True
 
-    def write_frame(self, scene) -> str:
-        """Write the particles and bonds now and rewrite the collection; returns the
-        particles file's path."""
-        sim = scene.sim
+    def write_frame(self, sim, state: np.ndarray) -> str:
+        """Write the particles (``state``: each one's state code, :data:`STATE_NAMES`) and bonds
+        now and rewrite the collection; returns the particles file's path."""
         snap = sim.state.snapshot()
         k = len(self.frames)
         pname, bname = f"particles_{k:04d}.vtu", f"bonds_{k:04d}.vtu"
-        state = particle_states(scene, snap)
         _atomic_write_mesh(self.folder / pname, particles_mesh(snap, state, contact_counts(sim, snap)))
         _atomic_write_mesh(self.folder / bname, bonds_mesh(sim, snap))
         self.frames.append((float(sim.time), pname, bname))

@@ -22,11 +22,10 @@ def draw_state(scene, path: str, title: str = "") -> str:
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [2.2, 1]})
     s = (r / r.max()) ** 2 * 30
     a1.scatter(x[act, 0], x[act, 2], s=s[act], c=colours[act], linewidths=0)
-    D = scene.cfg.spray_distance_m
-    a1.axvline(D, color="k", lw=2)
-    rin, rout = scene.cfg.pipe_radius_mm / 1e3, scene.cfg.outlet_radius_mm / 1e3
+    g = scene.geometry
+    a1.axvline(g.spray_distance, color="k", lw=2)
     for sign in (1, -1):
-        a1.plot([scene.x_pipe, scene.x_cone, 0.0], [sign * rin, sign * rin, sign * rout], color="k", lw=1.5)
+        a1.plot([g.x_pipe, g.x_cone, 0.0], [sign * g.r_in, sign * g.r_in, sign * g.r_out], color="k", lw=1.5)
     a1.set_xlabel("x along the jet [m]")
     a1.set_ylabel("z (up) [m]")
     a1.set_title("side view   green: stuck  red: rebounded / in flight  grey: in nozzle")

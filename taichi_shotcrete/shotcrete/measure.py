@@ -12,7 +12,7 @@ Rules (documented choices; the paper gives none):
 * **Late**: a particle that left the nozzle, is not stuck and at the end still flies towards
   the wall (v_x > 0.5 m/s, x < wall - 2 r_max) has not arrived: the run does not wait for
   particles slower than ``late_speed_m_s`` while they are at most ``late_max_fraction`` of
-  the batch (the tail of a plug the cone held back; ``scene.arrived``).  Its mass is
+  the batch (the tail of a plug the cone held back; ``stop_rules.arrived``).  Its mass is
   reported apart (``late_kg``) and left out of W1 + W2, as the mass that never left the nozzle.
 * **Rebound rate** n = W1 / (W1 + W2), by mass (paper eq. 1), in percent.
 * **Spray range**: the diameter of the circle on the wall, centred on the deposit's centre of
@@ -25,6 +25,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ..output.vtk import IN_FLIGHT, IN_NOZZLE, REBOUNDED, STUCK
 from .mix import AGGREGATE, MORTAR
 
 
@@ -54,7 +55,7 @@ def towards_wall(scene, x: np.ndarray, v: np.ndarray, active: np.ndarray) -> np.
     """Particles still flying towards the wall: active, short of it by more than 2 r_max and
     moving at it faster than 0.5 m/s (the scene's "incoming"; past the outlet and not stuck,
     they are in flight, and at the end of a run late)."""
-    D = scene.cfg.spray_distance_m
+    D = scene.geometry.spray_distance
     return (active != 0) & (x[:, 0] < D - 2 * float(scene.r.max())) & (v[:, 0] > 0.5)
 
 
@@ -67,8 +68,7 @@ def classify(scene, snap: dict | None = None) -> dict[str, np.ndarray]:
     act = snap["active"] != 0
     x, r = snap["x"], snap["r"]
     wall = scene.wall_index
-    p0 = np.array([scene.cfg.spray_distance_m, 0.0, 0.0])
-    sd = (x - p0) @ scene.wall_normal
+    sd = scene.geometry.wall_distance(x)
     on_wall = act & (sd < r)
     edges = [_contacts(sim, snap)]
     b = sim.bonds()
@@ -102,7 +102,7 @@ def spray_range(scene, stuck: np.ndarray, masses: np.ndarray,
         return 0.0, {"ring_mm": [], "mass_kg": []}
     x = (scene.sim.state.snapshot()["x"] if x is None else x)[: len(stuck)][stuck]
     m = masses[stuck]
-    n = scene.wall_normal
+    n = scene.geometry.wall_normal
     t1 = np.array([0.0, 1.0, 0.0])
     t2 = np.cross(n, t1)
     uv = np.stack([x @ t1, x @ t2], axis=1)
@@ -118,7 +118,7 @@ def spray_range(scene, stuck: np.ndarray, masses: np.ndarray,
                        "centre_mm": (1e3 * c).round(2).tolist()}
 
 
-def _pct(num: float, den: float) -> float:
+def pct(num: float, den: float) -> float:
     return float(100.0 * num / den) if den > 0 else float("nan")
 
 
@@ -140,7 +140,7 @@ def summarize(scene) -> dict:
     late, sprayed = cls["late"], cls["sprayed"]
     rng_mm, profile = spray_range(scene, cls["stuck"], m, snap["x"])
     out = {
-        "rebound_pct": _pct(m[cls["rebound"]].sum(), m[sprayed].sum()),
+        "rebound_pct": pct(m[cls["rebound"]].sum(), m[sprayed].sum()),
         "spray_range_mm": rng_mm,
         "mass_sprayed_kg": float(m[sprayed].sum()),
         "mass_stuck_kg": float(m[cls["stuck"]].sum()),
@@ -152,7 +152,7 @@ def summarize(scene) -> dict:
     }
     for ph, name in ((MORTAR, "mortar"), (AGGREGATE, "aggregate")):
         sel = (scene.phase == ph) & sprayed
-        out[f"rebound_{name}_pct"] = _pct(m[sel & cls["rebound"]].sum(), m[sel].sum())
+        out[f"rebound_{name}_pct"] = pct(m[sel & cls["rebound"]].sum(), m[sel].sum())
     d = 2e3 * scene.r
     bins = np.unique(np.concatenate([np.floor(d / 2) * 2, [np.floor(d.max() / 2) * 2 + 2]]))
     rows = []
@@ -160,6 +160,26 @@ def summarize(scene) -> dict:
         sel = sprayed & (d >= lo) & (d < hi)
         if sel.any():
             rows.append({"d_mm": [float(lo), float(hi)], "sprayed_kg": float(m[sel].sum()),
-                         "rebound_pct": _pct(m[sel & cls["rebound"]].sum(), m[sel].sum())})
+                         "rebound_pct": pct(m[sel & cls["rebound"]].sum(), m[sel].sum())})
     out["rebound_by_size"] = rows
+    return out
+
+
+def particle_states(scene, snap: dict) -> np.ndarray:
+    """State code of every particle for the writers (``output/vtk.py`` ``STATE_NAMES``), from
+    :func:`classify`.
+
+    Stuck and in-nozzle come from the classification; of the others, an active particle
+    moving towards the wall (v . -n_wall > 0) is in flight, the rest have rebounded.  A
+    particle past the outlet (x > 0) that the scene has not yet marked as left counts as in
+    flight (the scene updates that mark once per chunk of steps).
+    """
+    cls = classify(scene)
+    n = len(snap["x"])
+    out = np.full(n, REBOUNDED, dtype=np.int32)
+    towards = snap["v"] @ (-np.asarray(scene.geometry.wall_normal)) > 0.0
+    out[towards & ~cls["stuck"]] = IN_FLIGHT
+    nozzle = cls["in_nozzle"] & (snap["x"][:, 0] <= 0.0)
+    out[nozzle] = IN_NOZZLE
+    out[cls["stuck"]] = STUCK
     return out

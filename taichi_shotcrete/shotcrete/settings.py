@@ -203,6 +203,13 @@ class SprayConfig:
             changes[key] = _coerce(key, raw, current)
         return dataclasses.replace(self, **changes).validate()
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "SprayConfig":
+        """The settings of an ``as_dict`` (a stored run's, a ``settings.json``): the derived
+        keys it also holds are skipped, lists become tuples where the setting is one."""
+        names = {f.name: f for f in fields(cls)}
+        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in names})
+
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["mortar_radius_mm"] = list(self.mortar_radius_mm)

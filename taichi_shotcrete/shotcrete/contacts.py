@@ -1,0 +1,81 @@
+"""The scene's contact table, built in one place for each stage of a run.
+
+:func:`scene_contact_table` returns the :class:`~taichi_shotcrete.materials.MaterialTable` the
+simulation runs with, in this order:
+
+1. the paper's Table 6 (``data/paper_parameters.toml``) read with ``stiffness_unit`` and
+   ``strength_unit`` (``config.paper_contact_table``), Table 4's densities replaced by
+   ``mortar_density`` and ``aggregate_density``;
+2. the calibration scales (``bond_strength_scale`` on every bond's tensile strength and
+   cohesion, ``friction_scale`` on every friction coefficient, ``damping_scale`` on every
+   damping ratio, capped at 0.99);
+3. the nozzle: its own material ("nozzle", steel, no local damping) with the wall's linear
+   contact as scaled, and no bonds;
+4. the candidate effects' contact settings (rolling resistance, the cushion's wall ratios, the
+   ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
+5. the stage: ``relax`` (bonds do not form; local damping ``local_damping``), ``spray``
+   (bonds form on contact for the pairs of Table 6 that bond; ``spray_local_damping``), or
+   ``rest`` (as spray, with ``rest_local_damping``).
+
+The simulation is built with one of them and switched between them with
+``Simulation.set_materials`` (numbers only, no recompilation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ..config import paper_contact_table
+from ..materials import Material, MaterialTable
+from .effect_settings import apply_candidate_contacts
+from .settings import SprayConfig
+
+STAGES = ("relax", "spray", "rest")
+#: the pairs of Table 6 that bond (pb_* parameters)
+BONDING_PAIRS = (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall"))
+NOZZLE_DENSITY = 7800.0  # steel [kg/m^3] (a wall's density is not used)
+
+
+def stage_local_damping(c: SprayConfig, stage: str) -> float:
+    """The PFC local damping of mortar and aggregate in a stage."""
+    return {"relax": c.local_damping, "spray": c.spray_local_damping, "rest": c.rest_local_damping}[stage]
+
+
+def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
+    """The scene's contact table in ``stage`` (module docstring)."""
+    if stage not in STAGES:
+        raise ValueError(f"stage {stage!r}: one of {STAGES}")
+    table = paper_contact_table(c.stiffness_unit, c.strength_unit, c.local_damping)
+    scale_contact_table(table, c)
+    alpha = stage_local_damping(c, stage)
+    for name, density in (("mortar", c.mortar_density), ("aggregate", c.aggregate_density)):
+        table.materials[table.index(name)] = Material(name, density, alpha)
+    # the nozzle is steel, lubricated by paste: the wall's linear contact, no bonds
+    table.materials.append(Material("nozzle", NOZZLE_DENSITY, 0.0))
+    for other in ("mortar", "aggregate"):
+        table.set_pair(other, "nozzle", table.pair(table.index(other), table.index("wall")))
+    apply_candidate_contacts(table, c)
+    for a, b in BONDING_PAIRS:
+        if table.bond(table.index(a), table.index(b)) is not None:
+            table.set_bond(a, b, form_on_contact=stage != "relax")
+    return table
+
+
+def scale_contact_table(table: MaterialTable, c: SprayConfig) -> None:
+    """Apply the calibration scales (``bond_strength_scale``, ``friction_scale``,
+    ``damping_scale``) to every pair of the contact table, in place."""
+    if (c.bond_strength_scale, c.friction_scale, c.damping_scale) == (1.0, 1.0, 1.0):
+        return
+    names = table.names
+    for a in range(len(names)):
+        for b in range(a, len(names)):
+            if not table.has_pair(a, b):
+                continue
+            lin = table.pair(a, b)
+            table.set_pair(names[a], names[b], dataclasses.replace(
+                lin, mu=lin.mu * c.friction_scale, beta=min(0.99, lin.beta * c.damping_scale),
+                beta_s=min(0.99, lin.beta_s * c.damping_scale)))
+            bp = table.bond(a, b)
+            if bp is not None:
+                table.set_bond(names[a], names[b], dataclasses.replace(
+                    bp, ten=bp.ten * c.bond_strength_scale, coh=bp.coh * c.bond_strength_scale))

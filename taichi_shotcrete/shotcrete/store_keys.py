@@ -1,0 +1,43 @@
+"""Which settings enter a stored run's key, and the model revision.
+
+The batch executor (``batch/executor.py``) stores every finished run under a hash of its
+settings, seed and backend; what the scene's settings mean for that hash is said here.
+"""
+
+from __future__ import annotations
+
+#: What a run computes from its settings and seed, as a number: bump it when the code changes
+#: a run's result without adding a setting, so stored runs of the old code are not reused
+#: (``CHANGELOG.md`` lists the revisions).  Keys hash the revision from revision 2 on;
+#: revision 1 keys (every run stored before the revision existed) hash the settings, seed and
+#: backend alone.  A change that comes with a new setting changes the keys anyway (the settings
+#: dict holds every setting): the "late" rule came with ``late_speed_m_s``.
+MODEL_REVISION = 1
+
+#: Settings added after runs were first stored, with the value that leaves a run as it was
+#: (an effect switched off).  At that value they are left out of the key, so adding a
+#: setting does not orphan the stored runs that do not use it.
+ADDED_SETTINGS_OFF = {"itz_bond_scale": 1.0}
+
+#: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
+#: then they are left out of the key, so changing them does not orphan the stored runs.
+INERT_WHILE = {"deposit_damping_delay_s": ("deposit_local_damping", 0.0),
+               "deposit_layer_m": ("deposit_local_damping", 0.0)}
+
+#: Settings that do nothing while the other settings are so that ``test(cfg)`` holds
+#: (``{setting: (off value, test)}``): then the key holds their off value, so the run is the
+#: stored run without them.  The angle coupling's exit speed, speed_m_s (1 + k (angle -
+#: angle_ref_deg)), is speed_m_s exactly at the reference angle, whatever k is.
+OFF_WHEN = {"angle_speed_coeff_per_deg":
+            (0.0, lambda cfg: cfg.get("contraction_angle_deg") == cfg.get("angle_ref_deg"))}
+
+
+def key_settings(cfg: dict) -> dict:
+    """The settings that enter a run's store key: those that can change its result."""
+    out = {k: v for k, v in cfg.items()
+           if not (k in ADDED_SETTINGS_OFF and v == ADDED_SETTINGS_OFF[k])
+           and not (k in INERT_WHILE and cfg.get(INERT_WHILE[k][0]) == INERT_WHILE[k][1])}
+    for k, (off, test) in OFF_WHEN.items():
+        if k in out and test(cfg):
+            out[k] = off
+    return out
