@@ -1,91 +1,159 @@
 """Settings of the shotcrete spraying scene, with presets and ``key=value`` overrides.
 
-Every setting has a unit and an allowed range; a bad value raises a
-:class:`~taichi_shotcrete.errors.SettingError` naming it, before any work starts.
+Every setting has a unit, an allowed range and a meaning, declared once with the field
+(:func:`setting`): the checks of :meth:`SprayConfig.validate` and the settings page
+(``docs/settings.md``, :func:`settings_markdown`) are made from the same declaration.  A bad
+value raises a :class:`~taichi_shotcrete.errors.SettingError` naming it, before any work
+starts.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 from ..errors import SettingError
 from ..materials import did_you_mean
+
+
+def setting(default, doc: str, unit: str = "", lo=None, hi=None, allowed: str | None = None, group: str = ""):
+    """A scene setting: its default, meaning, unit and allowed range [lo, hi] (checked by
+    ``validate``; ``allowed`` replaces the range's wording in the error message and the page)."""
+    return field(default=default, metadata={"doc": doc, "unit": unit, "lo": lo, "hi": hi,
+                                            "allowed": allowed, "group": group})
+
+
+G_DESIGN = "design factors (the paper's Table 3)"
+G_MIX = "mix (paper section 3.2, Table 4)"
+G_DAMP = "local damping and relaxation"
+G_NOZZLE = "nozzle and batch"
+G_TABLE = "contact table (paper Table 6)"
+G_RUN = "run control and measurement"
+G_SCALE = "calibration scales (x Table 6)"
+G_EFFECT = "candidate effects (all off by default)"
 
 
 @dataclass(frozen=True)
 class SprayConfig:
     """One spraying run.  SI units unless the name says otherwise.
 
-    Geometry (PHYSICS.md §4; the paper gives no nozzle dimensions, so these are documented
-    defaults): an inlet pipe of radius ``pipe_radius_mm`` and length ``pipe_length_m`` feeds a
+    Geometry (``docs/physics.md`` §4; the paper gives no nozzle dimensions, so these are
+    documented defaults, ``geometry.py``): an inlet pipe of radius ``pipe_radius_mm`` feeds a
     converging cone down to ``outlet_radius_mm``; the cone's *half* angle is
     ``contraction_angle_deg`` (the paper's "contraction angle" read as the half angle), so its
     length is (r_in - r_out) / tan(angle).  The nozzle outlet is at x = 0, the jet runs along
     +x, the target wall is at x = ``spray_distance_m`` and gravity is -z, along the wall.
     """
 
-    # design factors (the paper's Table 3 columns)
-    aggregate_mm: str = "15"  # a single size ("15") or a class ("5-11"), see aggregate_size_is
-    spray_distance_m: float = 1.0
-    contraction_angle_deg: float = 6.0
-    spray_angle_deg: float = 90.0  # angle between the jet axis and the wall
-    speed_m_s: float = 20.0
-    # mix (section 3.2, Table 4)
-    aggregate_size_is: str = "diameter"  # or "radius"
-    mortar_radius_mm: tuple = (2.0, 3.0)
-    mortar_fraction: float = 0.4  # of the solids' volume
-    porosity: float = 0.2
-    mortar_density: float = 1500.0
-    aggregate_density: float = 2500.0
-    local_damping: float = 0.7  # Table 4; used while the mix relaxes
-    spray_local_damping: float = 0.0  # once the jet is launched (PHYSICS.md §3)
-    rest_local_damping: float = 0.0  # > 0: all particles from settle_s after the arrival on (scene.py; 0.7 = Table 4)
-    deposit_local_damping: float = 0.7  # the deposit's (stuck) particles only (scene.py _damp_deposit;
-    # Table 4's 0.7, where PFC's local damping is Galilean-valid: at rest on the wall); 0: off
-    deposit_damping_delay_s: float = 0.002  # ... once stuck at every check for this long (a bounce is not)
-    deposit_layer_m: float = 0.1  # ... and within this distance of the wall (a rope reaching out is not)
-    relax_cycles: int = 2000
-    relax_zero_every: int = 25  # paper: 5 (at PFC's time step; at ours 5 converges far slower)
-    relax_max_overlap: float = 0.05  # of the smaller radius; relaxation goes on until below
-    # nozzle and batch
-    pipe_radius_mm: float = 32.5
-    outlet_radius_mm: float = 25.0
-    batch_length_m: float = 0.10
-    place_solid_fraction: float = 0.5  # solids' share of the pipe length the balls are placed in
-    bond_in_nozzle: bool = False  # bonds form only after the outlet unless true
-    # contact table: paper Table 6, and how to read its unit-less numbers
-    stiffness_unit: str = "kN/m"
-    strength_unit: str = "Pa"
-    # run control
-    settle_s: float = 0.05
-    rest_speed_m_s: float = 0.5  # deposit's mass-weighted median speed at rest below this
-    rest_com_speed_m_s: float = 0.05  # ... and its centre of mass slower than this (no sliding)
-    late_speed_m_s: float = 5.0  # in-flight particles slower than this are not waited for (measure.py)
-    late_max_fraction: float = 0.05  # ... while their mass is at most this share of the batch
-    max_time_s: float = 1.0
-    dt_safety: float = 0.5
-    # measurement
-    range_mass_fraction: float = 0.95
-    # calibration scales (issue 6): multipliers on the Table 6 values, 1 = as published
-    bond_strength_scale: float = 1.0  # x every parallel-bond tensile strength and cohesion
-    friction_scale: float = 1.0  # x every friction coefficient (particle-particle and -wall)
-    damping_scale: float = 1.0  # x every critical damping ratio (capped at 0.99)
-    # candidate effects (issue 7), all off by default (PHYSICS.md §5; effect_settings.py says
-    # how each is applied, effects/candidates.py lists them for residual analysis)
-    air_jet_speed_m_s: float = 0.0  # carrier air exit speed u0 [m/s]; 0: no air jet
-    air_jet_core_B: float = 5.8  # decay constant B of u_c = u0 B D / x (Pope 2000, §5.1)
-    air_jet_spread: float = 0.094  # spreading rate S of r_1/2 = S x (Pope 2000, §5.1)
-    air_drag_still: bool = False  # with no air jet, drag against still air
-    rolling_friction: float = 0.0  # CDT rolling resistance mu_r, particle-particle and -wall pairs
-    cushion_wall_bond_scale: float = 1.0  # x mortar-wall bond strengths (bare wall vs fresh layer)
-    itz_bond_scale: float = 1.0  # x aggregate-mortar bond strengths (weak interfacial transition zone)
-    bond_zone_fraction: float = 1.0  # bonds form only in this last share of the spray distance (1: anywhere past the outlet)
-    cushion_wall_damping_scale: float = 1.0  # x particle-wall damping ratios (capped at 0.99)
-    angle_speed_coeff_per_deg: float = 0.0  # exit speed = speed_m_s (1 + k (angle - angle_ref_deg))
-    angle_ref_deg: float = 6.0  # contraction angle at which the exit speed is speed_m_s
-    angle_divergence_coeff: float = 0.0  # divergence half angle = coeff x contraction angle
+    aggregate_mm: str = setting("15", "aggregate size: a single size (15) or a class (5-11), a diameter unless "
+                                "aggregate_size_is = radius", "mm", allowed="a size or class within 2 .. 50 mm (diameter)",
+                                group=G_DESIGN)
+    spray_distance_m: float = setting(1.0, "nozzle outlet to the target wall", "m", 0.1, 3.0, group=G_DESIGN)
+    contraction_angle_deg: float = setting(6.0, "the nozzle cone's half angle (the paper's contraction angle)", "deg",
+                                           1.0, 30.0, allowed="1.0 .. 30.0 deg (half angle)", group=G_DESIGN)
+    spray_angle_deg: float = setting(90.0, "angle between the jet axis and the wall", "deg", 30.0, 90.0,
+                                     group=G_DESIGN)
+    speed_m_s: float = setting(20.0, "launch speed of the mix along the axis (Table 4)", "m/s", 1.0, 100.0,
+                               group=G_DESIGN)
+    aggregate_size_is: str = setting("diameter", "how aggregate_mm is read", allowed="diameter or radius",
+                                     group=G_MIX)
+    mortar_radius_mm: tuple = setting((2.0, 3.0), "mortar ball radii, uniform between min and max", "mm",
+                                      allowed="0.5 <= min <= max <= 10 mm", group=G_MIX)
+    mortar_fraction: float = setting(0.4, "mortar's share of the solids' volume", "", 0.0, 1.0, group=G_MIX)
+    porosity: float = setting(0.2, "the batch's porosity: the solids fill 1 - porosity of its volume", "", 0.0, 0.6,
+                              group=G_MIX)
+    mortar_density: float = setting(1500.0, "mortar ball density (Table 4)", "kg/m^3", 100.0, 10000.0, group=G_MIX)
+    aggregate_density: float = setting(2500.0, "aggregate density (Table 4)", "kg/m^3", 100.0, 10000.0, group=G_MIX)
+    local_damping: float = setting(0.7, "PFC local damping while the mix relaxes (Table 4)", "", 0.0, 0.99,
+                                   group=G_DAMP)
+    spray_local_damping: float = setting(0.0, "PFC local damping of mortar and aggregate once the jet is launched "
+                                         "(docs/physics.md §3: in flight it brakes bonded clusters)", "", 0.0, 0.99,
+                                         group=G_DAMP)
+    rest_local_damping: float = setting(0.0, "> 0: every particle carries this local damping from settle_s after "
+                                        "the arrival on (0.7 = Table 4); 0: off", "", 0.0, 0.99, group=G_DAMP)
+    deposit_local_damping: float = setting(0.7, "local damping of the deposit's (stuck) particles only, where PFC's "
+                                           "local damping is Galilean-valid: at rest on the wall (Table 4's 0.7); "
+                                           "0: off", "", 0.0, 0.99, group=G_DAMP)
+    deposit_damping_delay_s: float = setting(0.002, "... once stuck at every check for this long (a bounce is not)",
+                                             "s", 0.0, 0.1, group=G_DAMP)
+    deposit_layer_m: float = setting(0.1, "... and within this distance of the wall (a rope reaching out is not)",
+                                     "m", 0.001, 10.0, group=G_DAMP)
+    relax_cycles: int = setting(2000, "relaxation cycles (the paper's about 2000)", "cycles", 0, 100000,
+                                group=G_DAMP)
+    relax_zero_every: int = setting(25, "velocities zeroed every this many cycles while relaxing (paper: 5, at PFC's "
+                                    "time step; at ours 5 converges far slower)", "cycles", 1, 1000, group=G_DAMP)
+    relax_max_overlap: float = setting(0.05, "relaxation goes on until no overlap exceeds this share of the smaller "
+                                       "radius (at most 5 x relax_cycles)", "", 0.001, 1.0,
+                                       allowed="0.001 .. 1.0 (overlap / smaller radius)", group=G_DAMP)
+    pipe_radius_mm: float = setting(32.5, "inlet pipe radius", "mm", allowed="> outlet_radius_mm and <= 200 mm",
+                                    group=G_NOZZLE)
+    outlet_radius_mm: float = setting(25.0, "nozzle outlet radius", "mm", 5.0, 100.0, group=G_NOZZLE)
+    batch_length_m: float = setting(0.10, "length of pipe the sprayed batch fills at the nominal porosity", "m",
+                                    0.005, 2.0, group=G_NOZZLE)
+    place_solid_fraction: float = setting(0.5, "solids' share of the pipe length the balls are placed in (random "
+                                          "balls cannot pack at 80 %)", "", 0.1, 0.8, group=G_NOZZLE)
+    bond_in_nozzle: bool = setting(False, "bonds form inside the nozzle too (by default only after the outlet)",
+                                   allowed="true or false", group=G_NOZZLE)
+    stiffness_unit: str = setting("kN/m", "how Table 6's unit-less stiffnesses are read (config.py)",
+                                  allowed="N/m, kN/m or MN/m", group=G_TABLE)
+    strength_unit: str = setting("Pa", "how Table 6's unit-less bond strengths are read", allowed="Pa, kPa or MPa",
+                                 group=G_TABLE)
+    settle_s: float = setting(0.05, "simulated time after the arrival before the rest rule is checked", "s", 0.0,
+                              5.0, group=G_RUN)
+    rest_speed_m_s: float = setting(0.5, "the deposit is at rest when its mass-weighted median speed is below this",
+                                    "m/s", 0.0, 10.0, group=G_RUN)
+    rest_com_speed_m_s: float = setting(0.05, "... and its centre of mass moves slower than this (no sliding)",
+                                        "m/s", 0.0, 10.0, group=G_RUN)
+    late_speed_m_s: float = setting(5.0, "particles flying towards the wall slower than this are not waited for "
+                                    "(late, measure.py) ...", "m/s", 0.0, 100.0,
+                                    allowed="0.0 .. 100.0 m/s (0: wait for every particle in flight)", group=G_RUN)
+    late_max_fraction: float = setting(0.05, "... while their mass is at most this share of the batch", "", 0.0, 1.0,
+                                       allowed="0.0 .. 1.0 (of the batch mass; 0: wait for every particle in flight)",
+                                       group=G_RUN)
+    max_time_s: float = setting(1.0, "simulated time at most", "s", 0.01, 100.0, group=G_RUN)
+    dt_safety: float = setting(0.5, "time step as a share of the critical estimate", "", 0.01, 1.0, group=G_RUN)
+    range_mass_fraction: float = setting(0.95, "the spray range is the diameter of the circle holding this share of "
+                                         "the deposited mass", "", 0.5, 1.0, group=G_RUN)
+    bond_strength_scale: float = setting(1.0, "x every parallel-bond tensile strength and cohesion", "", 1e-3, 1e6,
+                                         allowed="0.001 .. 1000000.0 (x Table 6 strengths)", group=G_SCALE)
+    friction_scale: float = setting(1.0, "x every friction coefficient (particle-particle and -wall)", "", 0.0, 10.0,
+                                    allowed="0.0 .. 10.0 (x Table 6 friction)", group=G_SCALE)
+    damping_scale: float = setting(1.0, "x every critical damping ratio (capped at 0.99)", "", 0.0, 1.98,
+                                   allowed="0.0 .. 1.98 (x Table 6 damping ratios; 0.5 x 1.98 = 0.99)", group=G_SCALE)
+    air_jet_speed_m_s: float = setting(0.0, "carrier air exit speed u0 (effects/air_jet.py); 0: no air jet", "m/s",
+                                       0.0, 300.0, allowed="0.0 .. 300.0 m/s (0: no air jet)", group=G_EFFECT)
+    air_jet_core_B: float = setting(5.8, "decay constant B of the air jet's centreline speed u_c = u0 B D / x "
+                                    "(Pope 2000, section 5.1)", "", 3.0, 10.0, allowed="3.0 .. 10.0 (Pope 2000: 5.8)",
+                                    group=G_EFFECT)
+    air_jet_spread: float = setting(0.094, "spreading rate S of the air jet's half width r_1/2 = S x (Pope 2000, "
+                                    "section 5.1)", "", 0.05, 0.2,
+                                    allowed="0.05 .. 0.2 (r_1/2 per distance; Pope 2000: 0.094)", group=G_EFFECT)
+    air_drag_still: bool = setting(False, "with no air jet, drag against still air", allowed="true or false",
+                                   group=G_EFFECT)
+    rolling_friction: float = setting(0.0, "rolling resistance mu_r (CDT) of the particle-particle and -wall pairs",
+                                      "", 0.0, 1.0, allowed="0.0 .. 1.0 (rolling resistance mu_r)", group=G_EFFECT)
+    cushion_wall_bond_scale: float = setting(1.0, "x mortar-wall bond strengths (bare wall against fresh layer)", "",
+                                             0.0, 100.0, allowed="0.0 .. 100.0 (x Table 6 mortar-wall bond strengths)",
+                                             group=G_EFFECT)
+    itz_bond_scale: float = setting(1.0, "x aggregate-mortar bond strengths (a weak interfacial transition zone)", "",
+                                    0.0, 100.0, allowed="0.0 .. 100.0 (x Table 6 aggregate-mortar bond strengths)",
+                                    group=G_EFFECT)
+    bond_zone_fraction: float = setting(1.0, "bonds form only in this last share of the spray distance before the "
+                                        "wall (1: anywhere past the outlet)", "", 0.01, 1.0,
+                                        allowed="0.01 .. 1.0 (share of the spray distance before the wall where bonds "
+                                                "may form; 1 = anywhere past the outlet)", group=G_EFFECT)
+    cushion_wall_damping_scale: float = setting(1.0, "x particle-wall damping ratios (capped at 0.99)", "", 0.0, 1.98,
+                                                allowed="0.0 .. 1.98 (x Table 6 particle-wall damping; 0.5 x 1.98 = "
+                                                        "0.99)", group=G_EFFECT)
+    angle_speed_coeff_per_deg: float = setting(0.0, "k of the exit speed speed_m_s (1 + k (angle - angle_ref_deg))",
+                                               "1/deg", -0.2, 0.2, allowed="-0.2 .. 0.2 per deg", group=G_EFFECT)
+    angle_ref_deg: float = setting(6.0, "contraction angle at which the exit speed is speed_m_s", "deg", 1.0, 30.0,
+                                   group=G_EFFECT)
+    angle_divergence_coeff: float = setting(0.0, "divergence half angle of the launch directions = coeff x "
+                                            "contraction angle", "", 0.0, 3.0,
+                                            allowed="0.0 .. 3.0 (divergence half angle / contraction angle)",
+                                            group=G_EFFECT)
 
     # ----------------------------------------------------------------- derived
     @property
@@ -112,70 +180,30 @@ class SprayConfig:
         r_in, r_out = self.pipe_radius_mm / 1e3, self.outlet_radius_mm / 1e3
         return (r_in - r_out) / math.tan(math.radians(self.contraction_angle_deg))
 
-    def validate(self) -> "SprayConfig":
-        def rng(name, lo, hi, unit=""):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and lo <= v <= hi):
-                raise SettingError(name, v, f"{lo} .. {hi} {unit}".strip())
-
-        a, b = parse_size(self.aggregate_mm)
+    def validate(self) -> SprayConfig:
+        """Every setting within its declared range, and the relations between settings;
+        raises a :class:`SettingError` naming the first that is not."""
+        parse_size(self.aggregate_mm)
         if self.aggregate_size_is not in ("diameter", "radius"):
             raise SettingError("aggregate_size_is", self.aggregate_size_is, "diameter or radius")
         lo, hi = self.aggregate_range_mm
         if not (2.0 <= lo <= hi <= 50.0):
             raise SettingError("aggregate_mm", self.aggregate_mm, "aggregate diameters within 2 .. 50 mm")
-        rng("spray_distance_m", 0.1, 3.0, "m")
-        rng("contraction_angle_deg", 1.0, 30.0, "deg (half angle)")
-        rng("spray_angle_deg", 30.0, 90.0, "deg")
-        rng("speed_m_s", 1.0, 100.0, "m/s")
         m0, m1 = self.mortar_radius_mm
         if not (0.5 <= m0 <= m1 <= 10.0):
             raise SettingError("mortar_radius_mm", self.mortar_radius_mm, "0.5 <= min <= max <= 10 mm")
-        rng("mortar_fraction", 0.0, 1.0)
-        rng("porosity", 0.0, 0.6)
-        rng("mortar_density", 100.0, 10000.0, "kg/m^3")
-        rng("aggregate_density", 100.0, 10000.0, "kg/m^3")
-        rng("local_damping", 0.0, 0.99)
-        rng("spray_local_damping", 0.0, 0.99)
-        rng("rest_local_damping", 0.0, 0.99)
-        rng("deposit_local_damping", 0.0, 0.99)
-        rng("deposit_damping_delay_s", 0.0, 0.1)
-        rng("deposit_layer_m", 0.001, 10.0, "m")
-        rng("relax_cycles", 0, 100000, "cycles")
-        rng("relax_zero_every", 1, 1000, "cycles")
-        rng("relax_max_overlap", 0.001, 1.0, "(overlap / smaller radius)")
-        rng("outlet_radius_mm", 5.0, 100.0, "mm")
+        for f in fields(self):
+            md = f.metadata
+            v = getattr(self, f.name)
+            if md.get("lo") is not None:
+                if not (isinstance(v, (int, float)) and not isinstance(v, bool) and md["lo"] <= v <= md["hi"]):
+                    raise SettingError(f.name, v, _allowed(f))
+            elif isinstance(f.default, bool) and not isinstance(v, bool):
+                raise SettingError(f.name, v, "true or false")
         if not (self.outlet_radius_mm < self.pipe_radius_mm <= 200.0):
             raise SettingError("pipe_radius_mm", self.pipe_radius_mm, f"> outlet_radius_mm = {self.outlet_radius_mm} and <= 200 mm")
         if 2 * hi / 1e3 > self.outlet_radius_mm * 2 / 1e3:
             raise SettingError("aggregate_mm", self.aggregate_mm, f"aggregate smaller than the {2 * self.outlet_radius_mm} mm outlet")
-        rng("batch_length_m", 0.005, 2.0, "m")
-        rng("place_solid_fraction", 0.1, 0.8)
-        rng("settle_s", 0.0, 5.0, "s")
-        rng("rest_speed_m_s", 0.0, 10.0, "m/s")
-        rng("rest_com_speed_m_s", 0.0, 10.0, "m/s")
-        rng("late_speed_m_s", 0.0, 100.0, "m/s (0: wait for every particle in flight)")
-        rng("late_max_fraction", 0.0, 1.0, "(of the batch mass; 0: wait for every particle in flight)")
-        rng("max_time_s", 0.01, 100.0, "s")
-        rng("dt_safety", 0.01, 1.0)
-        rng("range_mass_fraction", 0.5, 1.0)
-        rng("bond_strength_scale", 1e-3, 1e6, "(x Table 6 strengths)")
-        rng("friction_scale", 0.0, 10.0, "(x Table 6 friction)")
-        rng("damping_scale", 0.0, 1.98, "(x Table 6 damping ratios; 0.5 x 1.98 = 0.99)")
-        # candidate effects (issue 7)
-        rng("air_jet_speed_m_s", 0.0, 300.0, "m/s (0: no air jet)")
-        rng("air_jet_core_B", 3.0, 10.0, "(Pope 2000: 5.8)")
-        rng("air_jet_spread", 0.05, 0.2, "(r_1/2 per distance; Pope 2000: 0.094)")
-        if not isinstance(self.air_drag_still, bool):
-            raise SettingError("air_drag_still", self.air_drag_still, "true or false")
-        rng("rolling_friction", 0.0, 1.0, "(rolling resistance mu_r)")
-        rng("cushion_wall_bond_scale", 0.0, 100.0, "(x Table 6 mortar-wall bond strengths)")
-        rng("itz_bond_scale", 0.0, 100.0, "(x Table 6 aggregate-mortar bond strengths)")
-        rng("bond_zone_fraction", 0.01, 1.0, "(share of the spray distance before the wall where bonds may form; 1 = anywhere past the outlet)")
-        rng("cushion_wall_damping_scale", 0.0, 1.98, "(x Table 6 particle-wall damping; 0.5 x 1.98 = 0.99)")
-        rng("angle_speed_coeff_per_deg", -0.2, 0.2, "per deg")
-        rng("angle_ref_deg", 1.0, 30.0, "deg")
-        rng("angle_divergence_coeff", 0.0, 3.0, "(divergence half angle / contraction angle)")
         if not (1.0 <= self.exit_speed_m_s <= 100.0):
             raise SettingError("angle_speed_coeff_per_deg", self.angle_speed_coeff_per_deg,
                                "a value giving an exit speed within 1 .. 100 m/s",
@@ -192,7 +220,7 @@ class SprayConfig:
             raise SettingError("strength_unit", self.strength_unit, " or ".join(STRENGTH_UNITS))
         return self
 
-    def with_settings(self, pairs: dict) -> "SprayConfig":
+    def with_settings(self, pairs: dict) -> SprayConfig:
         """A copy with settings changed from strings or values (``--set key=value``)."""
         names = {f.name: f for f in fields(self)}
         changes = {}
@@ -204,7 +232,7 @@ class SprayConfig:
         return dataclasses.replace(self, **changes).validate()
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SprayConfig":
+    def from_dict(cls, d: dict) -> SprayConfig:
         """The settings of an ``as_dict`` (a stored run's, a ``settings.json``): the derived
         keys it also holds are skipped, lists become tuples where the setting is one."""
         names = {f.name: f for f in fields(cls)}
@@ -216,6 +244,37 @@ class SprayConfig:
         d["cone_length_m"] = self.cone_length_m
         d["aggregate_diameter_range_mm"] = list(self.aggregate_range_mm)
         return d
+
+
+def _allowed(f) -> str:
+    """A setting's allowed values in words (its declaration's, else ``lo .. hi unit``)."""
+    md = f.metadata
+    return md["allowed"] or f"{md['lo']} .. {md['hi']} {md['unit']}".strip()
+
+
+def settings_markdown() -> str:
+    """``docs/settings.md``: every setting of :class:`SprayConfig` with its unit, allowed
+    values, default and meaning, by group, and the presets."""
+    lines = ["# Scene settings", "",
+             "Every setting of the spraying scene (`SprayConfig`, `taichi_shotcrete/shotcrete/settings.py`), as "
+             "`--set key=value` takes it. Generated by `python3 -m taichi_shotcrete.shotcrete.settings_page > docs/settings.md` from the "
+             "settings' declarations, which `validate` checks too; a test keeps this page in step with the code.", ""]
+    group = None
+    for f in fields(SprayConfig):
+        md = f.metadata
+        if md["group"] != group:
+            group = md["group"]
+            lines += ([""] if lines[-1] else []) + [f"## {group[0].upper()}{group[1:]}", "", "| setting | unit | allowed | default | meaning |",
+                      "|---|---|---|---|---|"]
+        d = f.default
+        shown = ("true" if d else "false") if isinstance(d, bool) else ",".join(f"{x:g}" for x in d) \
+            if isinstance(d, tuple) else f"{d:g}" if isinstance(d, float) else str(d)
+        lines.append(f"| `{f.name}` | {md['unit'] or '-'} | {_allowed(f)} | `{shown}` | {md['doc']} |")
+    lines += ["", "## Presets", "", "`--quick` selects the quick preset (tests and first tries); without it the "
+              "default preset runs.", "", "| preset | settings changed from the defaults |", "|---|---|"]
+    for name, ch in PRESETS.items():
+        lines.append(f"| `{name}` | " + (", ".join(f"`{k}={v}`" for k, v in ch.items()) or "none") + " |")
+    return "\n".join(lines) + "\n"
 
 
 def parse_size(text) -> tuple[float, float]:

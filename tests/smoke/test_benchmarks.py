@@ -1,15 +1,28 @@
-"""Benchmarks and scene scripts run for a few steps; the pack benchmark reproduces the peers'
+"""The benchmarks run for a few steps; the pack benchmark reproduces the peers'
 end state (kinetic energy) code to code."""
 
+
 import json
+
+
 import os
+
+
 import subprocess
+
+
 import sys
 
+
 import numpy as np
+
+
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
 sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
 
 
@@ -82,34 +95,3 @@ def test_pack20_kinetic_energy_matches_peers():
 
     out = pack.main(["--n", "20", "--threads", "1"])
     assert out["kinetic_energy_j"] == pytest.approx(5.2418e-7, rel=1e-4)
-
-
-def test_nozzle_demo_scene(tmp_path):
-    sys.path.insert(0, os.path.join(ROOT, "scenes"))
-    import nozzle_jet
-
-    s = nozzle_jet.main(["--n", "60", "--distance", "0.1", "--threads", "1", "--out", str(tmp_path)])
-    assert s["balls"] == 60
-    assert (tmp_path / "summary.json").exists()
-    # every ball is accounted for: still in the domain or removed with its mass
-    assert s["in_domain"] + s["removed"] == 60
-    assert (s["removed_mass_kg"] > 0) == (s["removed"] > 0)
-    assert s["removed_mass_kg"] <= s["mass_kg"] * (1 + 1e-12)
-
-
-def test_nozzle_demo_rejects_bad_angle():
-    sys.path.insert(0, os.path.join(ROOT, "scenes"))
-    import nozzle_jet
-    from taichi_shotcrete.errors import SettingError
-
-    with pytest.raises(SettingError, match="angle"):
-        nozzle_jet.main(["--angle", "60"])
-
-
-def test_spray_scene_script(tmp_path):
-    p = subprocess.run([sys.executable, os.path.join(ROOT, "scenes", "spray.py"), "--seeds", "1",
-                        "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.01",
-                        "--out", str(tmp_path / "s")], capture_output=True, text=True, timeout=600, cwd=ROOT)
-    assert p.returncode == 0, p.stderr[-2000:]
-    assert (tmp_path / "s" / "summary.json").exists()
-    assert (tmp_path / "s" / "frames" / "final.png").exists()

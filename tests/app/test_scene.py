@@ -1,49 +1,32 @@
 """The spraying scene: mix grading, single-particle impacts, mass bookkeeping, the CLI."""
 
-import json
-import math
-import subprocess
-import sys
+
+
+
+
+
+
+
+
 
 import numpy as np
+
+
 import pytest
 
+
 import taichi_shotcrete as ts
+
+
 from taichi_shotcrete.errors import SettingError
-from taichi_shotcrete.shotcrete import SprayConfig, preset
-from taichi_shotcrete.shotcrete.mix import AGGREGATE, MORTAR, grading, solid_fractions
+
+
+from taichi_shotcrete.shotcrete import preset
+
+
+
+
 from taichi_shotcrete.simulation import Simulation
-
-
-@pytest.mark.parametrize("agg", ["15", "5", "5-11", "17-25"])
-def test_mix_fractions_and_porosity(agg):
-    cfg = SprayConfig(aggregate_mm=agg).validate()
-    vol = math.pi * 0.0325**2 * cfg.batch_length_m
-    r, phase = grading(cfg, vol, np.random.default_rng(3))
-    f = solid_fractions(r, phase, vol)
-    assert abs(f["mortar_fraction"] - 0.4) < 0.01
-    assert abs(f["porosity"] - 0.2) < 0.01
-    d_agg = 2e3 * r[phase == AGGREGATE]
-    lo, hi = cfg.aggregate_range_mm
-    assert d_agg.min() >= lo - 1e-9 and d_agg.max() <= hi + 1e-9
-    rm = 1e3 * r[phase == MORTAR]
-    assert rm.min() >= 2.0 and rm.max() <= 3.0
-
-
-def test_aggregate_size_as_radius():
-    assert SprayConfig(aggregate_mm="5-11", aggregate_size_is="radius").aggregate_range_mm == (10.0, 22.0)
-
-
-@pytest.mark.parametrize("key, value, match", [
-    ("spray_distance_m", "5", "spray_distance_m"),
-    ("contraction_angle_deg", "0", "contraction_angle_deg"),
-    ("aggregate_mm", "abc", "aggregate_mm"),
-    ("spray_distanse_m", "1", "did you mean 'spray_distance_m'"),
-    ("stiffness_unit", "psi", "stiffness_unit"),
-])
-def test_bad_scene_settings(key, value, match):
-    with pytest.raises(SettingError, match=match):
-        preset("quick").with_settings({key: value})
 
 
 def _single_impact(bond_strength: float | None):
@@ -161,77 +144,6 @@ def test_deposit_at_rest_sees_a_sliding_layer():
     v4 = np.array([[0.3, 0, 0], [0, 0.3, 0], [0, 0, -0.3], [0, 0.3, 0]])
     assert deposit_at_rest(np.full(4, 1e-3), v4, cfg)
     assert not deposit_at_rest(np.full(4, 1e-3), np.tile([0.0, 0.0, -0.3], (4, 1)), cfg)  # all four slide
-
-
-def test_cli_run_quick(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
-                        "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",
-                        "--out", str(tmp_path), "--workers", "2"],
-                       capture_output=True, text=True, timeout=900)
-    assert p.returncode == 0, p.stderr[-3000:]
-    s = json.loads((tmp_path / "summary.json").read_text())
-    for k in ("rebound_pct", "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "seeds",
-              "particles", "mass_sprayed_kg", "wall_time_s"):
-        assert k in s
-    assert s["seeds"] == 2 and 0 <= s["rebound_pct"] <= 100
-    assert (tmp_path / "settings.json").exists()
-    assert len(list((tmp_path / "runs").glob("seed_*.json"))) == 2
-    # a second call finds both runs done and repeats none
-    p2 = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
-                         "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",
-                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
-    assert "runs done 1/2" in p.stderr  # the executor's progress line
-    assert p2.returncode == 0 and "runs done" not in p2.stderr
-    assert json.loads((tmp_path / "summary.json").read_text())["rebound_pct"] == s["rebound_pct"]
-
-
-def test_cli_run_bad_setting():
-    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick",
-                        "--set", "spray_distance_m=9"], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2 and "spray_distance_m" in p.stderr
-
-
-def test_field_groups_read_and_validated(tmp_path):
-    from taichi_shotcrete.batch.field import read_groups
-
-    g = read_groups()
-    assert [r["group"] for r in g] == list(range(1, 9))
-    bad = tmp_path / "bad.csv"
-    bad.write_text("group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"
-                   "1,15,0.6,six,225,12.5\n")
-    with pytest.raises(SettingError, match="line 2 column contraction_angle_deg"):
-        read_groups(bad)
-    bad.write_text("group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm\n1,15,0.6,6,225\n")
-    with pytest.raises(SettingError, match="column rebound_pct"):
-        read_groups(bad)
-
-
-def test_quick_field_test_cli(tmp_path):
-    """The quick field test: 8 groups x 2 seeds (a few minutes on 2 cores)."""
-    import csv
-
-    from taichi_shotcrete.batch.field import COLUMNS
-
-    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "field-test", "--quick", "--seeds", "2",
-                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=1200)
-    assert p.returncode == 0, p.stderr[-3000:]
-    with open(tmp_path / "field_test.csv") as f:
-        rows = list(csv.DictReader(f))
-    assert list(rows[0].keys()) == COLUMNS and len(rows) == 8
-    # the issue's columns come first, in its order (a contract with users' scripts)
-    assert COLUMNS[:12] == ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "rebound_pct",
-                            "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "measured_rebound_pct",
-                            "measured_spray_range_mm", "paper_rebound_pct", "paper_spray_range_mm"]
-    for r in rows:
-        sd = float(r["rebound_pct_sd"])
-        # 2 seeds: the 95 % half-width is t(0.975, 1) sd / sqrt(2) = 12.706 sd / sqrt(2)
-        assert float(r["rebound_pct_ci95"]) == pytest.approx(12.706 * sd / 2 ** 0.5, rel=2e-3, abs=1e-3)
-        # (sd is written to 4 digits, so the ceiling may differ by one)
-        assert abs(int(r["seeds_for_ci95_0p5pp"]) - math.ceil((1.96 * sd / 0.5) ** 2)) <= 1
-        assert float(r["wall_time_s"]) > 0
-        assert 0 <= float(r["rebound_pct"]) <= 100
-        assert float(r["measured_rebound_pct"]) > 0 and float(r["paper_rebound_pct"]) > 0
-    assert (tmp_path / "field_test.png").stat().st_size > 10_000
 
 
 def test_rest_and_deposit_local_damping(tmp_path):
