@@ -39,10 +39,18 @@ def parser(desc: str) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--dump", default=None, help="write the final state: x y z vx vy vz per line")
     p.add_argument("--init", default=None, help="read the initial state from an x y z r file")
-    p.add_argument("--serial", default="auto", choices=["auto", "on", "off"],
-                   help="per-step loops in the calling thread (on), in the thread pool (off), or chosen by size")
-    p.add_argument("--ranks", type=int, default=1,
-                   help="processes, one slab of the box and one serial CPU runtime each (default 1: one process)")
+    p.add_argument(
+        "--serial",
+        default="auto",
+        choices=["auto", "on", "off"],
+        help="per-step loops in the calling thread (on), in the thread pool (off), or chosen by size",
+    )
+    p.add_argument(
+        "--ranks",
+        type=int,
+        default=1,
+        help="processes, one slab of the box and one serial CPU runtime each (default 1: one process)",
+    )
     return p
 
 
@@ -95,18 +103,30 @@ def run_timed(sim, steps: int, args, scene: str, extra: dict | None = None) -> d
     return report(out, args, None if s is None else (s["x"], s["v"]))
 
 
-def run_slabs_timed(build, x, steps: int, args, scene: str, extra: dict | None = None, v=None,
-                    axis: int = 0) -> dict:
+def run_slabs_timed(
+    build, x, steps: int, args, scene: str, extra: dict | None = None, v=None, axis: int = 0
+) -> dict:
     """The same figures as :func:`run_timed` for a run over ``args.ranks`` processes."""
     from taichi_shotcrete.slabs import run_slabs
 
     if args.arch != "cpu":
-        raise SystemExit(f"setting '--ranks' = {args.ranks}: runs over slabs use the CPU (got --arch {args.arch})")
+        raise SystemExit(
+            f"setting '--ranks' = {args.ranks}: runs over slabs use the CPU (got --arch {args.arch})"
+        )
     if args.threads not in (None, 1):
-        raise SystemExit(f"setting '--threads' = {args.threads}: each rank runs one thread (leave --threads out)")
+        raise SystemExit(
+            f"setting '--threads' = {args.threads}: each rank runs one thread (leave --threads out)"
+        )
     t0 = time.perf_counter()
-    res = run_slabs(build, [{"x": x, "r": R, "material": "ball", "v": v}], steps, ranks=args.ranks,
-                    axis=axis, warmup=WARMUP, precision=args.precision)
+    res = run_slabs(
+        build,
+        [{"x": x, "r": R, "material": "ball", "v": v}],
+        steps,
+        ranks=args.ranks,
+        axis=axis,
+        warmup=WARMUP,
+        precision=args.precision,
+    )
     total_s = time.perf_counter() - t0
     n = len(x)
     a = res["active"] != 0

@@ -10,8 +10,8 @@ plane wall 20 mm beyond the cylinder's front; 20,000 timed steps.
 
 from __future__ import annotations
 
-import math
 import functools
+import math
 import os
 import sys
 
@@ -46,8 +46,13 @@ def rsa_cylinder(n: int = N, seed: int = SEED) -> np.ndarray:
         cand = np.stack([xs, rho * np.cos(th), rho * np.sin(th)], axis=1)
         for p in cand:
             key = (int(p[0] / h), int((p[1] + RCYL) / h), int((p[2] + RCYL) / h))
-            near = [q for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
-                    for q in occupied.get((key[0] + a, key[1] + b, key[2] + c), ())]
+            near = [
+                q
+                for a in (-1, 0, 1)
+                for b in (-1, 0, 1)
+                for c in (-1, 0, 1)
+                for q in occupied.get((key[0] + a, key[1] + b, key[2] + c), ())
+            ]
             if near and (((pos[near] - p) ** 2).sum(1) < d2min).any():
                 continue
             pos[k] = p
@@ -73,16 +78,28 @@ def initial_state(path: str | None) -> np.ndarray:
 def main(argv=None) -> dict:
     p = C.parser(__doc__.splitlines()[0])
     p.add_argument("--side", type=float, default=0.9, help="domain half width sideways [m]")
-    p.add_argument("--n", type=int, default=N,
-                   help=f"use only the first n spheres of the RSA set (default {N}: the scene as defined)")
+    p.add_argument(
+        "--n",
+        type=int,
+        default=N,
+        help=f"use only the first n spheres of the RSA set (default {N}: the scene as defined)",
+    )
     args = p.parse_args(argv)
     if args.ranks < 1:
         p.error(f"setting '--ranks' = {args.ranks}: allowed range ranks >= 1")
     x = initial_state(args.init) if args.n == N else rsa_cylinder(args.n)
     v = np.tile([V0, 0.0, 0.0], (len(x), 1))
     if args.ranks > 1:  # slabs across the jet (along y): each rank gets a half of the column
-        return C.run_slabs_timed(functools.partial(make_sim, args.side, len(x), None), x, args.steps or 20000,
-                                 args, "jet", {"wall_x": WALL_X}, v=v, axis=1)
+        return C.run_slabs_timed(
+            functools.partial(make_sim, args.side, len(x), None),
+            x,
+            args.steps or 20000,
+            args,
+            "jet",
+            {"wall_x": WALL_X},
+            v=v,
+            axis=1,
+        )
     import taichi_shotcrete as ts
 
     ts.init(arch=args.arch, precision=args.precision, threads=args.threads)
@@ -98,8 +115,16 @@ def make_sim(side: float, capacity: int, serial=None):
     from taichi_shotcrete.simulation import Simulation
 
     s = side
-    sim = Simulation(C.materials(), ((-0.01, -s, -s), (WALL_X + 2e-3, s, s)), capacity=capacity,
-                     dt=C.DT, skin=C.R, max_neighbors=24, max_walls=1, serial=serial)
+    sim = Simulation(
+        C.materials(),
+        ((-0.01, -s, -s), (WALL_X + 2e-3, s, s)),
+        capacity=capacity,
+        dt=C.DT,
+        skin=C.R,
+        max_neighbors=24,
+        max_walls=1,
+        serial=serial,
+    )
     sim.add_wall(ts.Plane((WALL_X, 0, 0), (-1, 0, 0), "wall"))
     return sim
 

@@ -33,10 +33,23 @@ def make_sim(n: int, serial=None, capacity: int | None = None):
 
     L = 2.0 * C.R * n
     m = 2.0e-3
-    sim = Simulation(C.materials(), ((-m, -m, -m), (L + m, L + m, L + 2 * m)), capacity=capacity or n**3,
-                     dt=C.DT, skin=C.R, max_neighbors=12, max_walls=5, serial=serial)
-    for point, normal in (((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)), ((L, 0, 0), (-1, 0, 0)),
-                          ((0, 0, 0), (0, 1, 0)), ((0, L, 0), (0, -1, 0))):
+    sim = Simulation(
+        C.materials(),
+        ((-m, -m, -m), (L + m, L + m, L + 2 * m)),
+        capacity=capacity or n**3,
+        dt=C.DT,
+        skin=C.R,
+        max_neighbors=12,
+        max_walls=5,
+        serial=serial,
+    )
+    for point, normal in (
+        ((0, 0, 0), (0, 0, 1)),
+        ((0, 0, 0), (1, 0, 0)),
+        ((L, 0, 0), (-1, 0, 0)),
+        ((0, 0, 0), (0, 1, 0)),
+        ((0, L, 0), (0, -1, 0)),
+    ):
         sim.add_wall(ts.Plane(point, normal, "wall"))
     sim.add_force(Gravity((0.0, 0.0, -C.G)))
     return sim
@@ -53,8 +66,9 @@ def main(argv=None) -> dict:
     n = args.n
     x = C.read_xyzr(args.init) if args.init else lattice(n)
     if args.ranks > 1:
-        return C.run_slabs_timed(functools.partial(make_sim, n, None, len(x)), x, args.steps or 5000, args,
-                                 "pack", {"n": n})
+        return C.run_slabs_timed(
+            functools.partial(make_sim, n, None, len(x)), x, args.steps or 5000, args, "pack", {"n": n}
+        )
     import taichi_shotcrete as ts
 
     ts.init(arch=args.arch, precision=args.precision, threads=args.threads)

@@ -53,8 +53,13 @@ def main(argv=None) -> dict:
     mats.set_pair("mortar", "mortar", c)
     mats.set_pair("mortar", "wall", c)
     side = 0.4
-    sim = Simulation(mats, ((x_pipe - 0.01, -side, -side), (a.distance + 0.02, side, side)),
-                     capacity=a.n, radius_range=(2e-3, 3e-3), max_walls=4)
+    sim = Simulation(
+        mats,
+        ((x_pipe - 0.01, -side, -side), (a.distance + 0.02, side, side)),
+        capacity=a.n,
+        radius_range=(2e-3, 3e-3),
+        max_walls=4,
+    )
     sim.add_wall(ts.Cone((x_pipe, 0, 0), (1, 0, 0), r_in, r_in, pipe_len, "wall"))
     sim.add_wall(ts.Cone((x_cone, 0, 0), (1, 0, 0), r_in, r_out, cone_len, "wall"))
     sim.add_wall(ts.Plane((a.distance, 0, 0), (-1, 0, 0), "wall"))

@@ -9,7 +9,6 @@
   has now; both raise a :class:`~taichi_shotcrete.errors.SimulationError` naming the setting.
 """
 
-
 import math
 
 import numpy as np
@@ -74,8 +73,9 @@ def critical_dt(materials, state) -> tuple[float, int]:
     return best, who
 
 
-def check_arguments(materials, domain, dt, check_every, dt_safety, skin, radius_range, max_neighbors,
-                    max_bonds) -> tuple[np.ndarray, np.ndarray]:
+def check_arguments(
+    materials, domain, dt, check_every, dt_safety, skin, radius_range, max_neighbors, max_bonds
+) -> tuple[np.ndarray, np.ndarray]:
     """The ``Simulation`` arguments, checked before anything is allocated; returns the
     domain's corners (lo, hi) [m]."""
     lo, hi = (np.asarray(d, dtype=float).reshape(3) for d in domain)
@@ -191,8 +191,15 @@ class StateChecks:
                     gap = (st.x[j] - st.x[i]).norm() - st.r[i] - st.r[j]
                     if st.active[j] != 0 and gap < 0.0:
                         aj = st.mat[j]
-                        kn, ks = stiffness(tb.kn[ai, aj], tb.ks[ai, aj], tb.emod[ai, aj], tb.kratio[ai, aj],
-                                           st.r[i], st.r[j], False)
+                        kn, ks = stiffness(
+                            tb.kn[ai, aj],
+                            tb.ks[ai, aj],
+                            tb.emod[ai, aj],
+                            tb.kratio[ai, aj],
+                            st.r[i],
+                            st.r[j],
+                            False,
+                        )
                         self.ksum[i] += kn
                         self.ksum[j] += kn
                         self.n_contacts[0] += 1
@@ -200,8 +207,15 @@ class StateChecks:
                     sd, n, q = self.walls.surface(w, st.x[i])
                     if sd - st.r[i] < 0.0:
                         aw = self.walls.mat[w]
-                        kn, ks = stiffness(tb.kn[ai, aw], tb.ks[ai, aw], tb.emod[ai, aw], tb.kratio[ai, aw],
-                                           st.r[i], st.r[i], True)
+                        kn, ks = stiffness(
+                            tb.kn[ai, aw],
+                            tb.ks[ai, aw],
+                            tb.emod[ai, aw],
+                            tb.kratio[ai, aw],
+                            st.r[i],
+                            st.r[i],
+                            True,
+                        )
                         self.ksum[i] += kn
                         self.n_contacts[1] += 1
                 if ti.static(self.has_bonds):

@@ -56,7 +56,9 @@ def package_data(name: str) -> Path:
     """Path of a data file shipped inside the package (``taichi_shotcrete/data``)."""
     p = Path(__file__).parent / "data" / name
     if not p.exists():
-        raise SettingError("data file", name, "one of " + ", ".join(sorted(x.name for x in p.parent.iterdir())))
+        raise SettingError(
+            "data file", name, "one of " + ", ".join(sorted(x.name for x in p.parent.iterdir()))
+        )
     return p
 
 
@@ -115,15 +117,20 @@ def contact_table(
     for pair, sec in data["contacts"].items():
         section = f"contacts.{pair}"
         if pair not in pair_names:
-            raise SettingError("contacts", pair, f"a pair of {', '.join(names)} as <a>_<b>",
-                               did_you_mean(pair, pair_names))
+            raise SettingError(
+                "contacts", pair, f"a pair of {', '.join(names)} as <a>_<b>", did_you_mean(pair, pair_names)
+            )
         a, b = next((x, y) for x in names for y in names if f"{x}_{y}" == pair)
         if not isinstance(sec, dict):
             raise SettingError(section, sec, "a table of contact parameters")
         for k in sec:
             if k not in LINEAR_KEYS | BOND_KEYS:
-                raise SettingError(f"{section}.{k}", sec[k], "one of " + ", ".join(sorted(LINEAR_KEYS | BOND_KEYS)),
-                                   did_you_mean(k, LINEAR_KEYS | BOND_KEYS))
+                raise SettingError(
+                    f"{section}.{k}",
+                    sec[k],
+                    "one of " + ", ".join(sorted(LINEAR_KEYS | BOND_KEYS)),
+                    did_you_mean(k, LINEAR_KEYS | BOND_KEYS),
+                )
         for k in REQUIRED_LINEAR:
             if k not in sec:
                 raise SettingError(f"{section}.{k}", None, "a value (it is required)")
@@ -142,18 +149,25 @@ def contact_table(
         if any(k in sec for k in BOND_KEYS if k not in ("lambda", "mcf", "form_on_contact")):
             for k in REQUIRED_BOND:
                 if k not in sec:
-                    raise SettingError(f"{section}.{k}", None, "a value: a pair with a parallel bond needs "
-                                       + ", ".join(REQUIRED_BOND))
-            table.set_bond(a, b, ParallelBond(
-                kn=_number(section, "pb_kn", sec["pb_kn"]) * ks_,
-                ks=_number(section, "pb_ks", sec["pb_ks"]) * ks_,
-                ten=_number(section, "pb_ten", sec["pb_ten"]) * ss_,
-                coh=_number(section, "pb_coh", sec["pb_coh"]) * ss_,
-                fa_deg=_number(section, "pb_fa", sec.get("pb_fa", 0.0)),
-                lam=_number(section, "lambda", sec.get("lambda", 1.0)),
-                mcf=_number(section, "mcf", sec.get("mcf", 1.0)),
-                form_on_contact=bool(sec.get("form_on_contact", True)),
-            ))
+                    raise SettingError(
+                        f"{section}.{k}",
+                        None,
+                        "a value: a pair with a parallel bond needs " + ", ".join(REQUIRED_BOND),
+                    )
+            table.set_bond(
+                a,
+                b,
+                ParallelBond(
+                    kn=_number(section, "pb_kn", sec["pb_kn"]) * ks_,
+                    ks=_number(section, "pb_ks", sec["pb_ks"]) * ks_,
+                    ten=_number(section, "pb_ten", sec["pb_ten"]) * ss_,
+                    coh=_number(section, "pb_coh", sec["pb_coh"]) * ss_,
+                    fa_deg=_number(section, "pb_fa", sec.get("pb_fa", 0.0)),
+                    lam=_number(section, "lambda", sec.get("lambda", 1.0)),
+                    mcf=_number(section, "mcf", sec.get("mcf", 1.0)),
+                    form_on_contact=bool(sec.get("form_on_contact", True)),
+                ),
+            )
     return table
 
 
@@ -167,8 +181,10 @@ def paper_materials(local_damping: float = 0.7) -> list[Material]:
     ]
 
 
-def paper_contact_table(stiffness_unit: str = "N/m", strength_unit: str = "Pa",
-                        local_damping: float = 0.7) -> MaterialTable:
+def paper_contact_table(
+    stiffness_unit: str = "N/m", strength_unit: str = "Pa", local_damping: float = 0.7
+) -> MaterialTable:
     """The paper's Table 6 under the given unit interpretation."""
-    return contact_table(package_data("paper_parameters.toml"), paper_materials(local_damping),
-                         stiffness_unit, strength_unit)
+    return contact_table(
+        package_data("paper_parameters.toml"), paper_materials(local_damping), stiffness_unit, strength_unit
+    )

@@ -11,7 +11,6 @@ free flight under gravity it changes the effective acceleration to (1 - alpha) g
 (1 + alpha) g rising.
 """
 
-
 import taichi as ti
 
 

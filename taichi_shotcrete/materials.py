@@ -207,8 +207,12 @@ class MaterialTable:
         base = params if params is not None else self._bonds.get((i, j), ParallelBond())
         for k in kw:
             if k not in ParallelBond.keys():
-                raise SettingError(f"contacts.{a}_{b}.{k}", kw[k], f"one of {', '.join(ParallelBond.keys())}",
-                                   did_you_mean(k, ParallelBond.keys()))
+                raise SettingError(
+                    f"contacts.{a}_{b}.{k}",
+                    kw[k],
+                    f"one of {', '.join(ParallelBond.keys())}",
+                    did_you_mean(k, ParallelBond.keys()),
+                )
         self._bonds[(i, j)] = replace(base, **kw)
 
     def bond(self, i: int, j: int) -> ParallelBond | None:

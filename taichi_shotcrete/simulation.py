@@ -30,10 +30,9 @@ face (set-up, the step path, bonds, queries) in one class; what it runs lives in
 ``contact/``, ``checks.py``, ``integrate.py`` and ``neighbor/``.
 """
 
-
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import taichi as ti
@@ -104,12 +103,16 @@ class Simulation:
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
-        lo, hi = check_arguments(materials, domain, dt, check_every, dt_safety, skin, radius_range, max_neighbors,
-                                 max_bonds)
+        lo, hi = check_arguments(
+            materials, domain, dt, check_every, dt_safety, skin, radius_range, max_neighbors, max_bonds
+        )
         self.max_bonds = max_bonds
         rt = runtime.current()
-        self.serial = bool(serial) if serial is not None else (
-            capacity <= 4000 or (rt is not None and rt.threads == 1 and rt.arch == "cpu"))
+        self.serial = (
+            bool(serial)
+            if serial is not None
+            else (capacity <= 4000 or (rt is not None and rt.threads == 1 and rt.arch == "cpu"))
+        )
         self.fused = True  # serial mode: many steps per launch (False: a launch per phase)
         self.materials = materials
         self.lo_host, self.hi_host = lo, hi
@@ -137,16 +140,31 @@ class Simulation:
         self.n_builds = ti.field(ti.i32, ())
         self.removed_n = ti.field(ti.i32, ())
         self.removed_m = ti.field(r, ())
-        self.bond_store = (BondStore(self.state, self.walls, self.wall_acc, capacity, max_bonds,
-                                     materials.max_materials, r) if max_bonds > 0 else None)
+        self.bond_store = (
+            BondStore(self.state, self.walls, self.wall_acc, capacity, max_bonds, materials.max_materials, r)
+            if max_bonds > 0
+            else None
+        )
         # a contact term is compiled in only when the table needs it (rolling resistance costs
         # ~20 % of the pair loop even when zero); its values can still change at run time
         wanted = {"rolling": rolling}
-        self.terms = [T(self.state, self.tables, self.wall_acc) for name, T in TERMS.items()
-                      if (wanted.get(name) if wanted.get(name) is not None else T.needed(materials))]
+        self.terms = [
+            T(self.state, self.tables, self.wall_acc)
+            for name, T in TERMS.items()
+            if (wanted.get(name) if wanted.get(name) is not None else T.needed(materials))
+        ]
         self.rolling = any(isinstance(t, TERMS["rolling"]) for t in self.terms)
-        self.contact_loops = ContactLoops(self.state, self.walls, self.tables, self.wall_acc, self.bond_store,
-                                          self.terms, capacity, max_walls, r)
+        self.contact_loops = ContactLoops(
+            self.state,
+            self.walls,
+            self.tables,
+            self.wall_acc,
+            self.bond_store,
+            self.terms,
+            capacity,
+            max_walls,
+            r,
+        )
         self.checks = StateChecks(self.state, self.walls, self.tables, self.bond_store, capacity, r)
 
         self.nbr: NeighborSearch | None = None
@@ -192,8 +210,11 @@ class Simulation:
         per phase).  Terms are structure: add them before the first step.
         """
         if self.prepared:
-            raise SettingError("forces", type(term).__name__,
-                               "force terms added before the first step (they are compiled in)")
+            raise SettingError(
+                "forces",
+                type(term).__name__,
+                "force terms added before the first step (they are compiled in)",
+            )
         term.bind(self)
         self.forces.append(term)
         if hasattr(term, "force"):
@@ -227,8 +248,11 @@ class Simulation:
         """Run on with another table of the same materials (same names, in the same order):
         its numbers are pushed into the fields, nothing recompiles."""
         if materials.names != self.materials.names or materials.max_materials != self.materials.max_materials:
-            raise SettingError("materials", materials.names,
-                               f"the materials the simulation was built with: {', '.join(self.materials.names)}")
+            raise SettingError(
+                "materials",
+                materials.names,
+                f"the materials the simulation was built with: {', '.join(self.materials.names)}",
+            )
         self.materials = materials
         self.push_parameters()
 
@@ -260,11 +284,21 @@ class Simulation:
         rr = self.state.r.to_numpy()[:n]
         r_min, r_max = self.radius_range if self.radius_range is not None else (rr.min(), rr.max())
         if rr.min() < r_min * (1 - 1e-9) or rr.max() > r_max * (1 + 1e-9):
-            raise SettingError("radius_range", (r_min, r_max), f"a range covering {rr.min():.4g}..{rr.max():.4g} m")
+            raise SettingError(
+                "radius_range", (r_min, r_max), f"a range covering {rr.min():.4g}..{rr.max():.4g} m"
+            )
         skin = self.skin_requested if self.skin_requested is not None else r_min
         self.nbr = NeighborSearch(
-            self.state, self.lo_host, self.hi_host, r_min, r_max, skin,
-            self.max_neighbors, self.split_ratio, self.real, serial=self.serial,
+            self.state,
+            self.lo_host,
+            self.hi_host,
+            r_min,
+            r_max,
+            skin,
+            self.max_neighbors,
+            self.split_ratio,
+            self.real,
+            serial=self.serial,
         )
         if self.list_drift is not None:
             self.nbr.drift_auto[None] = 0
@@ -385,8 +419,14 @@ class Simulation:
             self.nbr.tau[None] += self.dt[None]
         return ok
 
-    def run(self, steps: int | None = None, until: float | None = None, progress: bool = False,
-            status: Callable | None = None, chunk: int = 200) -> None:
+    def run(
+        self,
+        steps: int | None = None,
+        until: float | None = None,
+        progress: bool = False,
+        status: Callable | None = None,
+        chunk: int = 200,
+    ) -> None:
         """Run ``steps`` steps, or until simulated time ``until`` [s].
 
         Args:
@@ -505,8 +545,15 @@ class Simulation:
         M̄t [N m], M̄b [N m] (force and moments on the partner)."""
         if self.bond_store is None:
             z = np.zeros(0, dtype=np.int64)
-            return {"owner": z, "partner": z, "state": z, "fn": np.zeros(0), "fs": np.zeros((0, 3)),
-                    "mt": np.zeros(0), "mb": np.zeros((0, 3))}
+            return {
+                "owner": z,
+                "partner": z,
+                "state": z,
+                "fn": np.zeros(0),
+                "fs": np.zeros((0, 3)),
+                "mt": np.zeros(0),
+                "mb": np.zeros((0, 3)),
+            }
         return self.bond_store.export(self.state.count)
 
     def fix(self, indices, fixed: bool = True) -> None:
@@ -555,7 +602,9 @@ class Simulation:
         s = self.state.snapshot()
         a = s["active"] != 0
         p = (s["m"][a, None] * s["v"][a]).sum(0)
-        L = (s["m"][a, None] * np.cross(s["x"][a], s["v"][a])).sum(0) + (s["inertia"][a, None] * s["w"][a]).sum(0)
+        L = (s["m"][a, None] * np.cross(s["x"][a], s["v"][a])).sum(0) + (
+            s["inertia"][a, None] * s["w"][a]
+        ).sum(0)
         return p, L
 
     def wall_forces(self) -> np.ndarray:

@@ -35,8 +35,8 @@ counters (x86 store order); each rank wants a core of its own.
 import os
 import time
 import traceback
+from collections.abc import Callable
 from multiprocessing import get_context, shared_memory
-from typing import Callable
 
 import numpy as np
 
@@ -70,8 +70,16 @@ def _kernels():
         st.active[i] = ti.cast(buf[b, i, 9], ti.i32)
 
     @ti.kernel
-    def step(sim: ti.template(), ghosts: ti.types.ndarray(), sends: ti.types.ndarray(),
-             buf: ti.types.ndarray(), b_in: ti.i32, b_out: ti.i32, n_in: ti.i32, n_out: ti.i32) -> ti.i32:
+    def step(
+        sim: ti.template(),
+        ghosts: ti.types.ndarray(),
+        sends: ti.types.ndarray(),
+        buf: ti.types.ndarray(),
+        b_in: ti.i32,
+        b_out: ti.i32,
+        n_in: ti.i32,
+        n_out: ti.i32,
+    ) -> ti.i32:
         """Copy the first n_in ghosts in (from buffer b_in), one serial step, copy the
         first n_out particles others need out (to buffer b_out).
         Returns ok + 2 * (rebuild due) + 4 * (lists built)."""
@@ -206,7 +214,9 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
         ts.init(arch="cpu", precision=precision, threads=1)
         sim = build()
         if sim.max_bonds > 0:
-            raise SettingError("max_bonds", sim.max_bonds, "0 for a run over slabs (bonds need reverse communication)")
+            raise SettingError(
+                "max_bonds", sim.max_bonds, "0 for a run over slabs (bonds need reverse communication)"
+            )
         if sim.writers:
             raise SettingError("writers", len(sim.writers), "none for a run over slabs")
         for g in groups:
@@ -258,8 +268,18 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
             if s == warmup:  # the ranks move in lockstep: they start timing together
                 t_start = time.perf_counter()
             b_in, b_out = s % 2, (s + 1) % 2
-            flags = int(step_k(sim, ghosts if len(ghosts) else none, sends if len(sends) else none,
-                               buf, b_in, b_out, n_in, len(sends)))
+            flags = int(
+                step_k(
+                    sim,
+                    ghosts if len(ghosts) else none,
+                    sends if len(sends) else none,
+                    buf,
+                    b_in,
+                    b_out,
+                    n_in,
+                    len(sends),
+                )
+            )
             if (flags & 1) == 0:
                 sim._build()  # raises: a particle has more neighbour candidates than slots
             s += 1
@@ -289,9 +309,18 @@ def _worker(rank, ranks, build, groups, steps, warmup, axis, precision, names, s
             sh.arrays[dst][own_idx] = final[key][:n][own_idx]
         sh.arrays["FA"][own_idx] = final["active"][:n][own_idx]
         pp = _owned_overlaps(sim, mine, final)
-        queue.put({"rank": rank, "seconds": seconds, "regroups": regroups, "pairs": pp,
-                   "ghosts": int(len(ghosts)), "own": int(mine.sum()),
-                   "wall_contacts": _wall_overlaps(sim, mine), "builds": sim.nbr.builds})
+        queue.put(
+            {
+                "rank": rank,
+                "seconds": seconds,
+                "regroups": regroups,
+                "pairs": pp,
+                "ghosts": int(len(ghosts)),
+                "own": int(mine.sum()),
+                "wall_contacts": _wall_overlaps(sim, mine),
+                "builds": sim.nbr.builds,
+            }
+        )
     except BaseException:  # noqa: BLE001 - reported to the parent, then re-raised there
         if sh is not None and "abort" in sh.arrays:
             sh.arrays["abort"][0] = 1
@@ -330,8 +359,16 @@ def _wall_overlaps(sim, mine: np.ndarray) -> int:
     return pw_own
 
 
-def run_slabs(build: Callable, groups: list[dict], steps: int, ranks: int = 2, axis: int = 0,
-              warmup: int = 0, precision: str = "f64", timeout: float | None = None) -> dict:
+def run_slabs(
+    build: Callable,
+    groups: list[dict],
+    steps: int,
+    ranks: int = 2,
+    axis: int = 0,
+    warmup: int = 0,
+    precision: str = "f64",
+    timeout: float | None = None,
+) -> dict:
     """Run one simulation on ``ranks`` processes, one serial Taichi CPU runtime each.
 
     Args:
@@ -362,18 +399,29 @@ def run_slabs(build: Callable, groups: list[dict], steps: int, ranks: int = 2, a
     if n < ranks:
         raise SettingError("ranks", ranks, f"at most the number of particles ({n})")
     specs = {
-        "buf": ((2, n, _COLS), np.float64), "seq": ((ranks,), np.int64), "rseq": ((ranks,), np.int64),
-        "need": ((2, ranks), np.int32), "abort": ((1,), np.int32), "owner": ((n,), np.int32),
-        "FX": ((n, 3), np.float64), "FV": ((n, 3), np.float64), "FW": ((n, 3), np.float64),
+        "buf": ((2, n, _COLS), np.float64),
+        "seq": ((ranks,), np.int64),
+        "rseq": ((ranks,), np.int64),
+        "need": ((2, ranks), np.int32),
+        "abort": ((1,), np.int32),
+        "owner": ((n,), np.int32),
+        "FX": ((n, 3), np.float64),
+        "FV": ((n, 3), np.float64),
+        "FW": ((n, 3), np.float64),
         "FA": ((n,), np.int32),
     }
     sh = _Shared(specs)
     sh.arrays["owner"][:] = deal(coord, ranks)
     ctx = get_context("spawn")
     queue = ctx.Queue()
-    procs = [ctx.Process(target=_worker, args=(p, ranks, build, groups, steps, warmup, axis, precision,
-                                               sh.names(), specs, queue), daemon=True)
-             for p in range(ranks)]
+    procs = [
+        ctx.Process(
+            target=_worker,
+            args=(p, ranks, build, groups, steps, warmup, axis, precision, sh.names(), specs, queue),
+            daemon=True,
+        )
+        for p in range(ranks)
+    ]
     results = []
     try:
         for pr in procs:
@@ -385,10 +433,14 @@ def run_slabs(build: Callable, groups: list[dict], steps: int, ranks: int = 2, a
                 msg = queue.get(timeout=left if left is not None else 5.0)
             except Exception:  # queue.Empty
                 if deadline is not None and time.monotonic() >= deadline:
-                    raise SimulationError(f"slabs: no result from every rank within timeout = {timeout} s")
+                    raise SimulationError(
+                        f"slabs: no result from every rank within timeout = {timeout} s"
+                    ) from None
                 dead = [pr for pr in procs if pr.exitcode not in (None, 0)]
                 if dead:
-                    raise SimulationError(f"slabs: rank process exited with code {dead[0].exitcode}")
+                    raise SimulationError(
+                        f"slabs: rank process exited with code {dead[0].exitcode}"
+                    ) from None
                 continue
             if "error" in msg:
                 sh.arrays["abort"][0] = 1
@@ -398,8 +450,11 @@ def run_slabs(build: Callable, groups: list[dict], steps: int, ranks: int = 2, a
             pr.join(timeout=30)
         results.sort(key=lambda d: d["rank"])
         out = {
-            "x": sh.arrays["FX"].copy(), "v": sh.arrays["FV"].copy(), "w": sh.arrays["FW"].copy(),
-            "active": sh.arrays["FA"].copy(), "owner": sh.arrays["owner"].copy(),
+            "x": sh.arrays["FX"].copy(),
+            "v": sh.arrays["FV"].copy(),
+            "w": sh.arrays["FW"].copy(),
+            "active": sh.arrays["FA"].copy(),
+            "owner": sh.arrays["owner"].copy(),
             "seconds": max(d["seconds"] for d in results),
             "pairs": sum(d["pairs"] for d in results),
             "wall_contacts": sum(d["wall_contacts"] for d in results),

@@ -18,7 +18,6 @@ active    1 in the simulation, 0 removed/unused      [-]
 ========  =========================================  ========
 """
 
-
 import numpy as np
 import taichi as ti
 

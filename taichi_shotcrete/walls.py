@@ -14,7 +14,6 @@ translation velocity) and infinite mass, so m_c = m_ball.
   r1 < r0, and its *half* angle is atan((r0 - r1) / length).
 """
 
-
 import math
 from dataclasses import dataclass
 

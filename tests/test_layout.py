@@ -14,8 +14,21 @@ PKG = Path(__file__).resolve().parents[1] / "taichi_shotcrete"
 #: layers from the bottom; a module may import its own layer and those below, never above
 LAYERS = [
     ("base", ("errors", "runtime", "materials", "config")),
-    ("engine", ("state", "walls", "neighbor", "contact", "effects", "integrate", "checks", "simulation",
-                "slabs", "verification")),
+    (
+        "engine",
+        (
+            "state",
+            "walls",
+            "neighbor",
+            "contact",
+            "effects",
+            "integrate",
+            "checks",
+            "simulation",
+            "slabs",
+            "verification",
+        ),
+    ),
     ("output", ("output",)),
     ("scene", ("shotcrete",)),
     ("batch", ("batch",)),
@@ -75,8 +88,12 @@ def test_every_module_has_a_layer(graph):
 
 
 def test_no_upward_imports(graph):
-    up = [(m, d) for m, deps in graph.items() for d in deps
-          if _layer(m) is not None and _layer(d) is not None and _layer(d) > _layer(m)]
+    up = [
+        (m, d)
+        for m, deps in graph.items()
+        for d in deps
+        if _layer(m) is not None and _layer(d) is not None and _layer(d) > _layer(m)
+    ]
     assert up == []
 
 
@@ -112,8 +129,10 @@ def test_no_import_cycles(graph):
 
 def test_the_checks_see_a_cycle_and_an_upward_import():
     """The two checks above can fail: a made-up graph with both is caught."""
-    fake = {"taichi_shotcrete.state": {"taichi_shotcrete.shotcrete.scene"},
-            "taichi_shotcrete.shotcrete.scene": {"taichi_shotcrete.state"}}
+    fake = {
+        "taichi_shotcrete.state": {"taichi_shotcrete.shotcrete.scene"},
+        "taichi_shotcrete.shotcrete.scene": {"taichi_shotcrete.state"},
+    }
     up = [(m, d) for m, deps in fake.items() for d in deps if _layer(d) > _layer(m)]
     assert up == [("taichi_shotcrete.state", "taichi_shotcrete.shotcrete.scene")]
 

@@ -71,11 +71,18 @@ def run_spray_subprocess(cfg: dict, seed: int, arch: str, **extra) -> dict:
 
     with tempfile.TemporaryDirectory(prefix="shotcrete_job_") as d:
         job, out = Path(d) / "job.json", Path(d) / "result.json"
-        job.write_text(json.dumps({"cfg": cfg, "seed": int(seed), "arch": arch, "extra": extra}, default=float))
-        p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.batch.executor", str(job), str(out)],
-                           capture_output=True, text=True)
+        job.write_text(
+            json.dumps({"cfg": cfg, "seed": int(seed), "arch": arch, "extra": extra}, default=float)
+        )
+        p = subprocess.run(
+            [sys.executable, "-m", "taichi_shotcrete.batch.executor", str(job), str(out)],
+            capture_output=True,
+            text=True,
+        )
         if p.returncode != 0 or not out.exists():
-            raise RuntimeError(f"spraying run (seed {seed}) failed with exit code {p.returncode}:\n{p.stderr[-4000:]}")
+            raise RuntimeError(
+                f"spraying run (seed {seed}) failed with exit code {p.returncode}:\n{p.stderr[-4000:]}"
+            )
         return json.loads(out.read_text())
 
 
@@ -92,14 +99,18 @@ def connect_dask(address):
     try:
         from dask.distributed import Client
     except ImportError:  # pragma: no cover - depends on the install
-        raise SettingError("--dask", address, "a Dask scheduler; install the extra: pip install -e '.[dask]'") from None
+        raise SettingError(
+            "--dask", address, "a Dask scheduler; install the extra: pip install -e '.[dask]'"
+        ) from None
     if isinstance(address, Client):
         return address
     text = str(address)
     if os.path.exists(text):
         return Client(scheduler_file=text, timeout="20s")
     if "://" not in text and ":" not in text:
-        raise SettingError("--dask", text, "a scheduler address such as tcp://10.0.0.5:8786 or a scheduler file")
+        raise SettingError(
+            "--dask", text, "a scheduler address such as tcp://10.0.0.5:8786 or a scheduler file"
+        )
     try:
         return Client(text, timeout="20s")
     except OSError as e:
@@ -155,8 +166,17 @@ def _enter_in_ledgers(results: dict, ran: set) -> None:
                 ledger[k] = {"wall_time_s": float(r.get("wall_time_s", float("nan"))), "ran": k in ran}
 
 
-def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, log=print,
-             fn=run_spray, label: str = "runs", allow_failures: bool = False, name=None) -> list[dict]:
+def run_jobs(
+    jobs: list[Job],
+    store: str | Path,
+    workers: int = 2,
+    dask=None,
+    log=print,
+    fn=run_spray,
+    label: str = "runs",
+    allow_failures: bool = False,
+    name=None,
+) -> list[dict]:
     """Run every job not yet in ``store``; return the results in the order of ``jobs``.
 
     ``name(job)``: the stored file's stem (default the content key, ``STORE/<key>.json``;
@@ -194,21 +214,40 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
         todo.append(j)
     if todo:
         n_total = len(seen)
-        log(f"  {label}: {n_total - len(todo)} of {n_total} already stored in {store}, {len(todo)} to run"
-            + (" on the Dask cluster" if dask is not None else
-               " in this process" if workers == 0 else f" on {max(1, min(workers, len(todo)))} local worker(s)"))
+        log(
+            f"  {label}: {n_total - len(todo)} of {n_total} already stored in {store}, {len(todo)} to run"
+            + (
+                " on the Dask cluster"
+                if dask is not None
+                else " in this process"
+                if workers == 0
+                else f" on {max(1, min(workers, len(todo)))} local worker(s)"
+            )
+        )
         t0 = time.perf_counter()
 
         def failed(job: Job, err: BaseException) -> None:
             msg = f"{type(err).__name__}: {err}"
             failures[job.key] = msg
-            (store / f"{stem(job)}.failed.txt").write_text(json.dumps({"cfg": job.cfg, "seed": job.seed, "tag": job.tag},
-                                                                      default=float) + "\n" + msg + "\n")
-            log(f"  {label}: run {' '.join(f'{k}={v}' for k, v in job.tag.items())} seed {job.seed} FAILED ({msg[:300]});"
-                f" details in {store / (stem(job) + '.failed.txt')}")
+            (store / f"{stem(job)}.failed.txt").write_text(
+                json.dumps({"cfg": job.cfg, "seed": job.seed, "tag": job.tag}, default=float)
+                + "\n"
+                + msg
+                + "\n"
+            )
+            log(
+                f"  {label}: run {' '.join(f'{k}={v}' for k, v in job.tag.items())} seed {job.seed} FAILED "
+                f"({msg[:300]});"
+                f" details in {store / (stem(job) + '.failed.txt')}"
+            )
 
         def finished(job: Job, res: dict, running: int) -> None:
-            res = dict(res) | {"key": job.key, "tag": job.tag, "seed": job.seed, "model_revision": store_keys.MODEL_REVISION}
+            res = dict(res) | {
+                "key": job.key,
+                "tag": job.tag,
+                "seed": job.seed,
+                "model_revision": store_keys.MODEL_REVISION,
+            }
             write_json(store / f"{stem(job)}.json", res)
             results[job.key] = res
             done = len(results)
@@ -217,9 +256,13 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
             left = n_total - done
             eta = el / ran * left if ran else 0.0  # el / ran: the batch's time per run, workers included
             desc = " ".join(f"{k}={v}" for k, v in job.tag.items())
-            log(f"  {label} done {done}/{n_total}, running {running}, left {left - running}; {desc} seed {job.seed}: "
-                f"rebound {res.get('rebound_pct', float('nan')):.2f} %, range {res.get('spray_range_mm', float('nan')):.0f} mm;"
-                f" {el:.0f} s elapsed, about {eta:.0f} s left")
+            log(
+                f"  {label} done {done}/{n_total}, running {running}, left {left - running}; {desc} seed "
+                f"{job.seed}: "
+                f"rebound {res.get('rebound_pct', float('nan')):.2f} %, range "
+                f"{res.get('spray_range_mm', float('nan')):.0f} mm;"
+                f" {el:.0f} s elapsed, about {eta:.0f} s left"
+            )
 
         if dask is None and workers == 0:  # in this process, one after another (debugging, tests)
             for j in todo:
@@ -234,8 +277,10 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
 
             client = connect_dask(dask)
             task = run_spray_subprocess if fn is run_spray else fn
-            futs = {client.submit(task, j.cfg, j.seed, j.arch, pure=False, key=f"spray-{j.key}", **j.extra): j
-                    for j in todo}
+            futs = {
+                client.submit(task, j.cfg, j.seed, j.arch, pure=False, key=f"spray-{j.key}", **j.extra): j
+                for j in todo
+            }
             for fut in das_completed(list(futs)):
                 try:
                     res = fut.result()
@@ -250,8 +295,9 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
             nw = max(1, min(workers, len(todo)))
             # a fresh process per run: kernels come from the offline cache instead of being
             # compiled again for a second simulation in the same process
-            with ProcessPoolExecutor(max_workers=nw, mp_context=mp.get_context("spawn"),
-                                     max_tasks_per_child=1) as ex:
+            with ProcessPoolExecutor(
+                max_workers=nw, mp_context=mp.get_context("spawn"), max_tasks_per_child=1
+            ) as ex:
                 futs = {ex.submit(fn, j.cfg, j.seed, j.arch, **j.extra): j for j in todo}
                 for fut in as_completed(futs):
                     running = min(nw, sum(1 for f in futs if not f.done()))
@@ -263,18 +309,34 @@ def run_jobs(jobs: list[Job], store: str | Path, workers: int = 2, dask=None, lo
                     finished(futs[fut], res, running)
     if failures:
         if not allow_failures:
-            raise SimulationError(f"{len(failures)} of {len(seen)} {label} failed (the {len(results)} finished are "
-                                  f"stored in {store}; run again to retry): " + "; ".join(
-                                      f"{k}: {m[:200]}" for k, m in list(failures.items())[:3]))
+            raise SimulationError(
+                f"{len(failures)} of {len(seen)} {label} failed (the {len(results)} finished are "
+                f"stored in {store}; run again to retry): "
+                + "; ".join(f"{k}: {m[:200]}" for k, m in list(failures.items())[:3])
+            )
         nan = float("nan")
         for k, m in failures.items():
-            results[k] = {"failed": m, "rebound_pct": nan, "spray_range_mm": nan, "particles": 0,
-                          "wall_time_s": nan, "key": k}
+            results[k] = {
+                "failed": m,
+                "rebound_pct": nan,
+                "spray_range_mm": nan,
+                "particles": 0,
+                "wall_time_s": nan,
+                "key": k,
+            }
     _enter_in_ledgers(results, {j.key for j in todo})
     return [results[j.key] for j in jobs]
 
 
-__all__ = ["Job", "connect_dask", "current_ledger", "ledger_cost", "record_runs", "run_jobs", "run_spray_subprocess"]
+__all__ = [
+    "Job",
+    "connect_dask",
+    "current_ledger",
+    "ledger_cost",
+    "record_runs",
+    "run_jobs",
+    "run_spray_subprocess",
+]
 
 
 if __name__ == "__main__":  # python -m taichi_shotcrete.batch.executor JOB.json RESULT.json

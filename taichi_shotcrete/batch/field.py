@@ -10,29 +10,52 @@ from pathlib import Path
 
 from ..config import package_data
 from ..errors import SettingError
-from .replicates import ci95
 from ..shotcrete.settings import SprayConfig
+from .replicates import ci95
 
-COLUMNS = ["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "rebound_pct",
-           "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "measured_rebound_pct",
-           "measured_spray_range_mm", "paper_rebound_pct", "paper_spray_range_mm",
-           # added after the issue's columns: the seed-to-seed standard deviation, the seeds a
-           # 0.5 pp rebound half-width would need (1.96 sd / 0.5)^2, and the mean wall time
-           "rebound_pct_sd", "seeds_for_ci95_0p5pp", "wall_time_s"]
+COLUMNS = [
+    "group",
+    "aggregate_mm",
+    "spray_distance_m",
+    "contraction_angle_deg",
+    "rebound_pct",
+    "rebound_pct_ci95",
+    "spray_range_mm",
+    "spray_range_mm_ci95",
+    "measured_rebound_pct",
+    "measured_spray_range_mm",
+    "paper_rebound_pct",
+    "paper_spray_range_mm",
+    # added after the issue's columns: the seed-to-seed standard deviation, the seeds a
+    # 0.5 pp rebound half-width would need (1.96 sd / 0.5)^2, and the mean wall time
+    "rebound_pct_sd",
+    "seeds_for_ci95_0p5pp",
+    "wall_time_s",
+]
 
 
 DESIGN_COLUMNS = ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")
 MEASURED_COLUMNS = ("spray_range_mm", "rebound_pct")
 # physical range of each column (inclusive); a value outside is refused with its row and column
-COLUMN_RANGES = {"group": (0, 10**9), "aggregate_mm": (2.0, 50.0), "spray_distance_m": (0.1, 3.0),
-                 "contraction_angle_deg": (1.0, 30.0), "spray_range_mm": (0.0, 5000.0),
-                 "rebound_pct": (0.0, 100.0)}
+COLUMN_RANGES = {
+    "group": (0, 10**9),
+    "aggregate_mm": (2.0, 50.0),
+    "spray_distance_m": (0.1, 3.0),
+    "contraction_angle_deg": (1.0, 30.0),
+    "spray_range_mm": (0.0, 5000.0),
+    "rebound_pct": (0.0, 100.0),
+}
 
 
 def group_config(base: SprayConfig, g: dict) -> SprayConfig:
     """``base`` at one group's design point (aggregate class, spray distance, contraction angle)."""
-    return base.with_settings({"aggregate_mm": f"{g['aggregate_mm']:g}", "spray_distance_m": g["spray_distance_m"],
-                               "contraction_angle_deg": g["contraction_angle_deg"]})
+    return base.with_settings(
+        {
+            "aggregate_mm": f"{g['aggregate_mm']:g}",
+            "spray_distance_m": g["spray_distance_m"],
+            "contraction_angle_deg": g["contraction_angle_deg"],
+        }
+    )
 
 
 def fitted_config(base: SprayConfig, g: dict, fitted: dict) -> SprayConfig:
@@ -60,7 +83,9 @@ def read_groups(path=None, measured: bool = True) -> list[dict]:
         rows = list(reader)
     for c in need:
         if c not in header:
-            raise SettingError(f"{p.name} column {c}", None, "a column of the header " + ", ".join(["group"] + need))
+            raise SettingError(
+                f"{p.name} column {c}", None, "a column of the header " + ", ".join(["group"] + need)
+            )
     if not rows:
         raise SettingError(f"{p.name}", "no rows", "at least one data row")
     out = []
@@ -82,13 +107,23 @@ def read_groups(path=None, measured: bool = True) -> list[dict]:
                 raise SettingError(f"{p.name} line {k} column {c}", raw, f"{lo:g} .. {hi:g}")
             rec[c] = int(v) if c == "group" else v
         if any(r["group"] == rec["group"] for r in out):
-            raise SettingError(f"{p.name} line {k} column group", rec["group"], "a group number not used before")
+            raise SettingError(
+                f"{p.name} line {k} column group", rec["group"], "a group number not used before"
+            )
         out.append(rec)
     return out
 
 
-def run_field_test(base: SprayConfig, seeds: int, out_dir, workers: int = 2, arch: str = "cpu",
-                   log=print, dask=None, data=None) -> list[dict]:
+def run_field_test(
+    base: SprayConfig,
+    seeds: int,
+    out_dir,
+    workers: int = 2,
+    arch: str = "cpu",
+    log=print,
+    dask=None,
+    data=None,
+) -> list[dict]:
     """Every group of the field data (the package's Table 3 unless ``data``) x ``seeds``,
     through the batch executor (stored runs in ``out_dir/runs`` are not run again)."""
     from .executor import Job, run_jobs
@@ -111,16 +146,25 @@ def run_field_test(base: SprayConfig, seeds: int, out_dir, workers: int = 2, arc
         sd = statistics.stdev([r["rebound_pct"] for r in runs]) if len(runs) > 1 else float("nan")
         sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
         pg = paper.get(g["group"], {"rebound_pct": float("nan"), "spray_range_mm": float("nan")})
-        rows.append({
-            "group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
-            "contraction_angle_deg": g["contraction_angle_deg"], "rebound_pct": rb, "rebound_pct_ci95": rb_h,
-            "spray_range_mm": sr, "spray_range_mm_ci95": sr_h, "measured_rebound_pct": g["rebound_pct"],
-            "measured_spray_range_mm": g["spray_range_mm"], "paper_rebound_pct": pg["rebound_pct"],
-            "paper_spray_range_mm": pg["spray_range_mm"],
-            "rebound_pct_sd": sd,
-            "seeds_for_ci95_0p5pp": (math.ceil((1.96 * sd / 0.5) ** 2) if math.isfinite(sd) else ""),
-            "wall_time_s": sum(r["wall_time_s"] for r in runs) / len(runs),
-        })
+        rows.append(
+            {
+                "group": g["group"],
+                "aggregate_mm": g["aggregate_mm"],
+                "spray_distance_m": g["spray_distance_m"],
+                "contraction_angle_deg": g["contraction_angle_deg"],
+                "rebound_pct": rb,
+                "rebound_pct_ci95": rb_h,
+                "spray_range_mm": sr,
+                "spray_range_mm_ci95": sr_h,
+                "measured_rebound_pct": g["rebound_pct"],
+                "measured_spray_range_mm": g["spray_range_mm"],
+                "paper_rebound_pct": pg["rebound_pct"],
+                "paper_spray_range_mm": pg["spray_range_mm"],
+                "rebound_pct_sd": sd,
+                "seeds_for_ci95_0p5pp": (math.ceil((1.96 * sd / 0.5) ** 2) if math.isfinite(sd) else ""),
+                "wall_time_s": sum(r["wall_time_s"] for r in runs) / len(runs),
+            }
+        )
     with open(out_dir / "field_test.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
         w.writeheader()
@@ -139,11 +183,19 @@ def plot(rows: list[dict], path, seeds: int) -> None:
 
     g = np.array([r["group"] for r in rows])
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for ax, key, unit in ((axes[0], "rebound_pct", "rebound rate [%]"), (axes[1], "spray_range_mm", "spray range [mm]")):
+    for ax, key, unit in (
+        (axes[0], "rebound_pct", "rebound rate [%]"),
+        (axes[1], "spray_range_mm", "spray range [mm]"),
+    ):
         meas = "measured_" + key.replace("_pct", "_pct").replace("spray_range_mm", "spray_range_mm")
-        ax.errorbar(g, [r[key] for r in rows], yerr=[0 if not np.isfinite(r[key + "_ci95"]) else r[key + "_ci95"]
-                                                      for r in rows], fmt="o-", capsize=3,
-                    label=f"this model (mean, 95 % CI over {seeds} seeds)")
+        ax.errorbar(
+            g,
+            [r[key] for r in rows],
+            yerr=[0 if not np.isfinite(r[key + "_ci95"]) else r[key + "_ci95"] for r in rows],
+            fmt="o-",
+            capsize=3,
+            label=f"this model (mean, 95 % CI over {seeds} seeds)",
+        )
         ax.plot(g, [r[meas] for r in rows], "s--", label="field test (Table 3)")
         ax.plot(g, [r["paper_" + key] for r in rows], "^:", label="paper's PFC3D (Table 5)")
         ax.set_xlabel("group")
@@ -151,7 +203,10 @@ def plot(rows: list[dict], path, seeds: int) -> None:
         ax.set_xticks(g)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    labels = [f"{r['aggregate_mm']:g} mm, {r['spray_distance_m']:g} m, {r['contraction_angle_deg']:g}°" for r in rows]
+    labels = [
+        f"{r['aggregate_mm']:g} mm, {r['spray_distance_m']:g} m, {r['contraction_angle_deg']:g}°"
+        for r in rows
+    ]
     fig.suptitle("Field-test groups: " + "; ".join(f"{k + 1}: {s}" for k, s in enumerate(labels)), fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -17,8 +17,14 @@ import numpy as np
 
 from ..shotcrete.settings import SprayConfig
 
-FIGURES = ("rebound_pct", "spray_range_mm", "rebound_mortar_pct", "rebound_aggregate_pct",
-           "mass_sprayed_kg", "mass_stuck_kg")
+FIGURES = (
+    "rebound_pct",
+    "spray_range_mm",
+    "rebound_mortar_pct",
+    "rebound_aggregate_pct",
+    "mass_sprayed_kg",
+    "mass_stuck_kg",
+)
 
 
 def ci95(values) -> tuple[float, float]:
@@ -45,22 +51,40 @@ def stamp_runs(runs_dir: Path, cfg: SprayConfig, arch: str, out_dir) -> None:
         if stored != wanted:
             # settings added to the code since (absent from the stamp) match when at their defaults
             defaults = json.loads(json.dumps(SprayConfig().as_dict(), default=float))
-            differ = sorted(k for k in set(stored) | set(wanted)
-                            if stored.get(k, defaults.get(k)) != wanted.get(k, defaults.get(k)))
+            differ = sorted(
+                k
+                for k in set(stored) | set(wanted)
+                if stored.get(k, defaults.get(k)) != wanted.get(k, defaults.get(k))
+            )
             if differ:
                 from ..errors import SettingError
 
-                shown = ", ".join(f"{k}: stored {stored.get(k, defaults.get(k))!r}, now {wanted.get(k, defaults.get(k))!r}"
-                                  for k in differ[:4])
-                raise SettingError("--out", str(out_dir), "a folder whose stored runs have these settings "
-                                   f"(its runs differ in {shown}: choose another --out or delete it)")
+                shown = ", ".join(
+                    f"{k}: stored {stored.get(k, defaults.get(k))!r}, now {wanted.get(k, defaults.get(k))!r}"
+                    for k in differ[:4]
+                )
+                raise SettingError(
+                    "--out",
+                    str(out_dir),
+                    "a folder whose stored runs have these settings "
+                    f"(its runs differ in {shown}: choose another --out or delete it)",
+                )
             stamp.write_text(json.dumps(wanted, indent=1))
     else:
         stamp.write_text(json.dumps(wanted, indent=1))
 
 
-def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 2, arch: str = "cpu",
-              log=print, frames: bool = False, output: dict | None = None, trace: bool = False) -> list[dict]:
+def run_seeds(
+    cfg: SprayConfig,
+    seeds: int,
+    out_dir: str | Path,
+    workers: int = 2,
+    arch: str = "cpu",
+    log=print,
+    frames: bool = False,
+    output: dict | None = None,
+    trace: bool = False,
+) -> list[dict]:
     """Run ``seeds`` replicates (seeds 1..N) through the batch executor, each stored as
     ``out_dir/runs/seed_<k>.json``; seeds already stored are not run again.  With ``frames``,
     seed 1 draws side/front views into ``out_dir/frames``; with ``trace``, every seed run
@@ -71,12 +95,19 @@ def run_seeds(cfg: SprayConfig, seeds: int, out_dir: str | Path, workers: int = 
     runs_dir = Path(out_dir) / "runs"
     stamp_runs(runs_dir, cfg, arch, out_dir)
     fdir = str(Path(out_dir) / "frames") if frames else None
-    jobs = [Job(cfg.as_dict(), k, arch,
-                extra={"frames_dir": fdir if k == 1 else None, "output": _seed_output(output, k)}
-                | ({"trace_csv": str(Path(out_dir) / "trace" / f"seed_{k}.csv")} if trace else {}))
-            for k in range(1, seeds + 1)]
-    return run_jobs(jobs, runs_dir, workers=workers, log=log, fn=run_spray, label="runs",
-                    name=lambda j: f"seed_{j.seed}")
+    jobs = [
+        Job(
+            cfg.as_dict(),
+            k,
+            arch,
+            extra={"frames_dir": fdir if k == 1 else None, "output": _seed_output(output, k)}
+            | ({"trace_csv": str(Path(out_dir) / "trace" / f"seed_{k}.csv")} if trace else {}),
+        )
+        for k in range(1, seeds + 1)
+    ]
+    return run_jobs(
+        jobs, runs_dir, workers=workers, log=log, fn=run_spray, label="runs", name=lambda j: f"seed_{j.seed}"
+    )
 
 
 def _seed_output(output: dict | None, seed: int) -> dict | None:
@@ -99,6 +130,20 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
     out["in_nozzle_kg"] = float(np.mean([r["in_nozzle_kg"] for r in runs]))
     out["late_kg"] = float(np.mean([r.get("late_kg", 0.0) for r in runs]))
     out["aggregate_size_is"] = cfg.aggregate_size_is
-    out["per_seed"] = [{k: r[k] for k in ("seed", "rebound_pct", "spray_range_mm", "particles", "steps",
-                                          "simulated_s", "stop_reason", "wall_time_s")} for r in runs]
+    out["per_seed"] = [
+        {
+            k: r[k]
+            for k in (
+                "seed",
+                "rebound_pct",
+                "spray_range_mm",
+                "particles",
+                "steps",
+                "simulated_s",
+                "stop_reason",
+                "wall_time_s",
+            )
+        }
+        for r in runs
+    ]
     return out

@@ -33,11 +33,9 @@ Every batch goes through :mod:`.executor` (local pool or Dask; finished runs are
 skipped on restart).
 """
 
-
 from __future__ import annotations
 
 import csv
-import json
 import math
 import time
 from dataclasses import asdict
@@ -51,15 +49,41 @@ from ..batch.replicates import ci95
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .baselines import paper_mae, regression_mae
-from .surrogate import (DEFAULT_PARAMS, OUTPUT_BOUNDS, RANGE_SCALE_MM, REBOUND_SCALE_PP, Param, Surrogate,
-                        design_points, fit_params, misfit_terms, parse_param)
+from .fit_report import _write_fitted_toml, _write_outputs
+from .surrogate import (
+    DEFAULT_PARAMS,
+    OUTPUT_BOUNDS,
+    RANGE_SCALE_MM,
+    REBOUND_SCALE_PP,
+    Surrogate,
+    design_points,
+    fit_params,
+    misfit_terms,
+)
 
 
-def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, points: int = 12,
-              seeds: int = 1, check_seeds: int = 3, weights=(1.0, 1.0), workers: int = 2, dask=None,
-              arch: str = "cpu", log=print, store=None, fn=None, keep_surrogates: bool = False,
-              fit_only: bool = False, given_trials: list[dict] | None = None, refine: int = 0,
-              extra_jobs=None, _history: list[dict] | None = None) -> dict:
+def calibrate(
+    groups: list[dict],
+    base: SprayConfig,
+    out_dir,
+    params=DEFAULT_PARAMS,
+    points: int = 12,
+    seeds: int = 1,
+    check_seeds: int = 3,
+    weights=(1.0, 1.0),
+    workers: int = 2,
+    dask=None,
+    arch: str = "cpu",
+    log=print,
+    store=None,
+    fn=None,
+    keep_surrogates: bool = False,
+    fit_only: bool = False,
+    given_trials: list[dict] | None = None,
+    refine: int = 0,
+    extra_jobs=None,
+    _history: list[dict] | None = None,
+) -> dict:
     """Run the calibration; writes ``out_dir``/report.json, report.md, fitted.toml,
     trials.csv and plots; returns the report.  ``fn(cfg, seed, arch) -> dict`` replaces
     the spraying run (tests use closed-form stand-ins).
@@ -87,23 +111,35 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     out_dir.mkdir(parents=True, exist_ok=True)
     store = Path(store) if store else out_dir / "runs"
     if len(groups) < 2:
-        raise SettingError("--data", f"{len(groups)} group(s)", "at least 2 groups (leave-one-group-out needs them)")
+        raise SettingError(
+            "--data", f"{len(groups)} group(s)", "at least 2 groups (leave-one-group-out needs them)"
+        )
     params = list(params)
     if not (isinstance(refine, int) and refine >= 0):
         raise SettingError("--refine", refine, "an integer >= 0")
     if refine > 0 and check_seeds < seeds:
-        raise SettingError("--refine", refine, f"0 unless --check-seeds ({check_seeds}) >= --seeds ({seeds}): "
-                           "the check runs become the next round's design runs")
+        raise SettingError(
+            "--refine",
+            refine,
+            f"0 unless --check-seeds ({check_seeds}) >= --seeds ({seeds}): "
+            "the check runs become the next round's design runs",
+        )
     points_asked = points
     given = [dict(t) for t in (given_trials or [])]
     for t in given:
         for p in params:
             v = t.get(p.name)
             if v is None or not (p.lo <= v <= p.hi):
-                raise SettingError("given_trials", f"{p.name} = {v}", f"a value in [{p.lo:g}, {p.hi:g}] for every parameter")
+                raise SettingError(
+                    "given_trials", f"{p.name} = {v}", f"a value in [{p.lo:g}, {p.hi:g}] for every parameter"
+                )
     if points + len(given) < len(params) + 2:
-        raise SettingError("--points", points, f"at least {len(params) + 2 - len(given)} for {len(params)} parameter(s)"
-                           + (f" and {len(given)} given trial(s)" if given else ""))
+        raise SettingError(
+            "--points",
+            points,
+            f"at least {len(params) + 2 - len(given)} for {len(params)} parameter(s)"
+            + (f" and {len(given)} given trial(s)" if given else ""),
+        )
     t0 = time.perf_counter()
     d = len(params)
     U = design_points(params, points) if points > 0 else np.zeros((0, d))
@@ -117,31 +153,54 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         for g in groups:
             cfg = group_config(base, g).with_settings(ts)
             for s in range(1, seeds + 1):
-                jobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "design", "trial": t, "group": g["group"]}))
-    log(f"calibrate: {d} parameter(s) {', '.join(p.name for p in params)}; {points} trials"
-        + (f" ({len(given)} of them given)" if given else "") + f" x {len(groups)} groups "
-        f"x {seeds} seed(s) = {len(jobs)} runs")
-    res = run_jobs(jobs, store, workers=workers, dask=dask, log=log, label="design runs", fn=fn,
-                   allow_failures=True)
+                jobs.append(
+                    Job(cfg.as_dict(), s, arch, tag={"phase": "design", "trial": t, "group": g["group"]})
+                )
+    log(
+        f"calibrate: {d} parameter(s) {', '.join(p.name for p in params)}; {points} trials"
+        + (f" ({len(given)} of them given)" if given else "")
+        + f" x {len(groups)} groups "
+        f"x {seeds} seed(s) = {len(jobs)} runs"
+    )
+    res = run_jobs(
+        jobs, store, workers=workers, dask=dask, log=log, label="design runs", fn=fn, allow_failures=True
+    )
     # trial history
     table: dict[tuple[int, int], list[dict]] = {}
     for j, r in zip(jobs, res):
         table.setdefault((j.tag["trial"], j.tag["group"]), []).append(r)
     with open(out_dir / "trials.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["trial"] + [p.name for p in params] + ["group", "seed", "rebound_pct", "spray_range_mm",
-                                                            "particles", "wall_time_s"])
+        w.writerow(
+            ["trial"]
+            + [p.name for p in params]
+            + ["group", "seed", "rebound_pct", "spray_range_mm", "particles", "wall_time_s"]
+        )
         for j, r in zip(jobs, res):
             t = j.tag["trial"]
-            w.writerow([t] + [f"{trial_settings[t][p.name]:.6g}" for p in params]
-                       + [j.tag["group"], j.seed, f"{r['rebound_pct']:.4f}", f"{r['spray_range_mm']:.2f}",
-                          r["particles"], f"{r['wall_time_s']:.1f}"] + ([r["failed"]] if "failed" in r else []))
+            w.writerow(
+                [t]
+                + [f"{trial_settings[t][p.name]:.6g}" for p in params]
+                + [
+                    j.tag["group"],
+                    j.seed,
+                    f"{r['rebound_pct']:.4f}",
+                    f"{r['spray_range_mm']:.2f}",
+                    r["particles"],
+                    f"{r['wall_time_s']:.1f}",
+                ]
+                + ([r["failed"]] if "failed" in r else [])
+            )
     # 2. surrogates
     surr = {}
     for g in groups:
         for key in ("rebound_pct", "spray_range_mm"):
-            y = [np.nanmean([r[key] for r in table[(t, g["group"])]]) if any(np.isfinite(r[key]) for r in
-                 table[(t, g["group"])]) else np.nan for t in range(points)]
+            y = [
+                np.nanmean([r[key] for r in table[(t, g["group"])]])
+                if any(np.isfinite(r[key]) for r in table[(t, g["group"])])
+                else np.nan
+                for t in range(points)
+            ]
             surr[(g["group"], key)] = Surrogate(U, y, OUTPUT_BOUNDS[key])
     # 3. fit on all groups, and leave one group out
     all_idx = list(range(len(groups)))
@@ -151,9 +210,14 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
     for k in all_idx:
         u_k, _ = fit_params(surr, groups, [i for i in all_idx if i != k], d, weights)
         gid = groups[k]["group"]
-        loo.append({"group": gid, "params": {p.name: p.from_unit(u_k[i]) for i, p in enumerate(params)},
-                    "rebound_pct": float(surr[(gid, "rebound_pct")](u_k)[0]),
-                    "spray_range_mm": float(surr[(gid, "spray_range_mm")](u_k)[0])})
+        loo.append(
+            {
+                "group": gid,
+                "params": {p.name: p.from_unit(u_k[i]) for i, p in enumerate(params)},
+                "rebound_pct": float(surr[(gid, "rebound_pct")](u_k)[0]),
+                "spray_range_mm": float(surr[(gid, "spray_range_mm")](u_k)[0]),
+            }
+        )
     n = len(groups)
     jack = {}
     for p in params:
@@ -161,16 +225,33 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         se_u = math.sqrt((n - 1) / n * ((vals - vals.mean()) ** 2).sum())
         # on the parameter's own scale: a factor for log parameters, +- for linear ones
         if p.log:
-            jack[p.name] = {"value": fitted[p.name], "factor_1se": float(math.exp(se_u * (math.log(p.hi) - math.log(p.lo))))}
+            jack[p.name] = {
+                "value": fitted[p.name],
+                "factor_1se": float(math.exp(se_u * (math.log(p.hi) - math.log(p.lo)))),
+            }
         else:
             jack[p.name] = {"value": fitted[p.name], "se": float(se_u * (p.hi - p.lo))}
     # the fit as it stands before the check runs (a calibration stopped during them keeps it)
-    fit = _fit_summary(groups, surr, u_star, j_star, fitted, jack, loo, params, points, seeds, len(jobs),
-                       time.perf_counter() - t0)
+    fit = _fit_summary(
+        groups,
+        surr,
+        u_star,
+        j_star,
+        fitted,
+        jack,
+        loo,
+        params,
+        points,
+        seeds,
+        len(jobs),
+        time.perf_counter() - t0,
+    )
     write_json(out_dir / "fit.json", fit, indent=1)
     _write_fitted_toml(out_dir, fitted)
-    log(f"calibrate: fit written to {out_dir / 'fit.json'} (leave-one-group-out MAE rebound "
-        f"{fit['loo_mae_rebound_pp']:.2f} pp, range {fit['loo_mae_range_mm']:.1f} mm)")
+    log(
+        f"calibrate: fit written to {out_dir / 'fit.json'} (leave-one-group-out MAE rebound "
+        f"{fit['loo_mae_rebound_pp']:.2f} pp, range {fit['loo_mae_range_mm']:.1f} mm)"
+    )
     if fit_only:
         return fit
     # 4. check runs at the fitted parameters
@@ -180,30 +261,53 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         for s in range(1, check_seeds + 1):
             cjobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "check", "group": g["group"]}))
     extra = list(extra_jobs(fitted)) if (extra_jobs is not None and refine == 0) else []
-    log(f"calibrate: fitted {', '.join(f'{k} = {v:.4g}' for k, v in fitted.items())}; "
+    log(
+        f"calibrate: fitted {', '.join(f'{k} = {v:.4g}' for k, v in fitted.items())}; "
         f"checking with {check_seeds} seed(s) per group"
-        + (f", beside {len(extra)} run(s) of the next step" if extra else ""))
-    cres = run_jobs(cjobs + extra, store, workers=workers, dask=dask, log=log,
-                    label="check runs" + (" and the next step's runs" if extra else ""), fn=fn,
-                    allow_failures=True)[:len(cjobs)]
+        + (f", beside {len(extra)} run(s) of the next step" if extra else "")
+    )
+    cres = run_jobs(
+        cjobs + extra,
+        store,
+        workers=workers,
+        dask=dask,
+        log=log,
+        label="check runs" + (" and the next step's runs" if extra else ""),
+        fn=fn,
+        allow_failures=True,
+    )[: len(cjobs)]
     by_group: dict[int, list[dict]] = {}
     for j, r in zip(cjobs, cres):
         by_group.setdefault(j.tag["group"], []).append(r)
     paper = paper_mae(groups)
     rows = []
-    head = ("group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg", "measured_rebound_pct",
-            "measured_spray_range_mm")
+    head = (
+        "group",
+        "aggregate_mm",
+        "spray_distance_m",
+        "contraction_angle_deg",
+        "measured_rebound_pct",
+        "measured_spray_range_mm",
+    )
     for g, f in zip(groups, fit["groups"]):
         runs = by_group[g["group"]]
         rb, rb_h = ci95([r["rebound_pct"] for r in runs])
         sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
         # the fit's row (the group, its surrogate and leave-one-group-out values) with the check runs
-        row = {k: f[k] for k in head} | {
-               "rebound_pct": rb, "rebound_pct_ci95": rb_h, "spray_range_mm": sr, "spray_range_mm_ci95": sr_h,
-               "error_rebound_pp": rb - g["rebound_pct"], "error_range_mm": sr - g["spray_range_mm"],
-               "error_rebound_beyond_ci": bool(np.isfinite(rb_h) and abs(rb - g["rebound_pct"]) > rb_h),
-               "error_range_beyond_ci": bool(np.isfinite(sr_h) and abs(sr - g["spray_range_mm"]) > sr_h)} | {
-               k: v for k, v in f.items() if k not in head and k != "loo_params"}
+        row = (
+            {k: f[k] for k in head}
+            | {
+                "rebound_pct": rb,
+                "rebound_pct_ci95": rb_h,
+                "spray_range_mm": sr,
+                "spray_range_mm_ci95": sr_h,
+                "error_rebound_pp": rb - g["rebound_pct"],
+                "error_range_mm": sr - g["spray_range_mm"],
+                "error_rebound_beyond_ci": bool(np.isfinite(rb_h) and abs(rb - g["rebound_pct"]) > rb_h),
+                "error_range_beyond_ci": bool(np.isfinite(sr_h) and abs(sr - g["spray_range_mm"]) > sr_h),
+            }
+            | {k: v for k, v in f.items() if k not in head and k != "loo_params"}
+        )
         if paper:
             pg = paper["per_group"][g["group"]]
             row["paper_rebound_pct"], row["paper_spray_range_mm"] = pg["rebound_pct"], pg["spray_range_mm"]
@@ -217,15 +321,27 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         "fitted": fitted,
         "fitted_uncertainty": jack,
         "parameters": [asdict(p) for p in params],
-        "weights": {"rebound": weights[0], "range": weights[1], "rebound_scale_pp": REBOUND_SCALE_PP,
-                    "range_scale_mm": RANGE_SCALE_MM},
+        "weights": {
+            "rebound": weights[0],
+            "range": weights[1],
+            "rebound_scale_pp": REBOUND_SCALE_PP,
+            "range_scale_mm": RANGE_SCALE_MM,
+        },
         "objective_at_fit": j_star,
-        "design": {"points": points, "seeds": seeds, "check_seeds": check_seeds, "sampler": "scrambled Sobol (seed 0)",
-                   "given_trials": len(given), "trial_settings": trial_settings,
-                   "surrogate": "thin-plate RBF, smoothing by leave-one-point-out CV",
-                   "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()}},
+        "design": {
+            "points": points,
+            "seeds": seeds,
+            "check_seeds": check_seeds,
+            "sampler": "scrambled Sobol (seed 0)",
+            "given_trials": len(given),
+            "trial_settings": trial_settings,
+            "surrogate": "thin-plate RBF, smoothing by leave-one-point-out CV",
+            "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()},
+        },
         "loo_source": "surrogate of the held-out group at the parameters refitted without it",
-        "paper": None if paper is None else {k: paper[k] for k in ("in_sample_rebound_pp", "in_sample_range_mm")},
+        "paper": None
+        if paper is None
+        else {k: paper[k] for k in ("in_sample_rebound_pp", "in_sample_range_mm")},
         "regression": regression_mae(groups),
         "groups": rows,
         "runs": len(jobs) + len(cjobs),
@@ -233,152 +349,119 @@ def calibrate(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PAR
         "preset_settings": {k: v for k, v in base.as_dict().items()},
     }
     # the objective the fit minimises, measured by the check runs instead of the surrogates
-    report["check_objective"] = float(sum(sum(misfit_terms(r["error_rebound_pp"], r["error_range_mm"], weights))
-                                          for r in rows))
-    history = list(_history or []) + [{
-        "round": len(_history or []), "trials": points, "fitted": fitted, "check_objective": report["check_objective"],
-        **{k: report[k] for k in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp",
-                                  "loo_mae_range_mm", "objective_at_fit")}}]
+    report["check_objective"] = float(
+        sum(sum(misfit_terms(r["error_rebound_pp"], r["error_range_mm"], weights)) for r in rows)
+    )
+    history = list(_history or []) + [
+        {
+            "round": len(_history or []),
+            "trials": points,
+            "fitted": fitted,
+            "check_objective": report["check_objective"],
+            **{
+                k: report[k]
+                for k in (
+                    "in_sample_mae_rebound_pp",
+                    "in_sample_mae_range_mm",
+                    "loo_mae_rebound_pp",
+                    "loo_mae_range_mm",
+                    "objective_at_fit",
+                )
+            },
+        }
+    ]
     report["refine_history"] = history
     _write_outputs(report, out_dir, surr, U, params, groups)
     if refine > 0:
         nearest = float(np.min(np.linalg.norm(U - u_star[None, :], axis=1)))
         if nearest < 1e-3:
-            log(f"calibrate: the fit is a design point already run (unit distance {nearest:.1e}); no further round")
+            log(
+                f"calibrate: the fit is a design point already run (unit distance {nearest:.1e}); no "
+                "further round"
+            )
         else:
             log(f"calibrate: refine round {len(history)}: the fit joins the design as trial {points}")
-            return calibrate(groups, base, out_dir, params=params, points=points_asked, seeds=seeds,
-                             check_seeds=check_seeds, weights=weights, workers=workers, dask=dask, arch=arch,
-                             log=log, store=store, fn=fn, keep_surrogates=keep_surrogates,
-                             given_trials=given + [fitted], refine=refine - 1, extra_jobs=extra_jobs,
-                             _history=history)
+            return calibrate(
+                groups,
+                base,
+                out_dir,
+                params=params,
+                points=points_asked,
+                seeds=seeds,
+                check_seeds=check_seeds,
+                weights=weights,
+                workers=workers,
+                dask=dask,
+                arch=arch,
+                log=log,
+                store=store,
+                fn=fn,
+                keep_surrogates=keep_surrogates,
+                given_trials=given + [fitted],
+                refine=refine - 1,
+                extra_jobs=extra_jobs,
+                _history=history,
+            )
     if keep_surrogates:  # for the residual analysis (loop.py); not written to report.json
         report["_surrogates"] = surr
         report["_u_star"] = u_star.tolist()
     return report
 
 
-def _fit_summary(groups, surr, u_star, j_star, fitted, jack, loo, params, points, seeds, runs, wall_s) -> dict:
+def _fit_summary(
+    groups, surr, u_star, j_star, fitted, jack, loo, params, points, seeds, runs, wall_s
+) -> dict:
     """The fit from the design runs alone: fitted values, leave-one-group-out predictions and
     the surrogates' prediction at the fit (no check runs: not a measured in-sample figure)."""
     rows = []
     for g, l in zip(groups, loo):
         rb = float(surr[(g["group"], "rebound_pct")](u_star)[0])
         sr = float(surr[(g["group"], "spray_range_mm")](u_star)[0])
-        rows.append({"group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
-                     "contraction_angle_deg": g["contraction_angle_deg"],
-                     "measured_rebound_pct": g["rebound_pct"], "measured_spray_range_mm": g["spray_range_mm"],
-                     "surrogate_rebound_pct": rb, "surrogate_spray_range_mm": sr,
-                     "loo_rebound_pct": l["rebound_pct"], "loo_spray_range_mm": l["spray_range_mm"],
-                     "loo_error_rebound_pp": l["rebound_pct"] - g["rebound_pct"],
-                     "loo_error_range_mm": l["spray_range_mm"] - g["spray_range_mm"], "loo_params": l["params"]})
+        rows.append(
+            {
+                "group": g["group"],
+                "aggregate_mm": g["aggregate_mm"],
+                "spray_distance_m": g["spray_distance_m"],
+                "contraction_angle_deg": g["contraction_angle_deg"],
+                "measured_rebound_pct": g["rebound_pct"],
+                "measured_spray_range_mm": g["spray_range_mm"],
+                "surrogate_rebound_pct": rb,
+                "surrogate_spray_range_mm": sr,
+                "loo_rebound_pct": l["rebound_pct"],
+                "loo_spray_range_mm": l["spray_range_mm"],
+                "loo_error_rebound_pp": l["rebound_pct"] - g["rebound_pct"],
+                "loo_error_range_mm": l["spray_range_mm"] - g["spray_range_mm"],
+                "loo_params": l["params"],
+            }
+        )
     mae = lambda f: float(np.mean([abs(f(r)) for r in rows]))
     paper = paper_mae(groups)
-    return {"fitted": fitted, "fitted_uncertainty": jack, "objective_at_fit": j_star,
-            "loo_mae_rebound_pp": mae(lambda r: r["loo_error_rebound_pp"]),
-            "loo_mae_range_mm": mae(lambda r: r["loo_error_range_mm"]),
-            "surrogate_in_sample_mae_rebound_pp": mae(lambda r: r["surrogate_rebound_pct"] - r["measured_rebound_pct"]),
-            "surrogate_in_sample_mae_range_mm": mae(lambda r: r["surrogate_spray_range_mm"] - r["measured_spray_range_mm"]),
-            "parameters": [asdict(p) for p in params],
-            "design": {"points": points, "seeds": seeds,
-                       "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()}},
-            "paper": None if paper is None else {k: paper[k] for k in ("in_sample_rebound_pp", "in_sample_range_mm")},
-            "regression": regression_mae(groups), "groups": rows, "runs": runs, "wall_time_s": wall_s}
+    return {
+        "fitted": fitted,
+        "fitted_uncertainty": jack,
+        "objective_at_fit": j_star,
+        "loo_mae_rebound_pp": mae(lambda r: r["loo_error_rebound_pp"]),
+        "loo_mae_range_mm": mae(lambda r: r["loo_error_range_mm"]),
+        "surrogate_in_sample_mae_rebound_pp": mae(
+            lambda r: r["surrogate_rebound_pct"] - r["measured_rebound_pct"]
+        ),
+        "surrogate_in_sample_mae_range_mm": mae(
+            lambda r: r["surrogate_spray_range_mm"] - r["measured_spray_range_mm"]
+        ),
+        "parameters": [asdict(p) for p in params],
+        "design": {
+            "points": points,
+            "seeds": seeds,
+            "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()},
+        },
+        "paper": None
+        if paper is None
+        else {k: paper[k] for k in ("in_sample_rebound_pp", "in_sample_range_mm")},
+        "regression": regression_mae(groups),
+        "groups": rows,
+        "runs": runs,
+        "wall_time_s": wall_s,
+    }
 
 
-def _write_fitted_toml(out_dir: Path, fitted: dict) -> None:
-    lines = ["# Calibrated scene settings (shotcrete calibrate); use with --params FILE",
-             "[settings]"] + [f"{k} = {_toml_value(v)}" for k, v in fitted.items()]
-    (out_dir / "fitted.toml").write_text("\n".join(lines) + "\n")
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    return json.dumps(v)
-
-
-def _write_outputs(report: dict, out_dir: Path, surr, U, params, groups) -> None:
-    """The report's files (fitted.toml was written with fit.json, before the check runs)."""
-    write_json(out_dir / "report.json", report, indent=1)
-    with open(out_dir / "calibrated.csv", "w", newline="") as f:
-        keys = [k for k in report["groups"][0]]
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for r in report["groups"]:
-            w.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in r.items()})
-    (out_dir / "report.md").write_text(report_markdown(report))
-    plot_report(report, out_dir / "calibration.png")
-
-
-def report_markdown(rep: dict) -> str:
-    fmt = lambda x: "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.2f}"
-    L = ["# Calibration report", "",
-         "Fitted: " + ", ".join(f"`{k}` = {v:.4g}" for k, v in rep["fitted"].items()), "",
-         "| figure | rebound MAE [pp] | range MAE [mm] |", "|---|---|---|",
-         f"| this model, in sample (check runs) | {fmt(rep['in_sample_mae_rebound_pp'])} | {fmt(rep['in_sample_mae_range_mm'])} |",
-         f"| this model, leave one group out | {fmt(rep['loo_mae_rebound_pp'])} | {fmt(rep['loo_mae_range_mm'])} |"]
-    if rep.get("paper"):
-        L.append(f"| paper's PFC3D, in sample | {fmt(rep['paper']['in_sample_rebound_pp'])} | {fmt(rep['paper']['in_sample_range_mm'])} |")
-    rg = rep["regression"]
-    L += [f"| linear regression (4 parameters), in sample | {fmt(rg['in_sample_rebound_pp'])} | {fmt(rg['in_sample_range_mm'])} |",
-          f"| linear regression, leave one group out | {fmt(rg['loo_rebound_pp'])} | {fmt(rg['loo_range_mm'])} |", "",
-          "| group | agg mm | dist m | angle | measured rebound | ours | LOO | measured range | ours | LOO |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rep["groups"]:
-        L.append(f"| {r['group']} | {r['aggregate_mm']:g} | {r['spray_distance_m']:g} | {r['contraction_angle_deg']:g} | "
-                 f"{r['measured_rebound_pct']:.2f} | {r['rebound_pct']:.2f} ± {fmt(r['rebound_pct_ci95'])} | "
-                 f"{r['loo_rebound_pct']:.2f} | {r['measured_spray_range_mm']:.0f} | {r['spray_range_mm']:.0f} ± "
-                 f"{fmt(r['spray_range_mm_ci95'])} | {r['loo_spray_range_mm']:.0f} |")
-    L += ["", f"{rep['runs']} runs, {rep['wall_time_s']:.0f} s. LOO predictions: {rep['loo_source']}.", ""]
-    return "\n".join(L)
-
-
-def plot_report(rep: dict, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = rep["groups"]
-    g = np.arange(len(rows))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for ax, key, meas, unit in ((axes[0], "rebound_pct", "measured_rebound_pct", "rebound rate [%]"),
-                                (axes[1], "spray_range_mm", "measured_spray_range_mm", "spray range [mm]")):
-        w = 0.2
-        ax.bar(g - 1.5 * w, [r[meas] for r in rows], w, label="measured (field)")
-        if "paper_" + key in rows[0]:
-            ax.bar(g - 0.5 * w, [r["paper_" + key] for r in rows], w, label="paper's PFC3D")
-        ax.bar(g + 0.5 * w, [r[key] for r in rows], w,
-               yerr=[r[key + "_ci95"] if np.isfinite(r[key + "_ci95"]) else 0 for r in rows], capsize=2,
-               label="this model, calibrated (95 % CI)")
-        ax.bar(g + 1.5 * w, [r["loo_" + key] for r in rows], w, label="this model, group left out")
-        ax.set_xticks(g, [str(r["group"]) for r in rows])
-        ax.set_xlabel("group")
-        ax.set_ylabel(unit)
-        ax.grid(alpha=0.3, axis="y")
-    axes[0].legend(fontsize=8)
-    fig.suptitle(f"Calibration: in-sample MAE {rep['in_sample_mae_rebound_pp']:.2f} pp / {rep['in_sample_mae_range_mm']:.1f} mm;"
-                 f" leave-one-group-out {rep['loo_mae_rebound_pp']:.2f} pp / {rep['loo_mae_range_mm']:.1f} mm", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def read_params_file(path) -> dict:
-    """Settings from a ``fitted.toml`` ([settings] table) for --params."""
-    import tomllib
-
-    p = Path(path)
-    if not p.exists():
-        raise SettingError("--params", str(p), "an existing TOML file (e.g. a calibration's fitted.toml)")
-    with open(p, "rb") as f:
-        data = tomllib.load(f)
-    if "settings" not in data or not isinstance(data["settings"], dict):
-        raise SettingError("--params", str(p), "a TOML file with a [settings] table")
-    return dict(data["settings"])
-
-
-__all__ = ["DEFAULT_PARAMS", "Param", "Surrogate", "calibrate", "parse_param", "read_params_file", "regression_mae"]
+__all__ = ["calibrate"]

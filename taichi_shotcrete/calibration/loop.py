@@ -48,7 +48,6 @@ chi-square not significant) — including when the base model had none to begin 
 when the residual has structure and no candidate explains it.
 """
 
-
 from __future__ import annotations
 
 import functools
@@ -62,10 +61,18 @@ from ..batch.executor import current_ledger, ledger_cost, record_runs
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
-from .surrogate import DEFAULT_PARAMS, Param
 from .ranking import _bounds, _one_sided, _per_group, candidate_signatures, rank_candidates, signature_jobs
 from .report import _markdown, _plots
-from .residual import BORROWED_SOURCE, MEASUREMENT_SD, OUTPUTS, _errors, replicate_seed_se, structure, surrogate_jacobian
+from .residual import (
+    BORROWED_SOURCE,
+    MEASUREMENT_SD,
+    OUTPUTS,
+    _errors,
+    replicate_seed_se,
+    structure,
+    surrogate_jacobian,
+)
+from .surrogate import DEFAULT_PARAMS, Param
 
 
 def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
@@ -77,8 +84,12 @@ def check_added(names: list[str], candidates: dict, recalibrate: bool = True) ->
         raise SettingError("--add", ",".join(names), "one or more candidate names, each once")
     for n in names:
         if n not in candidates:
-            raise SettingError("--add", n, "one of the candidates tried: " + ", ".join(candidates),
-                               did_you_mean(n, candidates))
+            raise SettingError(
+                "--add",
+                n,
+                "one of the candidates tried: " + ", ".join(candidates),
+                did_you_mean(n, candidates),
+            )
     if names and not recalibrate:
         raise SettingError("--add", ",".join(names), "not with --rank-only (an added effect is recalibrated)")
     return list(names)
@@ -86,20 +97,41 @@ def check_added(names: list[str], candidates: dict, recalibrate: bool = True) ->
 
 def _counting_runs(f):
     """Run ``f`` inside its own run ledger (``executor.record_runs``), which the report reads."""
+
     @functools.wraps(f)
     def counted(*args, **kwargs):
         with record_runs():
             return f(*args, **kwargs)
+
     return counted
 
 
 @_counting_runs
-def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, candidates=None,
-             points: int = 8, seeds: int = 1, check_seeds: int = 3, max_effects: int = 2, penalty: float = 0.1,
-             alpha: float = 0.05, workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None,
-             fn=None, measurement_sd=MEASUREMENT_SD, signature_seeds: int | None = None,
-             recalibrate: bool = True, prefetch: bool = True, add: list[str] | None = None,
-             power_trials: int = 0) -> dict:
+def run_loop(
+    groups: list[dict],
+    base: SprayConfig,
+    out_dir,
+    params=DEFAULT_PARAMS,
+    candidates=None,
+    points: int = 8,
+    seeds: int = 1,
+    check_seeds: int = 3,
+    max_effects: int = 2,
+    penalty: float = 0.1,
+    alpha: float = 0.05,
+    workers: int = 2,
+    dask=None,
+    arch: str = "cpu",
+    log=print,
+    store=None,
+    fn=None,
+    measurement_sd=MEASUREMENT_SD,
+    signature_seeds: int | None = None,
+    recalibrate: bool = True,
+    prefetch: bool = True,
+    add: list[str] | None = None,
+    power_trials: int = 0,
+) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
     ``prefetch``: each calibration's check runs share one batch with the runs of the next
@@ -115,8 +147,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     must be for the loop to find it, from N synthetic residuals per case built on the measured
     signatures and seed spread (:mod:`.power`; no new runs): ``out_dir``/power.md, power.csv,
     power_exact.png, power_noisy.png and ``report.json`` "power"."""
-    from .candidates import CANDIDATES
     from ..shotcrete.job import run_spray
+    from .candidates import CANDIDATES
 
     t_start = time.perf_counter()
     fn = fn or run_spray
@@ -128,16 +160,30 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     out_dir.mkdir(parents=True, exist_ok=True)
     store = Path(store) if store else out_dir / "runs"
     if len(groups) < 4:
-        raise SettingError("--data", f"{len(groups)} group(s)", "at least 4 design points for the residual analysis")
+        raise SettingError(
+            "--data", f"{len(groups)} group(s)", "at least 4 design points for the residual analysis"
+        )
     params = list(params)
-    common = dict(points=points, seeds=seeds, check_seeds=check_seeds, workers=workers, dask=dask, arch=arch,
-                  log=log, store=store, fn=fn)
+    common = dict(
+        points=points,
+        seeds=seeds,
+        check_seeds=check_seeds,
+        workers=workers,
+        dask=dask,
+        arch=arch,
+        log=log,
+        store=store,
+        fn=fn,
+    )
+
     def next_signatures(left: dict):
         if not (prefetch and left):
             return None
+
         def jobs(fitted):
             sj, _, pj, _ = signature_jobs(groups, base, fitted, left, n_sig, arch, first_seed=check_seeds + 1)
             return sj + pj
+
         return jobs
 
     borrowed: list = [None, None]  # the latest borrowed standard errors (rebound pp, range mm) and their step
@@ -147,8 +193,10 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             return None
         se = replicate_seed_se(groups, base, rep, n_sig, arch, store)
         if se is not None:
-            log(f"loop: seed spread from the check and signature runs at the fit: se of a check value "
-                f"{se[0]:.2f} pp, {se[1]:.1f} mm")
+            log(
+                f"loop: seed spread from the check and signature runs at the fit: se of a check value "
+                f"{se[0]:.2f} pp, {se[1]:.1f} mm"
+            )
             borrowed[:] = [se, len(selected)]
         return se
 
@@ -157,11 +205,26 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     if power_trials < 0:
         raise SettingError("--power-trials", power_trials, "an integer >= 0 (0: no power estimate)")
     log(f"loop: base calibration ({', '.join(p.name for p in params)})")
-    rep = calibrate(groups, base, out_dir / "base", params=params, keep_surrogates=True,
-                    extra_jobs=next_signatures(candidates if max_effects >= 1 else {}), **common)
+    rep = calibrate(
+        groups,
+        base,
+        out_dir / "base",
+        params=params,
+        keep_surrogates=True,
+        extra_jobs=next_signatures(candidates if max_effects >= 1 else {}),
+        **common,
+    )
     base_rep = rep
-    history = [{"step": 0, "added": None, "params": [p.name for p in params], "error": _errors(rep),
-                "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)), "fitted": rep["fitted"]}]
+    history = [
+        {
+            "step": 0,
+            "added": None,
+            "params": [p.name for p in params],
+            "error": _errors(rep),
+            "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)),
+            "fitted": rep["fitted"],
+        }
+    ]
     traced: list[str] = []
     all_candidates: list[dict] = []
     while len(selected) < max_effects:
@@ -175,33 +238,81 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
             break
         base_rows = rep["groups"]
         log(f"loop: signatures of {', '.join(left)}")
-        signatures, sig_ends = candidate_signatures(groups, base, rep["fitted"], left, n_sig, arch, store,
-                                                      workers=workers, dask=dask, log=log, fn=fn,
-                                                      first_seed=check_seeds + 1)
+        signatures, sig_ends = candidate_signatures(
+            groups,
+            base,
+            rep["fitted"],
+            left,
+            n_sig,
+            arch,
+            store,
+            workers=workers,
+            dask=dask,
+            log=log,
+            fn=fn,
+            first_seed=check_seeds + 1,
+        )
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
         st_sigma = [history[-1]["structure"][k]["sigma"] for _, k, _ in OUTPUTS]
         one_sided = _one_sided(sig_ends)
-        ranked = rank_candidates(groups, base_rows, J, signatures, penalty=penalty, alpha=alpha, sigma=st_sigma,
-                                 one_sided=one_sided)
+        ranked = rank_candidates(
+            groups,
+            base_rows,
+            J,
+            signatures,
+            penalty=penalty,
+            alpha=alpha,
+            sigma=st_sigma,
+            one_sided=one_sided,
+        )
         for c in ranked:
             c["step"] = len(selected) + 1
             c["signature"] = {}
             for s, per_end in sig_ends[c["name"]].items():
                 ends = [{"value": float(v), "per_group": _per_group(groups, a)} for v, a in per_end.items()]
-                c["signature"][s] = ends[0] | {  # the end farthest from off first (the keys before the ends were run)
-                    "ends": ends, "ranked_on": ("with - without at the value" if len(ends) == 1 else
-                                                f"the change from {min(per_end):g} to {max(per_end):g} (both ends)")}
+                c["signature"][s] = ends[
+                    0
+                ] | {  # the end farthest from off first (the keys before the ends were run)
+                    "ends": ends,
+                    "ranked_on": (
+                        "with - without at the value"
+                        if len(ends) == 1
+                        else f"the change from {min(per_end):g} to {max(per_end):g} (both ends)"
+                    ),
+                }
         all_candidates += ranked
         if power_trials > 0 and not selected:
-            power = _power(groups, J, signatures, st, n_sig, check_seeds, measurement_sd, power_trials,
-                           penalty, alpha, out_dir, log, one_sided)
+            power = _power(
+                groups,
+                J,
+                signatures,
+                st,
+                n_sig,
+                check_seeds,
+                measurement_sd,
+                power_trials,
+                penalty,
+                alpha,
+                out_dir,
+                log,
+                one_sided,
+            )
         best = next((c for c in ranked if c["helps"]), None)
-        log("loop: candidates " + "; ".join(f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
-                                             f" p {c['p_value']:.3f}" for c in ranked))
+        log(
+            "loop: candidates "
+            + "; ".join(
+                f"{c['name']}: LOO gain {c['gain']:.3f} (penalised {c['penalised_gain']:.3f}),"
+                f" p {c['p_value']:.3f}"
+                for c in ranked
+            )
+        )
         if force is not None:
             best = next(c for c in ranked if c["name"] == force)
             best["forced"] = True
-            log(f"loop: adding {force} as asked (--add; it {'helps' if best['helps'] else 'does not pass the ranking'})")
+            log(
+                f"loop: adding {force} as asked (--add; it "
+                f"{'helps' if best['helps'] else 'does not pass the ranking'})"
+            )
         if best is None:
             log("loop: no candidate explains the residual")
             break
@@ -213,19 +324,35 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         new_params = params + [Param(s, *_bounds(candidates[name], s)) for s in candidates[name].ranges]
         given = refit_given_trials(rep, candidates[name])
         n_new = refit_points(points, len(candidates[name].ranges), len(given))
-        log(f"loop: adding {name}; recalibrating {', '.join(p.name for p in new_params)} ({n_new} new design "
-            f"points, and the {len(given)} of the last calibration with {name} off)")
+        log(
+            f"loop: adding {name}; recalibrating {', '.join(p.name for p in new_params)} ({n_new} new design "
+            f"points, and the {len(given)} of the last calibration with {name} off)"
+        )
         after = {k: c for k, c in left.items() if k != name} if len(selected) + 1 < max_effects else {}
-        rep = calibrate(groups, base, out_dir / f"step_{len(selected) + 1}_{name}", params=new_params,
-                        keep_surrogates=True, given_trials=given, extra_jobs=next_signatures(after),
-                        **(common | {"points": n_new}))
+        rep = calibrate(
+            groups,
+            base,
+            out_dir / f"step_{len(selected) + 1}_{name}",
+            params=new_params,
+            keep_surrogates=True,
+            given_trials=given,
+            extra_jobs=next_signatures(after),
+            **(common | {"points": n_new}),
+        )
         selected.append(name)
         params = new_params
         best["selected"] = True
-        history.append({"step": len(selected), "added": name, "params": [p.name for p in params],
-                        "error": _errors(rep), "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)),
-                        "fitted": rep["fitted"],
-                        "fitted_uncertainty": rep["fitted_uncertainty"]})
+        history.append(
+            {
+                "step": len(selected),
+                "added": name,
+                "params": [p.name for p in params],
+                "error": _errors(rep),
+                "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)),
+                "fitted": rep["fitted"],
+                "fitted_uncertainty": rep["fitted_uncertainty"],
+            }
+        )
     final = history[-1]
     if not history[0]["structure"]["beyond_noise"]:
         verdict = "explained"
@@ -238,6 +365,7 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     else:
         verdict = "explained"
     b_err, f_err = history[0]["error"], final["error"]
+
     def mean_ci(key):  # None with one check seed: no spread measured, so no gain can be said to exceed it
         h = [r[key] for r in rep["groups"] if np.isfinite(r[key])]
         return float(np.mean(h)) if h else None
@@ -245,7 +373,8 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     spread = {"rebound_pp": mean_ci("rebound_pct_ci95"), "range_mm": mean_ci("spray_range_mm_ci95")}
     spread_source = "check runs"
     if None in spread.values() and borrowed[0] is not None:
-        # one check seed: the half-width from the pooled replicates at the latest fit that had them (Student t with
+        # one check seed: the half-width from the pooled replicates at the latest fit that had them (Student t
+        # with
         # the pooled degrees of freedom, groups x (check + signature seeds - 1))
         from scipy import stats
 
@@ -253,24 +382,45 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
         spread = {"rebound_pp": t * borrowed[0][0], "range_mm": t * borrowed[0][1]}
         spread_source = BORROWED_SOURCE + ("" if borrowed[1] == len(selected) else f" of step {borrowed[1]}")
     report = {
-        "base_error": b_err, "final_error": f_err, "selected_effects": selected, "verdict": verdict,
-        "traced_to": traced, "recalibrated": bool(recalibrate or forced), "forced": forced,
+        "base_error": b_err,
+        "final_error": f_err,
+        "selected_effects": selected,
+        "verdict": verdict,
+        "traced_to": traced,
+        "recalibrated": bool(recalibrate or forced),
+        "forced": forced,
         "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
-        "gain_exceeds_seed_spread": {k: None if spread[k] is None else bool(b_err["in_sample"][k] - f_err["in_sample"][k]
-                                                                            > spread[k]) for k in spread},
-        "seed_spread_ci95": spread, "seed_spread_source": spread_source if spread["rebound_pp"] is not None else None,
-        "history": history, "groups": [dict(g) for g in groups],
-        "base_residuals": {g["group"]: {"rebound_pp": g["rebound_pct"] - r["rebound_pct"],
-                                        "range_mm": g["spray_range_mm"] - r["spray_range_mm"]}
-                           for g, r in zip(groups, base_rep["groups"])},
-        "final_fitted": final["fitted"], "final_fitted_uncertainty": final.get("fitted_uncertainty", rep["fitted_uncertainty"]),
+        "gain_exceeds_seed_spread": {
+            k: None if spread[k] is None else bool(b_err["in_sample"][k] - f_err["in_sample"][k] > spread[k])
+            for k in spread
+        },
+        "seed_spread_ci95": spread,
+        "seed_spread_source": spread_source if spread["rebound_pp"] is not None else None,
+        "history": history,
+        "groups": [dict(g) for g in groups],
+        "base_residuals": {
+            g["group"]: {
+                "rebound_pp": g["rebound_pct"] - r["rebound_pct"],
+                "range_mm": g["spray_range_mm"] - r["spray_range_mm"],
+            }
+            for g, r in zip(groups, base_rep["groups"])
+        },
+        "final_fitted": final["fitted"],
+        "final_fitted_uncertainty": final.get("fitted_uncertainty", rep["fitted_uncertainty"]),
         "power": power,
         # every run the loop used, stored before or run now, with its own wall time on one core
-        "cost": ledger_cost(current_ledger()) | {"elapsed_s": time.perf_counter() - t_start,
-                                                 "workers": "dask" if dask is not None else workers},
-        "settings": {"points": points, "seeds": seeds, "check_seeds": check_seeds, "max_effects": max_effects,
-                     "penalty": penalty, "alpha": alpha, "measurement_sd": list(measurement_sd),
-                     "signature_seeds": n_sig},
+        "cost": ledger_cost(current_ledger())
+        | {"elapsed_s": time.perf_counter() - t_start, "workers": "dask" if dask is not None else workers},
+        "settings": {
+            "points": points,
+            "seeds": seeds,
+            "check_seeds": check_seeds,
+            "max_effects": max_effects,
+            "penalty": penalty,
+            "alpha": alpha,
+            "measurement_sd": list(measurement_sd),
+            "signature_seeds": n_sig,
+        },
     }
     (out_dir / "report.json").write_text(json.dumps(report, indent=1, default=float))
     (out_dir / "report.md").write_text(_markdown(report))
@@ -278,20 +428,48 @@ def run_loop(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARA
     return report
 
 
-def _power(groups, J, signatures, st, n_sig, check_seeds, measurement_sd, trials, penalty, alpha,
-           out_dir, log, one_sided=None) -> dict | None:
+def _power(
+    groups,
+    J,
+    signatures,
+    st,
+    n_sig,
+    check_seeds,
+    measurement_sd,
+    trials,
+    penalty,
+    alpha,
+    out_dir,
+    log,
+    one_sided=None,
+) -> dict | None:
     """The detection-power estimate at the base fit (:mod:`.power`), with the seed spread the
     base structure test ``st`` used, or None (logged) when that spread is not known."""
     from .power import detection_power, write_power
 
     se = [st[nm]["seed_se"] for _, nm, _ in OUTPUTS]
     if not all(np.isfinite(se)):
-        log("loop: no power estimate: the seed spread of a check value is not measured (one check seed and no "
-            "signature runs at the fit to borrow it from)")
+        log(
+            "loop: no power estimate: the seed spread of a check value is not measured (one check seed and "
+            "no "
+            "signature runs at the fit to borrow it from)"
+        )
         return None
     log(f"loop: detection power, {trials} synthetic residuals per case (no new runs)")
-    pw = detection_power(groups, J, signatures, se, measurement_sd, n_sig, check_seeds, trials=trials,
-                         penalty=penalty, alpha=alpha, log=log, one_sided=one_sided)
+    pw = detection_power(
+        groups,
+        J,
+        signatures,
+        se,
+        measurement_sd,
+        n_sig,
+        check_seeds,
+        trials=trials,
+        penalty=penalty,
+        alpha=alpha,
+        log=log,
+        one_sided=one_sided,
+    )
     write_power(pw, out_dir)
     return pw
 

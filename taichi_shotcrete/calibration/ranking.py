@@ -43,9 +43,18 @@ def _loo(r: np.ndarray, A: np.ndarray, n: int, nonneg=()) -> tuple[float, np.nda
     return float(err.mean()), err
 
 
-def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, signatures: dict,
-                    penalty: float = 0.1, alpha: float = 0.05, permutations: int = 400, seed: int = 0,
-                    sigma=None, one_sided: dict | None = None) -> list[dict]:
+def rank_candidates(
+    groups: list[dict],
+    base_rows: list[dict],
+    J: np.ndarray,
+    signatures: dict,
+    penalty: float = 0.1,
+    alpha: float = 0.05,
+    permutations: int = 400,
+    seed: int = 0,
+    sigma=None,
+    one_sided: dict | None = None,
+) -> list[dict]:
     """Score every candidate (see the module docstring, step 4).  ``signatures``: name ->
     {setting: array (groups, 2)}; ``J``: array (2 groups, base parameters); ``sigma``: the
     noise sd of a residual, rebound pp and range mm (the units of ``rank_units``);
@@ -55,8 +64,14 @@ def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, si
     n = len(groups)
     w, units = rank_units(sigma)
     wv = np.ones(2 * n) if w is None else np.repeat(w, n)
-    r = wv * _stack(np.array([[g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
-                              for g, b in zip(groups, base_rows)]))
+    r = wv * _stack(
+        np.array(
+            [
+                [g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
+                for g, b in zip(groups, base_rows)
+            ]
+        )
+    )
     J = J * wv[:, None]
     base_score, _ = _loo(r, J, n)
     out = []
@@ -76,10 +91,21 @@ def rank_candidates(groups: list[dict], base_rows: list[dict], J: np.ndarray, si
             sp, _ = _loo(r, np.column_stack([J, Sp]), n, nonneg)
             count += (base_score - sp) >= gain
         p = (count + 1) / (permutations + 1)
-        amps = {s: float(a) for s, a in zip(sig, x[J.shape[1]:])}
-        out.append({"name": name, "loo_score": score, "base_loo_score": base_score, "gain": gain, "penalty": pen,
-                    "penalised_gain": gain - pen, "p_value": float(p), "amplitudes": amps, "score_units": units,
-                    "helps": bool(gain - pen > 0 and p < alpha)})
+        amps = {s: float(a) for s, a in zip(sig, x[J.shape[1] :])}
+        out.append(
+            {
+                "name": name,
+                "loo_score": score,
+                "base_loo_score": base_score,
+                "gain": gain,
+                "penalty": pen,
+                "penalised_gain": gain - pen,
+                "p_value": float(p),
+                "amplitudes": amps,
+                "score_units": units,
+                "helps": bool(gain - pen > 0 and p < alpha),
+            }
+        )
     out.sort(key=lambda c: -c["penalised_gain"])
     return out
 
@@ -97,8 +123,15 @@ def signature_values(c) -> dict:
     return out
 
 
-def signature_jobs(groups: list[dict], base: SprayConfig, fitted: dict, candidates: dict, n_sig: int,
-                   arch: str, first_seed: int = 1) -> tuple[list[Job], list[tuple], list[Job], dict]:
+def signature_jobs(
+    groups: list[dict],
+    base: SprayConfig,
+    fitted: dict,
+    candidates: dict,
+    n_sig: int,
+    arch: str,
+    first_seed: int = 1,
+) -> tuple[list[Job], list[tuple], list[Job], dict]:
     """The runs of step 3 (see ``candidate_signatures``): (runs with a candidate's setting,
     their (name, setting, value, group) index, the paired runs at the fit, values: name ->
     ``signature_values``).  They depend on the fit only, so the loop can run them beside the
@@ -111,18 +144,37 @@ def signature_jobs(groups: list[dict], base: SprayConfig, fitted: dict, candidat
             for v in sig_values[name][s]:
                 for g in groups:
                     for sd in range(first_seed, first_seed + n_sig):
-                        sig_jobs.append(Job(fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(), sd, arch,
-                                            tag={"phase": "signature", "effect": name, "setting": s,
-                                                 "group": g["group"]}))
+                        sig_jobs.append(
+                            Job(
+                                fitted_cfgs[g["group"]].with_settings({s: v}).as_dict(),
+                                sd,
+                                arch,
+                                tag={"phase": "signature", "effect": name, "setting": s, "group": g["group"]},
+                            )
+                        )
                         sig_index.append((name, s, v, g["group"]))
-    pjobs = [Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "signature-off", "group": g["group"]})
-             for g in groups for sd in range(first_seed, first_seed + n_sig)]
+    pjobs = [
+        Job(fitted_cfgs[g["group"]].as_dict(), sd, arch, tag={"phase": "signature-off", "group": g["group"]})
+        for g in groups
+        for sd in range(first_seed, first_seed + n_sig)
+    ]
     return sig_jobs, sig_index, pjobs, sig_values
 
 
-def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, candidates: dict, n_sig: int,
-                         arch: str, store, workers: int = 2, dask=None, log=print, fn=None,
-                         first_seed: int = 1) -> tuple[dict, dict]:
+def candidate_signatures(
+    groups: list[dict],
+    base: SprayConfig,
+    fitted: dict,
+    candidates: dict,
+    n_sig: int,
+    arch: str,
+    store,
+    workers: int = 2,
+    dask=None,
+    log=print,
+    fn=None,
+    first_seed: int = 1,
+) -> tuple[dict, dict]:
     """Step 3: every candidate's signature at the base fit (module docstring).
 
     Each setting of each candidate is run, per group, at the values of
@@ -137,15 +189,27 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
     from ..shotcrete.job import run_spray
 
     fn = fn or run_spray
-    sig_jobs, sig_index, pjobs, sig_values = signature_jobs(groups, base, fitted, candidates, n_sig, arch, first_seed)
+    sig_jobs, sig_index, pjobs, sig_values = signature_jobs(
+        groups, base, fitted, candidates, n_sig, arch, first_seed
+    )
     # one batch, so that no worker waits for the slowest run of a first half
-    res = run_jobs(sig_jobs + pjobs, store, workers=workers, dask=dask, log=log,
-                   label="signature runs (with and without the effect)", fn=fn)
-    sres, pres = res[:len(sig_jobs)], res[len(sig_jobs):]
+    res = run_jobs(
+        sig_jobs + pjobs,
+        store,
+        workers=workers,
+        dask=dask,
+        log=log,
+        label="signature runs (with and without the effect)",
+        fn=fn,
+    )
+    sres, pres = res[: len(sig_jobs)], res[len(sig_jobs) :]
     paired = {}
     for g in groups:
         rr = [r for j, r in zip(pjobs, pres) if j.tag["group"] == g["group"]]
-        paired[g["group"]] = (np.mean([x["rebound_pct"] for x in rr]), np.mean([x["spray_range_mm"] for x in rr]))
+        paired[g["group"]] = (
+            np.mean([x["rebound_pct"] for x in rr]),
+            np.mean([x["spray_range_mm"] for x in rr]),
+        )
     acc: dict = {}
     for key, r in zip(sig_index, sres):
         acc.setdefault(key, []).append(r)
@@ -159,8 +223,12 @@ def candidate_signatures(groups: list[dict], base: SprayConfig, fitted: dict, ca
                 for g in groups:
                     rr = acc[(name, s, v, g["group"])]
                     b0 = paired[g["group"]]
-                    arr.append([np.mean([x["rebound_pct"] for x in rr]) - b0[0],
-                                np.mean([x["spray_range_mm"] for x in rr]) - b0[1]])
+                    arr.append(
+                        [
+                            np.mean([x["rebound_pct"] for x in rr]) - b0[0],
+                            np.mean([x["spray_range_mm"] for x in rr]) - b0[1],
+                        ]
+                    )
                 per_end[v] = np.array(arr)
             ends[name][s] = per_end
             if len(per_end) == 1:

@@ -14,48 +14,86 @@ from .residual import FACTORS, OUTPUTS
 def _markdown(rep: dict) -> str:
     b, f = rep["base_error"], rep["final_error"]
     sp = rep["seed_spread_ci95"]
-    L = ["# Residual analysis (shotcrete loop)", "", f"Verdict: **{rep['verdict']}**; effects added: "
-         + (", ".join(rep["selected_effects"]) or "none")
-         + (f" ({', '.join(rep['forced'])} as asked with --add, whatever the ranking said: see the table)"
-            if rep.get("forced") else ""), "",
-         "| | in-sample rebound [pp] | in-sample range [mm] | LOO rebound [pp] | LOO range [mm] |", "|---|---|---|---|---|",
-         f"| base model | {b['in_sample']['rebound_pp']:.2f} | {b['in_sample']['range_mm']:.1f} | {b['loo']['rebound_pp']:.2f} | {b['loo']['range_mm']:.1f} |",
-         f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | {f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
-         "", (f"Seed spread (mean 95 % CI half-width of a group's mean, from the "
-              f"{rep.get('seed_spread_source') or 'check runs'}): rebound {sp['rebound_pp']:.2f} pp, "
-              f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: rebound "
-              f"{_yes_no(rep['gain_exceeds_seed_spread']['rebound_pp'])}, range "
-              f"{_yes_no(rep['gain_exceeds_seed_spread']['range_mm'])}"
-              if sp["rebound_pp"] is not None and sp["range_mm"] is not None else
-              "Seed spread of a group's check mean: not measured (one check seed), so no gain can be said to "
-              "exceed it; the structure test below borrows it from the signature's runs at the fit when they "
-              "were run first (default), else is the F test alone"), "",
-         "Scores in units of " + (rep["candidates"][0].get("score_units", "calibration (1 pp, 10 mm)")
-                                  if rep["candidates"] else "-") + " per group and output.", "",
-         "| step | candidate | LOO score | gain | penalised | p | amplitudes | helps |", "|---|---|---|---|---|---|---|---|"]
+    L = [
+        "# Residual analysis (shotcrete loop)",
+        "",
+        f"Verdict: **{rep['verdict']}**; effects added: "
+        + (", ".join(rep["selected_effects"]) or "none")
+        + (
+            f" ({', '.join(rep['forced'])} as asked with --add, whatever the ranking said: see the table)"
+            if rep.get("forced")
+            else ""
+        ),
+        "",
+        "| | in-sample rebound [pp] | in-sample range [mm] | LOO rebound [pp] | LOO range [mm] |",
+        "|---|---|---|---|---|",
+        f"| base model | {b['in_sample']['rebound_pp']:.2f} | {b['in_sample']['range_mm']:.1f} | "
+        f"{b['loo']['rebound_pp']:.2f} | {b['loo']['range_mm']:.1f} |",
+        f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | "
+        f"{f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
+        "",
+        (
+            f"Seed spread (mean 95 % CI half-width of a group's mean, from the "
+            f"{rep.get('seed_spread_source') or 'check runs'}): rebound {sp['rebound_pp']:.2f} pp, "
+            f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: rebound "
+            f"{_yes_no(rep['gain_exceeds_seed_spread']['rebound_pp'])}, range "
+            f"{_yes_no(rep['gain_exceeds_seed_spread']['range_mm'])}"
+            if sp["rebound_pp"] is not None and sp["range_mm"] is not None
+            else "Seed spread of a group's check mean: not measured (one check seed), so no gain can be "
+            "said to "
+            "exceed it; the structure test below borrows it from the signature's runs at the fit when they "
+            "were run first (default), else is the F test alone"
+        ),
+        "",
+        "Scores in units of "
+        + (rep["candidates"][0].get("score_units", "calibration (1 pp, 10 mm)") if rep["candidates"] else "-")
+        + " per group and output.",
+        "",
+        "| step | candidate | LOO score | gain | penalised | p | amplitudes | helps |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for c in rep["candidates"]:
         amps = ", ".join(f"{k} {v:.2f}" for k, v in c["amplitudes"].items())
-        L.append(f"| {c['step']} | {c['name']} | {c['loo_score']:.3f} | {c['gain']:.3f} | {c['penalised_gain']:.3f} | "
-                 f"{c['p_value']:.3f} | {amps} | {c['helps']}{' (added as asked)' if c.get('forced') else ''} |")
-    L += ["", "An amplitude is the multiple of a setting's signature that the ranking's fit takes: of its "
-          "with - without at the value run, or, for a setting run at both ends of its range, of the change from "
-          "the low end to the high end."]
+        L.append(
+            f"| {c['step']} | {c['name']} | {c['loo_score']:.3f} | {c['gain']:.3f} | "
+            f"{c['penalised_gain']:.3f} | "
+            f"{c['p_value']:.3f} | {amps} | {c['helps']}{' (added as asked)' if c.get('forced') else ''} |"
+        )
+    L += [
+        "",
+        "An amplitude is the multiple of a setting's signature that the ranking's fit takes: of its "
+        "with - without at the value run, or, for a setting run at both ends of its range, of the change "
+        "from "
+        "the low end to the high end.",
+    ]
     L += _signature_tables(rep)
-    L += ["", "Structure of the residual at each step (F test on the factors, chi-square against the seed spread):", ""]
+    L += [
+        "",
+        "Structure of the residual at each step (F test on the factors, chi-square against the seed spread):",
+        "",
+    ]
     for h in rep["history"]:
         s = h["structure"]
-        L.append(f"- step {h['step']} ({h['added'] or 'base'}): rebound factor p {s['rebound_pp']['factor_p']:.3f}, "
-                 f"chi2 p {s['rebound_pp']['chi2_p']:.3g}; range factor p {s['range_mm']['factor_p']:.3f}, "
-                 f"chi2 p {s['range_mm']['chi2_p']:.3g}; beyond noise: {s['beyond_noise']} (sigma "
-                 f"{s['rebound_pp']['sigma']:.2f} pp, {s['range_mm']['sigma']:.1f} mm, "
-                 f"from the {s['rebound_pp'].get('seed_spread_source', 'check runs')} and the measurement sd)")
+        L.append(
+            f"- step {h['step']} ({h['added'] or 'base'}): rebound factor p "
+            f"{s['rebound_pp']['factor_p']:.3f}, "
+            f"chi2 p {s['rebound_pp']['chi2_p']:.3g}; range factor p {s['range_mm']['factor_p']:.3f}, "
+            f"chi2 p {s['range_mm']['chi2_p']:.3g}; beyond noise: {s['beyond_noise']} (sigma "
+            f"{s['rebound_pp']['sigma']:.2f} pp, {s['range_mm']['sigma']:.1f} mm, "
+            f"from the {s['rebound_pp'].get('seed_spread_source', 'check runs')} and the measurement sd)"
+        )
     L += ["", "Fitted: " + ", ".join(f"`{k}` = {v:.4g}" for k, v in rep["final_fitted"].items()), ""]
     if rep.get("cost"):
         c = rep["cost"]
-        L += [f"Cost: {c['runs']} runs, {c['core_s']:.0f} core-seconds ({c['core_s'] / 3600:.2f} core-hours) "
-              f"from the runs' own wall times; {c['runs_now']} of them ({c['core_s_now']:.0f} core-s) run by this "
-              f"call, the rest taken from the store; this call took {c['elapsed_s']:.0f} s on "
-              + (f"{c['workers']} local worker(s)" if c["workers"] != "dask" else "a Dask cluster") + ".", ""]
+        L += [
+            f"Cost: {c['runs']} runs, {c['core_s']:.0f} core-seconds ({c['core_s'] / 3600:.2f} core-hours) "
+            f"from the runs' own wall times; {c['runs_now']} of them ({c['core_s_now']:.0f} core-s) run by "
+            "this "
+            f"call, the rest taken from the store; this call took {c['elapsed_s']:.0f} s on "
+            + (f"{c['workers']} local worker(s)" if c["workers"] != "dask" else "a Dask cluster")
+            + ".",
+            "",
+        ]
     return "\n".join(L)
 
 
@@ -66,24 +104,39 @@ def _yes_no(v) -> str:
 def _signature_tables(rep: dict) -> list[str]:
     """Per group: the base residual and each ranked candidate's signature (with - without, same
     seeds), one table for the rebound [pp] and one for the range [mm]."""
-    cols = [(c["step"], c["name"], s, e) for c in rep["candidates"] for s, d in c.get("signature", {}).items()
-            for e in d.get("ends", [d])]
+    cols = [
+        (c["step"], c["name"], s, e)
+        for c in rep["candidates"]
+        for s, d in c.get("signature", {}).items()
+        for e in d.get("ends", [d])
+    ]
     if not cols:
         return []
     L = []
     for out, unit, fmt in (("rebound_pp", "pp", "{:+.2f}"), ("range_mm", "mm", "{:+.0f}")):
-        L += ["", f"Signatures, {out.split('_')[0]} [{unit}]: the change of each group's output with the candidate at "
-                  "the setting shown (against runs at the fit with the same seeds), beside the base residual "
-                  "(measured - model):", "",
-              "| group | design | residual | " + " | ".join(f"{n} {st}={d['value']:g}" + (f" (step {k})" if k > 1 else "")
-                                                    for k, n, st, d in cols) + " |",
-              "|---|---|---|" + "---|" * len(cols)]
+        L += [
+            "",
+            f"Signatures, {out.split('_')[0]} [{unit}]: the change of each group's output with the "
+            "candidate at "
+            "the setting shown (against runs at the fit with the same seeds), beside the base residual "
+            "(measured - model):",
+            "",
+            "| group | design | residual | "
+            + " | ".join(
+                f"{n} {st}={d['value']:g}" + (f" (step {k})" if k > 1 else "") for k, n, st, d in cols
+            )
+            + " |",
+            "|---|---|---|" + "---|" * len(cols),
+        ]
         for g in rep["groups"]:
             k = str(g["group"])
             res = rep["base_residuals"][g["group"]][out]
             design = f"{g['aggregate_mm']:g} mm, {g['spray_distance_m']:g} m, {g['contraction_angle_deg']:g}°"
-            L.append(f"| {k} | {design} | {fmt.format(res)} | "
-                     + " | ".join(fmt.format(d["per_group"][k][out]) for *_, d in cols) + " |")
+            L.append(
+                f"| {k} | {design} | {fmt.format(res)} | "
+                + " | ".join(fmt.format(d["per_group"][k][out]) for *_, d in cols)
+                + " |"
+            )
     return L
 
 
@@ -107,16 +160,25 @@ def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_d
                 x = [g[f] for g in groups]
                 y = [g[key] - row[key] for g, row in zip(groups, r_["groups"])]
                 e = [err(row, key, name) for row in r_["groups"]]
-                ax.errorbar(np.array(x) + (0.01 * np.ptp(x) if lab == "final" else 0), y, yerr=e, fmt="o",
-                            capsize=2, label=f"{lab} model")
+                ax.errorbar(
+                    np.array(x) + (0.01 * np.ptp(x) if lab == "final" else 0),
+                    y,
+                    yerr=e,
+                    fmt="o",
+                    capsize=2,
+                    label=f"{lab} model",
+                )
             ax.axhline(0, color="k", lw=0.8)
             ax.set_xlabel(f)
             ax.set_ylabel(f"residual {name} (measured - model)")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"Residuals vs design factors; effects added: {', '.join(rep['selected_effects']) or 'none'} "
-                 f"(verdict: {rep['verdict']}); bars: 95 % CI of the model value"
-                 + (f" (from the {rep['seed_spread_source']})" if rep.get("seed_spread_source") else ""), fontsize=10)
+    fig.suptitle(
+        f"Residuals vs design factors; effects added: {', '.join(rep['selected_effects']) or 'none'} "
+        f"(verdict: {rep['verdict']}); bars: 95 % CI of the model value"
+        + (f" (from the {rep['seed_spread_source']})" if rep.get("seed_spread_source") else ""),
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(out_dir / "residuals.png", dpi=100)
     plt.close(fig)
@@ -126,9 +188,14 @@ def _plots(rep: dict, base_rep: dict, final_rep: dict, groups: list[dict], out_d
         ax.set_title(f"{name}: bars 95 % CI of the model value", fontsize=9)
         ax.bar(gi - 0.27, [g[key] for g in groups], 0.27, label="measured")
         for k, (lab, r_) in enumerate((("before", base_rep), ("after", final_rep))):
-            ax.bar(gi + 0.27 * k, [row[key] for row in r_["groups"]], 0.27,
-                   yerr=[err(row, key, name) for row in r_["groups"]],
-                   capsize=2, label=f"model {lab}")
+            ax.bar(
+                gi + 0.27 * k,
+                [row[key] for row in r_["groups"]],
+                0.27,
+                yerr=[err(row, key, name) for row in r_["groups"]],
+                capsize=2,
+                label=f"model {lab}",
+            )
         ax.set_xticks(gi, [str(g["group"]) for g in groups])
         ax.set_xlabel("group")
         ax.set_ylabel(key)

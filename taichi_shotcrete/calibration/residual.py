@@ -14,7 +14,6 @@ from ..batch.field import fitted_config
 from ..shotcrete.settings import SprayConfig
 from .surrogate import RANGE_SCALE_MM, REBOUND_SCALE_PP
 
-
 OUTPUTS = (("rebound_pct", "rebound_pp", REBOUND_SCALE_PP), ("spray_range_mm", "range_mm", RANGE_SCALE_MM))
 
 
@@ -22,8 +21,13 @@ FACTORS = ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")
 
 
 def _errors(rep: dict) -> dict:
-    return {"in_sample": {"rebound_pp": rep["in_sample_mae_rebound_pp"], "range_mm": rep["in_sample_mae_range_mm"]},
-            "loo": {"rebound_pp": rep["loo_mae_rebound_pp"], "range_mm": rep["loo_mae_range_mm"]}}
+    return {
+        "in_sample": {
+            "rebound_pp": rep["in_sample_mae_rebound_pp"],
+            "range_mm": rep["in_sample_mae_range_mm"],
+        },
+        "loo": {"rebound_pp": rep["loo_mae_rebound_pp"], "range_mm": rep["loo_mae_range_mm"]},
+    }
 
 
 MEASUREMENT_SD = (0.3, 3.0)  # assumed sd of a measured group value: rebound [pp], range [mm]
@@ -43,7 +47,9 @@ def pooled_seed_se(rep: dict, key: str) -> float:
     return float(np.sqrt(np.nanmean((h / stats.t.ppf(0.975, n - 1)) ** 2)))
 
 
-def replicate_seed_se(groups: list[dict], base: SprayConfig, rep: dict, n_sig: int, arch: str, store) -> list | None:
+def replicate_seed_se(
+    groups: list[dict], base: SprayConfig, rep: dict, n_sig: int, arch: str, store
+) -> list | None:
     """Standard error of the check runs' mean (rebound pp, range mm) from every stored run at
     the fit: the check runs (seeds 1..C) and the signature's runs without an effect (seeds
     C+1..C+``n_sig``, same settings, other packings); the per-group sample variances are
@@ -75,7 +81,8 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
     The residual r (measured - model, per group and output) is first cleared of what
     re-tuning the fitted parameters could still remove (its least-squares projection on
     their sensitivities J, each output weighted by 1 / sigma when sigma is known), leaving
-    r_perp.  Then per output: an F test of r_perp on the three design factors, and a chi-square of r_perp / sigma with n - d/2 degrees of
+    r_perp.  Then per output: an F test of r_perp on the three design factors, and a chi-square of r_perp /
+    sigma with n - d/2 degrees of
     freedom, sigma^2 = (standard error of the model's mean over seeds, pooled over the
     groups)^2 + (``measurement_sd``)^2.  The data do not carry their own scatter, so the
     measurement's sd is an assumption (default 0.3 pp and 3 mm for a mean of 10 field
@@ -88,8 +95,10 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
 
     n = len(groups)
     r = np.array([[g[k] - row[k] for k, _, _ in OUTPUTS] for g, row in zip(groups, rep["groups"])])
-    se_used = [float(seed_se[oi]) if seed_se is not None else pooled_seed_se(rep, key)
-               for oi, (key, _, _) in enumerate(OUTPUTS)]
+    se_used = [
+        float(seed_se[oi]) if seed_se is not None else pooled_seed_se(rep, key)
+        for oi, (key, _, _) in enumerate(OUTPUTS)
+    ]
     sig = [math.hypot(e, measurement_sd[oi]) for oi, e in enumerate(se_used)]
     rs = _stack(r)
     d = 0
@@ -98,7 +107,8 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
     if J is not None:
         d = J.shape[1]
         # weighted by 1 / sigma of each output where the spread is known (generalised least squares): with the
-        # calibration's weights the projection fitted the noisier output and moved the other's residual, and pure
+        # calibration's weights the projection fitted the noisier output and moved the other's residual, and
+        # pure
         # noise came out beyond noise in 41 % of trials at the default preset (rebound chi-square; power.py)
         w = rank_units(sig)[0]
         wv = np.ones(2 * n) if w is None else np.repeat(w, n)
@@ -106,13 +116,19 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
         rs = rs - J @ x
     r_perp = np.column_stack([rs[:n] * REBOUND_SCALE_PP, rs[n:] * RANGE_SCALE_MM])
     out = {"projected_out_parameters": d}
-    for oi, (key, name, _) in enumerate(OUTPUTS):
+    for oi, (_key, name, _) in enumerate(OUTPUTS):
         rr = r_perp[:, oi]
         se = sig[oi] * np.ones(n)
-        res = {"sigma": float(se[0]), "seed_se": float(se_used[oi]), "seed_spread_measured": bool(np.isfinite(se[0])),
-               "seed_spread_source": "check runs" if seed_se is None else BORROWED_SOURCE,
-               "residual": r[:, oi].tolist(), "residual_after_retuning": rr.tolist(), "mean": float(r[:, oi].mean()),
-               "mae": float(np.abs(r[:, oi]).mean())}
+        res = {
+            "sigma": float(se[0]),
+            "seed_se": float(se_used[oi]),
+            "seed_spread_measured": bool(np.isfinite(se[0])),
+            "seed_spread_source": "check runs" if seed_se is None else BORROWED_SOURCE,
+            "residual": r[:, oi].tolist(),
+            "residual_after_retuning": rr.tolist(),
+            "mean": float(r[:, oi].mean()),
+            "mae": float(np.abs(r[:, oi]).mean()),
+        }
         X = np.column_stack([np.ones(n)] + [[g[f] for g in groups] for f in FACTORS])
         Xs = X[:, [0] + [k for k in range(1, 4) if np.ptp(X[:, k]) > 0]]
         p = Xs.shape[1] - 1
@@ -131,7 +147,9 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
             res["chi2"], res["chi2_dof"], res["chi2_p"] = chi2, dof, float(stats.chi2.sf(chi2, dof))
         else:
             res["chi2"], res["chi2_dof"], res["chi2_p"] = float("nan"), dof, float("nan")
-        res["beyond_noise"] = bool(res["factor_p"] < 0.05 or (np.isfinite(res["chi2_p"]) and res["chi2_p"] < 0.01))
+        res["beyond_noise"] = bool(
+            res["factor_p"] < 0.05 or (np.isfinite(res["chi2_p"]) and res["chi2_p"] < 0.01)
+        )
         out[name] = res
     out["beyond_noise"] = any(out[nm]["beyond_noise"] for _, nm, _ in OUTPUTS)
     return out
@@ -148,8 +166,9 @@ def rank_units(sigma) -> tuple[np.ndarray | None, str]:
     in units of its own sigma, so that each counts by its precision (the structure test's
     weighting); else the calibration's 1 pp and 10 mm."""
     if sigma is not None and all(np.isfinite(sigma)) and min(sigma) > 0:
-        return np.array([REBOUND_SCALE_PP / sigma[0], RANGE_SCALE_MM / sigma[1]]), \
-            f"sigma ({sigma[0]:.2f} pp, {sigma[1]:.1f} mm)"
+        return np.array(
+            [REBOUND_SCALE_PP / sigma[0], RANGE_SCALE_MM / sigma[1]]
+        ), f"sigma ({sigma[0]:.2f} pp, {sigma[1]:.1f} mm)"
     return None, f"calibration ({REBOUND_SCALE_PP:g} pp, {RANGE_SCALE_MM:g} mm)"
 
 

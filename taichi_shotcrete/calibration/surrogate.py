@@ -13,7 +13,6 @@ import numpy as np
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 
-
 RANGE_SCALE_MM = 10.0  # 10 mm of range weigh as much as 1 pp of rebound
 
 
@@ -66,7 +65,9 @@ def parse_param(text: str) -> Param:
         from ..materials import did_you_mean
 
         floats = [k for k in fields if isinstance(getattr(SprayConfig(), k), float)]
-        raise SettingError("--param", name, "a numeric scene setting: " + ", ".join(floats), did_you_mean(name, floats))
+        raise SettingError(
+            "--param", name, "a numeric scene setting: " + ", ".join(floats), did_you_mean(name, floats)
+        )
     if not (lo < hi) or (scale == "log" and lo <= 0):
         raise SettingError("--param", text, "LO < HI (and LO > 0 on a log scale)")
     SprayConfig().with_settings({name: lo}), SprayConfig().with_settings({name: hi})  # both ends valid
@@ -80,7 +81,9 @@ class Surrogate:
     ``bounds`` (lo, hi): the output's physical range; a prediction outside it (a spline
     extrapolating from few points) is clipped to it, in the fit and in the cross-validation."""
 
-    def __init__(self, u: np.ndarray, y: np.ndarray, bounds: tuple[float, float] = (-math.inf, math.inf)) -> None:
+    def __init__(
+        self, u: np.ndarray, y: np.ndarray, bounds: tuple[float, float] = (-math.inf, math.inf)
+    ) -> None:
         from scipy.interpolate import RBFInterpolator
 
         self.u = np.atleast_2d(np.asarray(u, float))
@@ -91,15 +94,19 @@ class Surrogate:
         n = len(self.y)
         self.lo, self.hi = float(bounds[0]), float(bounds[1])
         if n < d + 2:
-            raise SettingError("points", n, f"at least {d + 2} design points with results for {d} parameter(s)")
+            raise SettingError(
+                "points", n, f"at least {d + 2} design points with results for {d} parameter(s)"
+            )
         best = (math.inf, 0.0)
         for s in (0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
             err = 0.0
             for k in range(n):
                 m = np.arange(n) != k
                 try:
-                    f = RBFInterpolator(self.u[m], self.y[m], kernel="thin_plate_spline", degree=1, smoothing=s)
-                    err += float((np.clip(f(self.u[k:k + 1])[0], self.lo, self.hi) - self.y[k]) ** 2)
+                    f = RBFInterpolator(
+                        self.u[m], self.y[m], kernel="thin_plate_spline", degree=1, smoothing=s
+                    )
+                    err += float((np.clip(f(self.u[k : k + 1])[0], self.lo, self.hi) - self.y[k]) ** 2)
                 except Exception:
                     err = math.inf
                     break
@@ -107,7 +114,9 @@ class Surrogate:
                 best = (err, s)
         self.smoothing = best[1]
         self.cv_rmse = math.sqrt(best[0] / n) if math.isfinite(best[0]) else math.nan
-        self.f = RBFInterpolator(self.u, self.y, kernel="thin_plate_spline", degree=1, smoothing=self.smoothing)
+        self.f = RBFInterpolator(
+            self.u, self.y, kernel="thin_plate_spline", degree=1, smoothing=self.smoothing
+        )
 
     def __call__(self, u) -> np.ndarray:
         return np.clip(self.f(np.atleast_2d(u)), self.lo, self.hi)
@@ -131,14 +140,25 @@ def fit_params(surr: dict, groups: list[dict], use: list[int], d: int, weights=(
         tot = np.zeros(len(U))
         for g in use:
             gid = groups[g]["group"]
-            t_rb, t_sr = misfit_terms(surr[(gid, "rebound_pct")](U) - groups[g]["rebound_pct"],
-                                      surr[(gid, "spray_range_mm")](U) - groups[g]["spray_range_mm"], weights)
+            t_rb, t_sr = misfit_terms(
+                surr[(gid, "rebound_pct")](U) - groups[g]["rebound_pct"],
+                surr[(gid, "spray_range_mm")](U) - groups[g]["spray_range_mm"],
+                weights,
+            )
             tot += t_rb
             tot += t_sr
         return tot if np.ndim(u) == 2 else float(tot[0])
 
-    res = differential_evolution(J, [(0.0, 1.0)] * d, seed=seed, tol=1e-8, polish=True, maxiter=300,
-                                 vectorized=True, updating="deferred")
+    res = differential_evolution(
+        J,
+        [(0.0, 1.0)] * d,
+        seed=seed,
+        tol=1e-8,
+        polish=True,
+        maxiter=300,
+        vectorized=True,
+        updating="deferred",
+    )
     return np.clip(res.x, 0, 1), float(J(res.x))
 
 

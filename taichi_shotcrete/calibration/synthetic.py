@@ -15,26 +15,41 @@ from ..batch.field import group_config
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
-from .surrogate import DEFAULT_PARAMS
 from .ranking import _one_sided, candidate_signatures, rank_candidates
 from .report import _confusion_plot
 from .residual import OUTPUTS, pooled_seed_se, structure, surrogate_jacobian
+from .surrogate import DEFAULT_PARAMS
 
 
 # --------------------------------------------------------------------------- synthetic data
-def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | None = None, settings: dict | None = None,
-               noise_pp: float = 0.0, noise_range_mm: float | None = None, seeds: int = 3, noise_seed: int = 12345,
-               workers: int = 2, dask=None, arch: str = "cpu", log=print, store=None, fn=None,
-               first_seed: int = 1001) -> list[dict]:
+def synthesize(
+    design: list[dict],
+    base: SprayConfig,
+    out_csv,
+    effect: str | None = None,
+    settings: dict | None = None,
+    noise_pp: float = 0.0,
+    noise_range_mm: float | None = None,
+    seeds: int = 3,
+    noise_seed: int = 12345,
+    workers: int = 2,
+    dask=None,
+    arch: str = "cpu",
+    log=print,
+    store=None,
+    fn=None,
+    first_seed: int = 1001,
+) -> list[dict]:
     """Simulated "measured" data in the field-data schema: every design point run with the
     effect's settings (``settings``; an effect name only checks they belong to it) over
-    ``seeds`` seeds (``first_seed`` + k, k = 0.., not the calibration's), plus Gaussian noise (``noise_pp`` on the
+    ``seeds`` seeds (``first_seed`` + k, k = 0.., not the calibration's), plus Gaussian noise (``noise_pp`` on
+    the
     rebound, ``noise_range_mm`` on the range: 10 mm per pp unless given).  The file does not
     say which effect made it."""
     import csv
 
-    from .candidates import CANDIDATES
     from ..shotcrete.job import run_spray
+    from .candidates import CANDIDATES
 
     fn = fn or run_spray
     settings = dict(settings or {})
@@ -42,11 +57,18 @@ def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | Non
         if effect not in CANDIDATES:
             from ..materials import did_you_mean
 
-            raise SettingError("--effect", effect, "none or one of " + ", ".join(CANDIDATES), did_you_mean(effect, CANDIDATES))
+            raise SettingError(
+                "--effect",
+                effect,
+                "none or one of " + ", ".join(CANDIDATES),
+                did_you_mean(effect, CANDIDATES),
+            )
         c = CANDIDATES[effect]
         own = set(c.ranges) | set(c.fixed)
         if not any(k in c.ranges for k in settings):
-            raise SettingError("--set", settings, f"a value for one of {', '.join(c.ranges)} (the effect is off otherwise)")
+            raise SettingError(
+                "--set", settings, f"a value for one of {', '.join(c.ranges)} (the effect is off otherwise)"
+            )
         foreign = [k for k in settings if k not in own and k not in base.as_dict()]
         if foreign:
             raise SettingError("--set", foreign, "scene settings")
@@ -58,22 +80,50 @@ def synthesize(design: list[dict], base: SprayConfig, out_csv, effect: str | Non
         cfg = group_config(base, g).with_settings(settings)
         for s in range(first_seed, first_seed + seeds):
             jobs.append(Job(cfg.as_dict(), s, arch, tag={"phase": "synth", "group": g["group"]}))
-    res = run_jobs(jobs, store or Path(out_csv).with_suffix(".runs"), workers=workers, dask=dask, log=log,
-                   label="synthetic runs", fn=fn)
+    res = run_jobs(
+        jobs,
+        store or Path(out_csv).with_suffix(".runs"),
+        workers=workers,
+        dask=dask,
+        log=log,
+        label="synthetic runs",
+        fn=fn,
+    )
     rng = np.random.default_rng(noise_seed)
     rows = []
     for g in design:
         rr = [r for j, r in zip(jobs, res) if j.tag["group"] == g["group"]]
-        rb = float(np.mean([r["rebound_pct"] for r in rr])) + rng.normal(0, noise_pp) if noise_pp else \
-            float(np.mean([r["rebound_pct"] for r in rr]))
-        sr = float(np.mean([r["spray_range_mm"] for r in rr])) + (rng.normal(0, noise_range_mm) if noise_range_mm else 0)
-        rows.append({"group": g["group"], "aggregate_mm": g["aggregate_mm"], "spray_distance_m": g["spray_distance_m"],
-                     "contraction_angle_deg": g["contraction_angle_deg"], "spray_range_mm": round(max(sr, 0.0), 3),
-                     "rebound_pct": round(min(max(rb, 0.0), 100.0), 4)})
+        rb = (
+            float(np.mean([r["rebound_pct"] for r in rr])) + rng.normal(0, noise_pp)
+            if noise_pp
+            else float(np.mean([r["rebound_pct"] for r in rr]))
+        )
+        sr = float(np.mean([r["spray_range_mm"] for r in rr])) + (
+            rng.normal(0, noise_range_mm) if noise_range_mm else 0
+        )
+        rows.append(
+            {
+                "group": g["group"],
+                "aggregate_mm": g["aggregate_mm"],
+                "spray_distance_m": g["spray_distance_m"],
+                "contraction_angle_deg": g["contraction_angle_deg"],
+                "spray_range_mm": round(max(sr, 0.0), 3),
+                "rebound_pct": round(min(max(rb, 0.0), 100.0), 4),
+            }
+        )
     Path(out_csv).parent.mkdir(parents=True, exist_ok=True)
     with open(out_csv, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["group", "aggregate_mm", "spray_distance_m", "contraction_angle_deg",
-                                          "spray_range_mm", "rebound_pct"])
+        w = csv.DictWriter(
+            f,
+            fieldnames=[
+                "group",
+                "aggregate_mm",
+                "spray_distance_m",
+                "contraction_angle_deg",
+                "spray_range_mm",
+                "rebound_pct",
+            ],
+        )
         w.writeheader()
         w.writerows(rows)
     return rows
@@ -96,11 +146,28 @@ DEFAULT_CASES = (
 )
 
 
-def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAULT_PARAMS, cases=DEFAULT_CASES,
-                    points: int = 8, check_seeds: int = 2, signature_seeds: int = 1, synth_seeds=(1001, 1002),
-                    noise_pp: float = 0.3, noise_draws: int = 3, penalty: float = 0.1, alpha: float = 0.05,
-                    measurement_sd=None, workers: int = 2, dask=None, arch: str = "cpu", log=print,
-                    store=None, fn=None) -> dict:
+def synthetic_proof(
+    groups: list[dict],
+    base: SprayConfig,
+    out_dir,
+    params=DEFAULT_PARAMS,
+    cases=DEFAULT_CASES,
+    points: int = 8,
+    check_seeds: int = 2,
+    signature_seeds: int = 1,
+    synth_seeds=(1001, 1002),
+    noise_pp: float = 0.3,
+    noise_draws: int = 3,
+    penalty: float = 0.1,
+    alpha: float = 0.05,
+    measurement_sd=None,
+    workers: int = 2,
+    dask=None,
+    arch: str = "cpu",
+    log=print,
+    store=None,
+    fn=None,
+) -> dict:
     """The confusion table of the residual analysis: synthetic data made by the simulator with
     a known effect (or none) at known strengths, traced by steps 2-4 of the loop.
 
@@ -118,8 +185,8 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     confusion.md, confusion.png and proof.json; returns the report."""
     import csv
 
-    from .candidates import CANDIDATES
     from ..shotcrete.job import run_spray
+    from .candidates import CANDIDATES
 
     fn = fn or run_spray
     out_dir = Path(out_dir)
@@ -127,42 +194,103 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     store = Path(store) if store else out_dir / "runs"
     common = dict(workers=workers, dask=dask, arch=arch, log=log, store=store, fn=fn)
     log("synthetic proof: base calibration")
-    rep = calibrate(groups, base, out_dir / "base", params=list(params), points=points, seeds=1,
-                    check_seeds=check_seeds, keep_surrogates=True, **common)
+    rep = calibrate(
+        groups,
+        base,
+        out_dir / "base",
+        params=list(params),
+        points=points,
+        seeds=1,
+        check_seeds=check_seeds,
+        keep_surrogates=True,
+        **common,
+    )
     fit_base = base.with_settings(rep["fitted"])
-    signatures, ends = candidate_signatures(groups, base, rep["fitted"], CANDIDATES, signature_seeds, arch, store,
-                                         workers=workers, dask=dask, log=log, fn=fn, first_seed=check_seeds + 1)
+    signatures, ends = candidate_signatures(
+        groups,
+        base,
+        rep["fitted"],
+        CANDIDATES,
+        signature_seeds,
+        arch,
+        store,
+        workers=workers,
+        dask=dask,
+        log=log,
+        fn=fn,
+        first_seed=check_seeds + 1,
+    )
     one_sided = _one_sided(ends)
     J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
     if measurement_sd is None:  # one simulator run per data set: its sd is one run's seed sd + the noise
         one = [pooled_seed_se(rep, k) * math.sqrt(check_seeds) for k, _, _ in OUTPUTS]
         measurement_sd = (math.hypot(one[0], noise_pp), math.hypot(one[1], 10 * noise_pp))
-        log(f"synthetic proof: data sd {measurement_sd[0]:.2f} pp, {measurement_sd[1]:.1f} mm (one run + noise)")
+        log(
+            f"synthetic proof: data sd {measurement_sd[0]:.2f} pp, {measurement_sd[1]:.1f} mm (one run + "
+            "noise)"
+        )
     rng = np.random.default_rng(2026)
     trials = []
     for case, st in cases:
         for sd in synth_seeds:
-            clean = synthesize(groups, fit_base, out_dir / "data" / f"{case}_{_label(st)}_seed{sd}.csv",
-                               effect=case, settings=st, seeds=1, first_seed=sd, **common)
+            clean = synthesize(
+                groups,
+                fit_base,
+                out_dir / "data" / f"{case}_{_label(st)}_seed{sd}.csv",
+                effect=case,
+                settings=st,
+                seeds=1,
+                first_seed=sd,
+                **common,
+            )
             for d in range(noise_draws):
-                data = [dict(g) | {"rebound_pct": r["rebound_pct"] + rng.normal(0, noise_pp),
-                                   "spray_range_mm": r["spray_range_mm"] + rng.normal(0, 10 * noise_pp)}
-                        for g, r in zip(groups, clean)]
+                data = [
+                    dict(g)
+                    | {
+                        "rebound_pct": r["rebound_pct"] + rng.normal(0, noise_pp),
+                        "spray_range_mm": r["spray_range_mm"] + rng.normal(0, 10 * noise_pp),
+                    }
+                    for g, r in zip(groups, clean)
+                ]
                 st_res = structure(data, rep, measurement_sd)
-                ranked = rank_candidates(data, rep["groups"], J, signatures, penalty=penalty, alpha=alpha, seed=d,
-                                         sigma=[st_res[k]["sigma"] for _, k, _ in OUTPUTS],
-                                         one_sided=one_sided)
-                best = next((c["name"] for c in ranked if c["helps"]), None) if st_res["beyond_noise"] else None
-                trials.append({"true": case, "settings": st, "strength": _label(st), "seed": sd, "noise_draw": d,
-                               "beyond_noise": st_res["beyond_noise"], "selected": best or "none",
-                               "scores": {c["name"]: {"penalised_gain": c["penalised_gain"], "p_value": c["p_value"]}
-                                          for c in ranked}})
+                ranked = rank_candidates(
+                    data,
+                    rep["groups"],
+                    J,
+                    signatures,
+                    penalty=penalty,
+                    alpha=alpha,
+                    seed=d,
+                    sigma=[st_res[k]["sigma"] for _, k, _ in OUTPUTS],
+                    one_sided=one_sided,
+                )
+                best = (
+                    next((c["name"] for c in ranked if c["helps"]), None) if st_res["beyond_noise"] else None
+                )
+                trials.append(
+                    {
+                        "true": case,
+                        "settings": st,
+                        "strength": _label(st),
+                        "seed": sd,
+                        "noise_draw": d,
+                        "beyond_noise": st_res["beyond_noise"],
+                        "selected": best or "none",
+                        "scores": {
+                            c["name"]: {"penalised_gain": c["penalised_gain"], "p_value": c["p_value"]}
+                            for c in ranked
+                        },
+                    }
+                )
     names = ["none"] + list(CANDIDATES)
     rows = []
     for case, st in cases:
         sel = [t["selected"] for t in trials if t["true"] == case and t["settings"] == st]
-        rows.append({"true": case, "strength": _label(st), "trials": len(sel)} | {n: sel.count(n) for n in names}
-                    | {"correct_share": sel.count(case) / len(sel) if sel else float("nan")})
+        rows.append(
+            {"true": case, "strength": _label(st), "trials": len(sel)}
+            | {n: sel.count(n) for n in names}
+            | {"correct_share": sel.count(case) / len(sel) if sel else float("nan")}
+        )
     with open(out_dir / "confusion.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -171,16 +299,29 @@ def synthetic_proof(groups: list[dict], base: SprayConfig, out_dir, params=DEFAU
     for (case, _), row in zip(cases, rows):
         if case != "none" and row["correct_share"] >= 0.5:
             detected.setdefault(case, []).append(row["strength"])
-    report = {"base_fitted": rep["fitted"], "measurement_sd": list(measurement_sd), "cases": [{"effect": c, "settings": st} for c, st in cases],
-              "synth_seeds": list(synth_seeds), "noise_pp": noise_pp, "noise_draws": noise_draws, "confusion": rows,
-              "detected_in_half_or_more": detected, "trials": trials,
-              "left_out": "the base parameters are not refitted to each synthetic set (J projection instead)"}
+    report = {
+        "base_fitted": rep["fitted"],
+        "measurement_sd": list(measurement_sd),
+        "cases": [{"effect": c, "settings": st} for c, st in cases],
+        "synth_seeds": list(synth_seeds),
+        "noise_pp": noise_pp,
+        "noise_draws": noise_draws,
+        "confusion": rows,
+        "detected_in_half_or_more": detected,
+        "trials": trials,
+        "left_out": "the base parameters are not refitted to each synthetic set (J projection instead)",
+    }
     (out_dir / "proof.json").write_text(json.dumps(report, indent=1, default=float))
-    lines = ["| true effect | strength | trials | " + " | ".join(names) + " | correct |",
-             "|---|---|---|" + "---|" * len(names) + "---|"]
+    lines = [
+        "| true effect | strength | trials | " + " | ".join(names) + " | correct |",
+        "|---|---|---|" + "---|" * len(names) + "---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['true']} | {r['strength']} | {r['trials']} | " + " | ".join(str(r[n]) for n in names)
-                     + f" | {r['correct_share']:.0%} |")
+        lines.append(
+            f"| {r['true']} | {r['strength']} | {r['trials']} | "
+            + " | ".join(str(r[n]) for n in names)
+            + f" | {r['correct_share']:.0%} |"
+        )
     (out_dir / "confusion.md").write_text("\n".join(lines) + "\n")
     _confusion_plot(rows, names, out_dir / "confusion.png")
     return report

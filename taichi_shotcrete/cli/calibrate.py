@@ -11,9 +11,9 @@ def cmd_calibrate(args) -> int:
     """Fit the model to measured data: DIR/report.json, report.md, fitted.toml, trials.csv."""
     import os
 
-    from ..errors import SettingError
-    from ..calibration.calibrate import calibrate
     from ..batch.field import read_groups
+    from ..calibration.calibrate import calibrate
+    from ..errors import SettingError
 
     groups = read_groups(args.data)
     params = fit_params(args)
@@ -28,30 +28,67 @@ def cmd_calibrate(args) -> int:
     base = base_config(args)
     out = args.out or os.path.join("outputs", "calibrate")
     dask = dask_client(args)
-    rep = calibrate(groups, base, out, params=params, points=points, seeds=seeds, check_seeds=check,
-                    weights=(args.weight_rebound, args.weight_range), workers=args.workers, dask=dask,
-                    arch=args.arch, log=log, store=args.store, fit_only=args.fit_only, refine=args.refine)
+    rep = calibrate(
+        groups,
+        base,
+        out,
+        params=params,
+        points=points,
+        seeds=seeds,
+        check_seeds=check,
+        weights=(args.weight_rebound, args.weight_range),
+        workers=args.workers,
+        dask=dask,
+        arch=args.arch,
+        log=log,
+        store=args.store,
+        fit_only=args.fit_only,
+        refine=args.refine,
+    )
     o = args.out_stream
     print(f"fitted: {', '.join(f'{k} = {v:.4g}' for k, v in rep['fitted'].items())}", file=o)
     if args.fit_only:
-        print(f"leave-one-group-out MAE: rebound {rep['loo_mae_rebound_pp']:.2f} pp, range {rep['loo_mae_range_mm']:.1f} mm;"
-              f" the surrogates' in-sample MAE (no check runs): rebound {rep['surrogate_in_sample_mae_rebound_pp']:.2f} pp,"
-              f" range {rep['surrogate_in_sample_mae_range_mm']:.1f} mm", file=o)
+        print(
+            f"leave-one-group-out MAE: rebound {rep['loo_mae_rebound_pp']:.2f} pp, range "
+            f"{rep['loo_mae_range_mm']:.1f} mm;"
+            " the surrogates' in-sample MAE (no check runs): rebound "
+            f"{rep['surrogate_in_sample_mae_rebound_pp']:.2f} pp,"
+            f" range {rep['surrogate_in_sample_mae_range_mm']:.1f} mm",
+            file=o,
+        )
         print(f"written: {os.path.join(out, 'fit.json')}, fitted.toml, trials.csv", file=o)
         return 0
-    print(f"in-sample MAE: rebound {rep['in_sample_mae_rebound_pp']:.2f} pp, range {rep['in_sample_mae_range_mm']:.1f} mm;"
-          f" leave-one-group-out: rebound {rep['loo_mae_rebound_pp']:.2f} pp, range {rep['loo_mae_range_mm']:.1f} mm",
-          file=o)
+    print(
+        f"in-sample MAE: rebound {rep['in_sample_mae_rebound_pp']:.2f} pp, range "
+        f"{rep['in_sample_mae_range_mm']:.1f} mm;"
+        f" leave-one-group-out: rebound {rep['loo_mae_rebound_pp']:.2f} pp, range "
+        f"{rep['loo_mae_range_mm']:.1f} mm",
+        file=o,
+    )
     rg = rep["regression"]
-    print(f"linear regression leave-one-group-out: rebound {rg['loo_rebound_pp']:.2f} pp, range {rg['loo_range_mm']:.1f} mm"
-          + (f"; paper in sample: {rep['paper']['in_sample_rebound_pp']:.2f} pp, {rep['paper']['in_sample_range_mm']:.1f} mm"
-             if rep["paper"] else ""), file=o)
+    print(
+        f"linear regression leave-one-group-out: rebound {rg['loo_rebound_pp']:.2f} pp, range "
+        f"{rg['loo_range_mm']:.1f} mm"
+        + (
+            f"; paper in sample: {rep['paper']['in_sample_rebound_pp']:.2f} pp, "
+            f"{rep['paper']['in_sample_range_mm']:.1f} mm"
+            if rep["paper"]
+            else ""
+        ),
+        file=o,
+    )
     for h in rep["refine_history"] if len(rep["refine_history"]) > 1 else []:
-        print(f"  round {h['round']} ({h['trials']} trials): "
-              + ", ".join(f"{k} = {v:.4g}" for k, v in h["fitted"].items())
-              + f"; in sample {h['in_sample_mae_rebound_pp']:.2f} pp / {h['in_sample_mae_range_mm']:.1f} mm,"
-              f" leave-one-group-out {h['loo_mae_rebound_pp']:.2f} pp / {h['loo_mae_range_mm']:.1f} mm", file=o)
-    print(f"written: {os.path.join(out, 'report.json')}, report.md, fitted.toml, trials.csv, calibration.png", file=o)
+        print(
+            f"  round {h['round']} ({h['trials']} trials): "
+            + ", ".join(f"{k} = {v:.4g}" for k, v in h["fitted"].items())
+            + f"; in sample {h['in_sample_mae_rebound_pp']:.2f} pp / {h['in_sample_mae_range_mm']:.1f} mm,"
+            f" leave-one-group-out {h['loo_mae_rebound_pp']:.2f} pp / {h['loo_mae_range_mm']:.1f} mm",
+            file=o,
+        )
+    print(
+        f"written: {os.path.join(out, 'report.json')}, report.md, fitted.toml, trials.csv, calibration.png",
+        file=o,
+    )
     return 0
 
 
@@ -68,21 +105,39 @@ def cmd_sweep(args) -> int:
         base.with_settings({"aggregate_mm": c})
     values = [float(v) for v in args.values.split(",")] if args.values else None
     dask = dask_client(args)
-    summ = run_sweep(args.study, base, out, seeds=args.seeds, classes=classes, values=values,
-                     workers=args.workers, dask=dask, arch=args.arch, log=log, store=args.store)
+    summ = run_sweep(
+        args.study,
+        base,
+        out,
+        seeds=args.seeds,
+        classes=classes,
+        values=values,
+        workers=args.workers,
+        dask=dask,
+        arch=args.arch,
+        log=log,
+        store=args.store,
+    )
     o = args.out_stream
     unit = "m" if args.study == "distance" else "deg"
     for cls, b in summ["best"].items():
         extra = ""
         if "shape" in b:
             sh = b["shape"]
-            extra = (f"; U-shaped: {'yes' if sh['u_shaped'] else 'no'} (curvature {sh['curvature']:.3g}, 95 % CI "
-                     f"{sh['curvature_ci95'][0]:.3g} .. {sh['curvature_ci95'][1]:.3g}, vertex {sh['vertex']:.2f} {unit})")
-        print(f"{cls:>6} mm: best {b['best']:g} {unit} (rebound {b['rebound_pct']:.2f} % +- {b['rebound_pct_ci95']:.2f}; "
-              f"not distinguishable: {', '.join(f'{v:g}' for v in b['not_distinguishable_from_best'])}); "
-              f"paper {'/'.join(f'{v:g}' for v in b['paper_best'] or [])}"
-              + ("" if b["decided"] else " (undecided: every setting within the spread)")
-              + f"; slope seed by seed {b['paired_trend']['slope']:+.3g} +- {b['paired_trend']['slope_ci95']:.3g} %/{unit}"
-              + f"{extra}", file=o)
+            extra = (
+                f"; U-shaped: {'yes' if sh['u_shaped'] else 'no'} (curvature {sh['curvature']:.3g}, 95 % CI "
+                f"{sh['curvature_ci95'][0]:.3g} .. {sh['curvature_ci95'][1]:.3g}, vertex {sh['vertex']:.2f} "
+                f"{unit})"
+            )
+        print(
+            f"{cls:>6} mm: best {b['best']:g} {unit} (rebound {b['rebound_pct']:.2f} % +- "
+            f"{b['rebound_pct_ci95']:.2f}; "
+            f"not distinguishable: {', '.join(f'{v:g}' for v in b['not_distinguishable_from_best'])}); "
+            f"paper {'/'.join(f'{v:g}' for v in b['paper_best'] or [])}"
+            + ("" if b["decided"] else " (undecided: every setting within the spread)")
+            + f"; slope seed by seed {b['paired_trend']['slope']:+.3g} +- "
+            f"{b['paired_trend']['slope_ci95']:.3g} %/{unit}" + f"{extra}",
+            file=o,
+        )
     print(f"written: {os.path.join(out, 'sweep_' + args.study + '.csv')}, .json, .md, .png", file=o)
     return 0

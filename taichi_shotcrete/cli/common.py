@@ -7,34 +7,65 @@ from __future__ import annotations
 import argparse
 import sys
 
-
 #: Every option more than one subcommand has: flags and add_argument keywords (the help a
 #: subcommand words differently is given where it adds the option, ``add_options``).
 OPTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
-    "set": (("--set",), {"action": "append", "metavar": "KEY=VALUE",
-                         "help": "change a scene setting for all runs"}),
-    "params": (("--params",), {"default": None,
-                               "help": "calibrated settings, e.g. outputs/calibrate/fitted.toml"}),
+    "set": (
+        ("--set",),
+        {"action": "append", "metavar": "KEY=VALUE", "help": "change a scene setting for all runs"},
+    ),
+    "params": (
+        ("--params",),
+        {"default": None, "help": "calibrated settings, e.g. outputs/calibrate/fitted.toml"},
+    ),
     "quick": (("--quick",), {"action": "store_true", "help": "small batch preset"}),
     "out": (("--out",), {"default": None, "help": "output folder"}),
     "seeds": (("--seeds",), {"type": int, "default": 3, "help": "replicates per point (default 3)"}),
-    "check_seeds": (("--check-seeds",), {"type": int, "default": None,
-                                         "help": "seeds of the check runs (3; quick 2)"}),
-    "data": (("--data",), {"default": None,
-                           "help": "CSV in the field-test schema (default: the paper's Table 3)"}),
-    "param": (("--param",), {"action": "append", "metavar": "NAME=LO:HI[:log|lin]",
-                             "help": "base parameters to fit"}),
-    "points": (("--points",), {"type": int, "default": None, "help": "design points of the base calibration"}),
-    "store": (("--store",), {"default": None,
-                             "help": "folder of stored runs (default OUT/runs; share it with calibrate)"}),
-    "workers": (("--workers",), {"type": int, "default": 2, "help": "parallel runs in the local pool (default 2)"}),
-    "dask": (("--dask",), {"default": None, "metavar": "ADDRESS",
-                           "help": "run on an existing Dask cluster: scheduler address (tcp://host:8786) or "
-                                   "scheduler file"}),
-    "arch": (("--arch",), {"default": "cpu", "choices": ["cpu", "cuda", "gpu", "vulkan"],
-                           "help": "Taichi backend (default cpu)"}),
+    "check_seeds": (
+        ("--check-seeds",),
+        {"type": int, "default": None, "help": "seeds of the check runs (3; quick 2)"},
+    ),
+    "data": (
+        ("--data",),
+        {"default": None, "help": "CSV in the field-test schema (default: the paper's Table 3)"},
+    ),
+    "param": (
+        ("--param",),
+        {"action": "append", "metavar": "NAME=LO:HI[:log|lin]", "help": "base parameters to fit"},
+    ),
+    "points": (
+        ("--points",),
+        {"type": int, "default": None, "help": "design points of the base calibration"},
+    ),
+    "store": (
+        ("--store",),
+        {"default": None, "help": "folder of stored runs (default OUT/runs; share it with calibrate)"},
+    ),
+    "workers": (
+        ("--workers",),
+        {"type": int, "default": 2, "help": "parallel runs in the local pool (default 2)"},
+    ),
+    "dask": (
+        ("--dask",),
+        {
+            "default": None,
+            "metavar": "ADDRESS",
+            "help": "run on an existing Dask cluster: scheduler address (tcp://host:8786) or scheduler file",
+        },
+    ),
+    "arch": (
+        ("--arch",),
+        {
+            "default": "cpu",
+            "choices": ["cpu", "cuda", "gpu", "vulkan"],
+            "help": "Taichi backend (default cpu)",
+        },
+    ),
     "threads": (("--threads",), {"type": int, "default": None, "help": "CPU threads (default: all cores)"}),
-    "precision": (("--precision",), {"default": "f64", "choices": ["f32", "f64"], "help": "real type (default f64)"}),
+    "precision": (
+        ("--precision",),
+        {"default": "f64", "choices": ["f32", "f64"], "help": "real type (default f64)"},
+    ),
 }
 
 #: the option groups: a batch of runs, the Taichi runtime, a base calibration (loop, proof)
@@ -81,8 +112,8 @@ def base_config(args):
 
 def fit_params(args) -> list:
     """``--param`` specs (each setting once), or the calibration's default parameters."""
-    from ..errors import SettingError
     from ..calibration.surrogate import DEFAULT_PARAMS, parse_param
+    from ..errors import SettingError
 
     params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
     names = [p.name for p in params]
@@ -103,7 +134,7 @@ def preset_with_params(args):
 
     cfg = preset("quick" if args.quick else "default")
     if getattr(args, "params", None):
-        from ..calibration.calibrate import read_params_file
+        from ..calibration.fit_report import read_params_file
 
         path = args.params
         if path == "calibrated-quick":
@@ -121,8 +152,12 @@ def dask_client(args):
     from ..batch.executor import connect_dask
 
     client = connect_dask(addr)
-    print(f"shotcrete: runs go to the Dask cluster at {client.scheduler.address} "
-          f"({len(client.scheduler_info().get('workers', {}))} worker(s))", file=sys.stderr, flush=True)
+    print(
+        f"shotcrete: runs go to the Dask cluster at {client.scheduler.address} "
+        f"({len(client.scheduler_info().get('workers', {}))} worker(s))",
+        file=sys.stderr,
+        flush=True,
+    )
     return client
 
 

@@ -19,15 +19,17 @@ def _candidates(text: str | None) -> dict | None:
         raise SettingError("--candidates", text, "one or more of " + ", ".join(CANDIDATES))
     for n in names:
         if n not in CANDIDATES:
-            raise SettingError("--candidates", n, "one of " + ", ".join(CANDIDATES), did_you_mean(n, CANDIDATES))
+            raise SettingError(
+                "--candidates", n, "one of " + ", ".join(CANDIDATES), did_you_mean(n, CANDIDATES)
+            )
     return {n: CANDIDATES[n] for n in names}
 
 
 def _added(args, candidates: dict | None) -> list[str]:
     """--add NAME[,NAME...]: effects the loop adds whatever the ranking says (checked before any run)."""
     from ..calibration.candidates import CANDIDATES
-    from ..errors import SettingError
     from ..calibration.loop import check_added
+    from ..errors import SettingError
 
     if args.add is None:
         return []
@@ -41,9 +43,9 @@ def cmd_loop(args) -> int:
     """Residual analysis: DIR/report.json, report.md, residuals.png, before_after.png."""
     import os
 
-    from ..errors import SettingError
     from ..batch.field import read_groups
     from ..calibration.loop import run_loop
+    from ..errors import SettingError
 
     groups = read_groups(args.data)
     params = fit_params(args)
@@ -51,7 +53,9 @@ def cmd_loop(args) -> int:
         msd = tuple(float(v) for v in args.measurement_sd.split(","))
         assert len(msd) == 2 and min(msd) >= 0
     except (ValueError, AssertionError):
-        raise SettingError("--measurement-sd", args.measurement_sd, "PP,MM: two values >= 0, e.g. 0.3,3") from None
+        raise SettingError(
+            "--measurement-sd", args.measurement_sd, "PP,MM: two values >= 0, e.g. 0.3,3"
+        ) from None
     if args.max_effects is not None and args.max_effects < 0:
         raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
     candidates = _candidates(args.candidates)
@@ -59,30 +63,51 @@ def cmd_loop(args) -> int:
     base = base_config(args)
     out = args.out or os.path.join("outputs", "loop")
     points = base_points(args, params)
-    rep = run_loop(groups, base, out, params=params, points=points, seeds=args.seeds, candidates=candidates,
-                   check_seeds=args.check_seeds or (2 if args.quick else 3),
-                   max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
-                   workers=args.workers, dask=dask_client(args), arch=args.arch, log=log, store=args.store,
-                   measurement_sd=msd, signature_seeds=args.signature_seeds or (1 if args.quick else None),
-                   recalibrate=not args.rank_only, prefetch=not args.no_prefetch, add=forced,
-                   power_trials=args.power_trials)
+    rep = run_loop(
+        groups,
+        base,
+        out,
+        params=params,
+        points=points,
+        seeds=args.seeds,
+        candidates=candidates,
+        check_seeds=args.check_seeds or (2 if args.quick else 3),
+        max_effects=args.max_effects if args.max_effects is not None else (1 if args.quick else 2),
+        workers=args.workers,
+        dask=dask_client(args),
+        arch=args.arch,
+        log=log,
+        store=args.store,
+        measurement_sd=msd,
+        signature_seeds=args.signature_seeds or (1 if args.quick else None),
+        recalibrate=not args.rank_only,
+        prefetch=not args.no_prefetch,
+        add=forced,
+        power_trials=args.power_trials,
+    )
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]
-    print(f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}"
-          + (f" (as asked: {', '.join(rep['forced'])})" if rep["forced"] else "")
-          + (f"; traced to (not added): {', '.join(rep['traced_to'])}" if rep["traced_to"] else ""), file=o)
+    print(
+        f"verdict: {rep['verdict']}; effects added: {', '.join(rep['selected_effects']) or 'none'}"
+        + (f" (as asked: {', '.join(rep['forced'])})" if rep["forced"] else "")
+        + (f"; traced to (not added): {', '.join(rep['traced_to'])}" if rep["traced_to"] else ""),
+        file=o,
+    )
     for lab, e in (("base ", b), ("final", f)):
-        print(f"{lab}: in sample {e['in_sample']['rebound_pp']:.2f} pp / {e['in_sample']['range_mm']:.1f} mm; "
-              f"leave one group out {e['loo']['rebound_pp']:.2f} pp / {e['loo']['range_mm']:.1f} mm", file=o)
+        print(
+            f"{lab}: in sample {e['in_sample']['rebound_pp']:.2f} pp / {e['in_sample']['range_mm']:.1f} mm; "
+            f"leave one group out {e['loo']['rebound_pp']:.2f} pp / {e['loo']['range_mm']:.1f} mm",
+            file=o,
+        )
     print(f"written: {os.path.join(out, 'report.json')}, report.md, residuals.png, before_after.png", file=o)
     return 0
 
 
 def cmd_synth(args) -> int:
     """Synthetic measured data from the simulator with an effect on (field-data schema)."""
-    from ..errors import SettingError
     from ..batch.field import read_groups
     from ..calibration.synthetic import synthesize
+    from ..errors import SettingError
 
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
@@ -90,9 +115,20 @@ def cmd_synth(args) -> int:
     base = preset_with_params(args)
     sets = parse_sets(args.set)
     base.with_settings(sets)  # every --set is a valid scene setting, before any run
-    rows = synthesize(design, base, args.out, effect=args.effect, settings=sets, noise_pp=args.noise,
-                      noise_range_mm=args.range_noise, seeds=args.seeds, workers=args.workers, dask=dask_client(args),
-                      arch=args.arch, log=log)
+    rows = synthesize(
+        design,
+        base,
+        args.out,
+        effect=args.effect,
+        settings=sets,
+        noise_pp=args.noise,
+        noise_range_mm=args.range_noise,
+        seeds=args.seeds,
+        workers=args.workers,
+        dask=dask_client(args),
+        arch=args.arch,
+        log=log,
+    )
     print(f"{len(rows)} design points written to {args.out}", file=args.out_stream)
     return 0
 
@@ -102,9 +138,9 @@ def cmd_proof(args) -> int:
     import os
     from pathlib import Path
 
-    from ..errors import SettingError
     from ..batch.field import read_groups
     from ..calibration.synthetic import synthetic_proof
+    from ..errors import SettingError
 
     groups = read_groups(args.data)
     params = fit_params(args)
@@ -112,7 +148,9 @@ def cmd_proof(args) -> int:
         seeds = tuple(int(v) for v in args.synth_seeds.split(","))
         assert seeds and min(seeds) >= 1
     except (ValueError, AssertionError):
-        raise SettingError("--synth-seeds", args.synth_seeds, "seeds >= 1, comma separated, e.g. 1001,1002") from None
+        raise SettingError(
+            "--synth-seeds", args.synth_seeds, "seeds >= 1, comma separated, e.g. 1001,1002"
+        ) from None
     if args.noise < 0:
         raise SettingError("--noise", args.noise, "a value >= 0 [pp]")
     if args.noise_draws < 1:
@@ -120,13 +158,32 @@ def cmd_proof(args) -> int:
     base = base_config(args)
     out = args.out or os.path.join("outputs", "proof")
     points = base_points(args, params)
-    rep = synthetic_proof(groups, base, out, params=params, points=points,
-                          check_seeds=args.check_seeds or (2 if args.quick else 3), signature_seeds=1,
-                          synth_seeds=seeds, noise_pp=args.noise, noise_draws=args.noise_draws,
-                          workers=args.workers, dask=dask_client(args), arch=args.arch, log=log, store=args.store)
+    rep = synthetic_proof(
+        groups,
+        base,
+        out,
+        params=params,
+        points=points,
+        check_seeds=args.check_seeds or (2 if args.quick else 3),
+        signature_seeds=1,
+        synth_seeds=seeds,
+        noise_pp=args.noise,
+        noise_draws=args.noise_draws,
+        workers=args.workers,
+        dask=dask_client(args),
+        arch=args.arch,
+        log=log,
+        store=args.store,
+    )
     print(Path(out, "confusion.md").read_text(), file=args.out_stream)
     det = rep["detected_in_half_or_more"]
-    print("detected in half the trials or more: " + ("; ".join(f"{k} at {', '.join(v)}" for k, v in det.items())
-                                                      or "none"), file=args.out_stream)
-    print(f"written: {os.path.join(out, 'confusion.csv')}, confusion.md, confusion.png, proof.json", file=args.out_stream)
+    print(
+        "detected in half the trials or more: "
+        + ("; ".join(f"{k} at {', '.join(v)}" for k, v in det.items()) or "none"),
+        file=args.out_stream,
+    )
+    print(
+        f"written: {os.path.join(out, 'confusion.csv')}, confusion.md, confusion.png, proof.json",
+        file=args.out_stream,
+    )
     return 0

@@ -14,16 +14,38 @@ from ..errors import SettingError
 def add_run_options(r: argparse.ArgumentParser) -> None:
     g = r.add_argument_group("output (VTU series, checkpoints, live view)")
     g.add_argument("--vtu", action="store_true", help="write seed 1's VTU/PVD series to OUT/vtu")
-    g.add_argument("--vtu-every", type=float, default=0.005, metavar="SECONDS",
-                   help="simulated seconds between VTU frames (default 0.005; 0: every step)")
-    g.add_argument("--checkpoint-every", type=float, default=0.05, metavar="SECONDS",
-                   help="simulated seconds between checkpoints in OUT/checkpoints (default 0.05; 0: none)")
-    g.add_argument("--view", action="store_true",
-                   help="live ti.ui view of seed 1 (a window with a display; else frames in OUT/view)")
-    g.add_argument("--view-every", type=float, default=0.005, metavar="SECONDS",
-                   help="simulated seconds between saved view frames (default 0.005)")
-    g.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue a killed 'shotcrete run' in DIR with its settings.json")
+    g.add_argument(
+        "--vtu-every",
+        type=float,
+        default=0.005,
+        metavar="SECONDS",
+        help="simulated seconds between VTU frames (default 0.005; 0: every step)",
+    )
+    g.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=0.05,
+        metavar="SECONDS",
+        help="simulated seconds between checkpoints in OUT/checkpoints (default 0.05; 0: none)",
+    )
+    g.add_argument(
+        "--view",
+        action="store_true",
+        help="live ti.ui view of seed 1 (a window with a display; else frames in OUT/view)",
+    )
+    g.add_argument(
+        "--view-every",
+        type=float,
+        default=0.005,
+        metavar="SECONDS",
+        help="simulated seconds between saved view frames (default 0.005)",
+    )
+    g.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="continue a killed 'shotcrete run' in DIR with its settings.json",
+    )
 
 
 def apply_resume(args) -> None:
@@ -33,7 +55,9 @@ def apply_resume(args) -> None:
     d = check_resume_dir(args.resume)
     for flag, val in (("--set", args.set), ("--out", args.out), ("--quick", args.quick)):
         if val:
-            raise SettingError(flag, val, "not given with --resume (the settings come from DIR/settings.json)")
+            raise SettingError(
+                flag, val, "not given with --resume (the settings come from DIR/settings.json)"
+            )
     from ..shotcrete.settings import SprayConfig
 
     st = json.loads((d / "settings.json").read_text())
@@ -53,8 +77,14 @@ def run_options(args, out: str) -> dict:
     """The checked output options of ``shotcrete run`` (``output.run.options``)."""
     from ..output.run import options
 
-    return options(out, vtu=args.vtu, vtu_every_s=args.vtu_every, checkpoint_every_s=args.checkpoint_every,
-                   view=args.view, view_every_s=args.view_every)
+    return options(
+        out,
+        vtu=args.vtu,
+        vtu_every_s=args.vtu_every,
+        checkpoint_every_s=args.checkpoint_every,
+        view=args.view,
+        view_every_s=args.view_every,
+    )
 
 
 def stored(opts: dict) -> dict:
@@ -80,8 +110,17 @@ def cmd_render(args) -> int:
     if args.color_by not in COLOR_BY:
         raise SettingError("--color-by", args.color_by, " or ".join(COLOR_BY))
     print(f"shotcrete render: {d / 'vtu'} -> {d / 'render'}", file=sys.stderr, flush=True)
-    r = render_run(d, movie=args.movie, color_by=args.color_by, fps=args.fps, every=args.every,
-                   log=lambda m: print(m, file=sys.stderr, flush=True))
-    print(f"{r['frames']} frames ({r['per_frame_s']:.2f} s each): {d / 'render'}/side_NNNN.png, front_NNNN.png"
-          + (f", {r['movie']}" if r["movie"] else ""), file=args.out_stream)
+    r = render_run(
+        d,
+        movie=args.movie,
+        color_by=args.color_by,
+        fps=args.fps,
+        every=args.every,
+        log=lambda m: print(m, file=sys.stderr, flush=True),
+    )
+    print(
+        f"{r['frames']} frames ({r['per_frame_s']:.2f} s each): {d / 'render'}/side_NNNN.png, front_NNNN.png"
+        + (f", {r['movie']}" if r["movie"] else ""),
+        file=args.out_stream,
+    )
     return 0

@@ -36,31 +36,57 @@ def cmd_run(args) -> int:
     output = run_options(args, out)
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "settings.json"), "w") as f:
-        json.dump(cfg.as_dict() | {"preset": "quick" if args.quick else "default", "seeds": args.seeds}
-                  | stored(output), f, indent=1)
-    print(f"shotcrete run: {args.seeds} seed(s), aggregate {cfg.aggregate_mm} mm ({cfg.aggregate_size_is}), "
-          f"distance {cfg.spray_distance_m} m, contraction {cfg.contraction_angle_deg} deg -> {out}",
-          file=sys.stderr, flush=True)
-    runs = run_seeds(cfg, args.seeds, out, workers=args.workers, arch=args.arch,
-                     log=lambda m: print(m, file=sys.stderr, flush=True), frames=args.frames, output=output,
-                     trace=args.trace)
+        json.dump(
+            cfg.as_dict()
+            | {"preset": "quick" if args.quick else "default", "seeds": args.seeds}
+            | stored(output),
+            f,
+            indent=1,
+        )
+    print(
+        f"shotcrete run: {args.seeds} seed(s), aggregate {cfg.aggregate_mm} mm ({cfg.aggregate_size_is}), "
+        f"distance {cfg.spray_distance_m} m, contraction {cfg.contraction_angle_deg} deg -> {out}",
+        file=sys.stderr,
+        flush=True,
+    )
+    runs = run_seeds(
+        cfg,
+        args.seeds,
+        out,
+        workers=args.workers,
+        arch=args.arch,
+        log=lambda m: print(m, file=sys.stderr, flush=True),
+        frames=args.frames,
+        output=output,
+        trace=args.trace,
+    )
     if args.trace:
         from ..output.trace import plot_traces
 
         csvs = sorted(Path(out, "trace").glob("seed_*.csv"))
         if csvs:
-            print(f"figures over time: {plot_traces(csvs, Path(out, 'trace.png'))} (CSVs in {Path(out, 'trace')})",
-                  file=sys.stderr, flush=True)
+            print(
+                f"figures over time: {plot_traces(csvs, Path(out, 'trace.png'))} (CSVs in "
+                f"{Path(out, 'trace')})",
+                file=sys.stderr,
+                flush=True,
+            )
     summ = summarize(runs, cfg)
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summ, f, indent=1)
-    print(f"rebound {summ['rebound_pct']:.2f} % +- {summ['rebound_pct_ci95']:.2f}  "
-          f"spray range {summ['spray_range_mm']:.0f} mm +- {summ['spray_range_mm_ci95']:.0f}  "
-          f"({summ['seeds']} seeds, 95 % CI)  -> {os.path.join(out, 'summary.json')}", file=args.out_stream)
+    print(
+        f"rebound {summ['rebound_pct']:.2f} % +- {summ['rebound_pct_ci95']:.2f}  "
+        f"spray range {summ['spray_range_mm']:.0f} mm +- {summ['spray_range_mm_ci95']:.0f}  "
+        f"({summ['seeds']} seeds, 95 % CI)  -> {os.path.join(out, 'summary.json')}",
+        file=args.out_stream,
+    )
     if summ["in_nozzle_kg"] > 0 or summ["late_kg"] > 0:
-        print(f"  not in the sprayed mass (mean a run): {summ['in_nozzle_kg']:.4f} kg never left the nozzle, "
-              f"{summ['late_kg']:.4f} kg still flying slowly towards the wall at the end (late)",
-              file=sys.stderr, flush=True)
+        print(
+            f"  not in the sprayed mass (mean a run): {summ['in_nozzle_kg']:.4f} kg never left the nozzle, "
+            f"{summ['late_kg']:.4f} kg still flying slowly towards the wall at the end (late)",
+            file=sys.stderr,
+            flush=True,
+        )
     return 0
 
 
@@ -68,25 +94,48 @@ def cmd_field_test(args) -> int:
     """The 8 field groups: DIR/field_test.csv and DIR/field_test.png."""
     import os
 
-    from ..errors import SettingError
     from ..batch.field import run_field_test
+    from ..errors import SettingError
 
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
     base = base_config(args)
     out = args.out or os.path.join("outputs", "field_test")
     os.makedirs(out, exist_ok=True)
-    print(f"shotcrete field-test: {args.data or 'the 8 field groups'} x {args.seeds} seed(s), preset {'quick' if args.quick else 'default'}"
-          f" -> {out}", file=sys.stderr, flush=True)
-    rows = run_field_test(base, args.seeds, out, workers=args.workers, arch=args.arch,
-                          log=lambda m: print(m, file=sys.stderr, flush=True), dask=dask_client(args), data=args.data)
-    print(f"{'group':>5} {'agg mm':>6} {'dist m':>6} {'angle':>5} | {'rebound %':>16} {'field':>6} {'paper':>6} |"
-          f" {'range mm':>14} {'field':>6} {'paper':>6}", file=args.out_stream)
+    print(
+        f"shotcrete field-test: {args.data or 'the 8 field groups'} x {args.seeds} seed(s), preset "
+        f"{'quick' if args.quick else 'default'}"
+        f" -> {out}",
+        file=sys.stderr,
+        flush=True,
+    )
+    rows = run_field_test(
+        base,
+        args.seeds,
+        out,
+        workers=args.workers,
+        arch=args.arch,
+        log=lambda m: print(m, file=sys.stderr, flush=True),
+        dask=dask_client(args),
+        data=args.data,
+    )
+    print(
+        f"{'group':>5} {'agg mm':>6} {'dist m':>6} {'angle':>5} | {'rebound %':>16} {'field':>6} "
+        f"{'paper':>6} |"
+        f" {'range mm':>14} {'field':>6} {'paper':>6}",
+        file=args.out_stream,
+    )
     for r in rows:
-        print(f"{r['group']:5d} {r['aggregate_mm']:6g} {r['spray_distance_m']:6g} {r['contraction_angle_deg']:5g} | "
-              f"{r['rebound_pct']:7.2f} +- {r['rebound_pct_ci95']:5.2f} {r['measured_rebound_pct']:6.2f} "
-              f"{r['paper_rebound_pct']:6.2f} | {r['spray_range_mm']:6.0f} +- {r['spray_range_mm_ci95']:4.0f} "
-              f"{r['measured_spray_range_mm']:6.0f} {r['paper_spray_range_mm']:6.0f}", file=args.out_stream)
-    print(f"written: {os.path.join(out, 'field_test.csv')}, {os.path.join(out, 'field_test.png')}",
-          file=args.out_stream)
+        print(
+            f"{r['group']:5d} {r['aggregate_mm']:6g} {r['spray_distance_m']:6g} "
+            f"{r['contraction_angle_deg']:5g} | "
+            f"{r['rebound_pct']:7.2f} +- {r['rebound_pct_ci95']:5.2f} {r['measured_rebound_pct']:6.2f} "
+            f"{r['paper_rebound_pct']:6.2f} | {r['spray_range_mm']:6.0f} +- {r['spray_range_mm_ci95']:4.0f} "
+            f"{r['measured_spray_range_mm']:6.0f} {r['paper_spray_range_mm']:6.0f}",
+            file=args.out_stream,
+        )
+    print(
+        f"written: {os.path.join(out, 'field_test.csv')}, {os.path.join(out, 'field_test.png')}",
+        file=args.out_stream,
+    )
     return 0

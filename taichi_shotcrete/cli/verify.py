@@ -15,19 +15,28 @@ def cmd_verify(args) -> int:
     init_runtime(args)
     results = []
     if not args.json:
-        print(f"{'case':18s} {'measured':>14s} {'expected':>14s} {'rel_error':>10s} {'tolerance':>10s}  result")
+        print(
+            f"{'case':18s} {'measured':>14s} {'expected':>14s} {'rel_error':>10s} {'tolerance':>10s}  result"
+        )
     for n in names:
         t0 = time.perf_counter()
         r = run_cases([n])[0]
         results.append(r)
         if not args.json:
-            print(f"{r.name:18s} {r.measured:14.7g} {r.expected:14.7g} {r.rel_error:10.3g} "
-                  f"{r.tolerance:10.3g}  {'pass' if r.passed else 'FAIL'}   ({time.perf_counter() - t0:.1f} s)",
-                  flush=True)
+            print(
+                f"{r.name:18s} {r.measured:14.7g} {r.expected:14.7g} {r.rel_error:10.3g} "
+                f"{r.tolerance:10.3g}  {'pass' if r.passed else 'FAIL'}   ({time.perf_counter() - t0:.1f} s)",
+                flush=True,
+            )
     if args.json:
         keys = ("name", "measured", "expected", "rel_error", "tolerance", "passed")
-        print(json.dumps([{k: r.as_dict()[k] for k in keys} | {"description": r.description}
-                          for r in results], indent=1), file=args.out)
+        print(
+            json.dumps(
+                [{k: r.as_dict()[k] for k in keys} | {"description": r.description} for r in results],
+                indent=1,
+            ),
+            file=args.out,
+        )
     else:
         failed = [r.name for r in results if not r.passed]
         print(f"{len(results) - len(failed)} passed, {len(failed)} failed")

@@ -21,7 +21,6 @@ touching), or by :meth:`BondStore.install` (PFC ``bond gap``).  A broken bond is
 once its pieces separate.
 """
 
-
 import math
 
 import numpy as np
@@ -29,8 +28,15 @@ import taichi as ti
 
 from ..errors import SimulationError
 from ..materials import MaterialTable
-from .parallel_bond import (BROKEN_SHEAR, BROKEN_TENSION, INTACT, bond_failure, bond_geometry, bond_stresses,
-                            bond_update)
+from .parallel_bond import (
+    BROKEN_SHEAR,
+    BROKEN_TENSION,
+    INTACT,
+    bond_failure,
+    bond_geometry,
+    bond_stresses,
+    bond_update,
+)
 
 #: the table's fields that come straight from ``ParallelBond`` attributes of the same name
 TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf")
@@ -175,11 +181,25 @@ class BondStore:
             if alive and self.status[i, s] == INTACT:
                 rbar = self.lam[ai, aj] * rmin
                 area, inertia, polar = bond_geometry(rbar)
-                fn, fs, mt, mb = bond_update(n, vrel, wrel, dt, self.fn[i, s], self.fs[i, s],
-                                             self.mt[i, s], self.mb[i, s], self.kn[ai, aj],
-                                             self.ks[ai, aj], area, inertia, polar)
+                fn, fs, mt, mb = bond_update(
+                    n,
+                    vrel,
+                    wrel,
+                    dt,
+                    self.fn[i, s],
+                    self.fs[i, s],
+                    self.mt[i, s],
+                    self.mb[i, s],
+                    self.kn[ai, aj],
+                    self.ks[ai, aj],
+                    area,
+                    inertia,
+                    polar,
+                )
                 sigma, tau = bond_stresses(fn, fs, mt, mb, rbar, area, inertia, polar, self.mcf[ai, aj])
-                mode = bond_failure(sigma, tau, fn, area, self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj])
+                mode = bond_failure(
+                    sigma, tau, fn, area, self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj]
+                )
                 if mode != 0:
                     self.status[i, s] = mode
                     self.broken[mode] += 1
@@ -295,8 +315,11 @@ class BondStore:
         cnt = self.n_used.to_numpy()[:n]
         own = np.repeat(np.arange(n), cnt)
         slot = np.concatenate([np.arange(c) for c in cnt]) if n else np.zeros(0, int)
-        out = {"owner": own, "partner": self.partner.to_numpy()[own, slot],
-               "state": self.status.to_numpy()[own, slot]}
+        out = {
+            "owner": own,
+            "partner": self.partner.to_numpy()[own, slot],
+            "state": self.status.to_numpy()[own, slot],
+        }
         out["fn"] = self.fn.to_numpy()[own, slot]
         out["fs"] = self.fs.to_numpy()[own, slot]
         out["mt"] = self.mt.to_numpy()[own, slot]

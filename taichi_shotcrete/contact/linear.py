@@ -20,7 +20,6 @@ Conventions (one contact between piece A and piece B):
 * Force on A: ``-F_n n + F_s (+ dashpot)``; force on B is its negative.
 """
 
-
 import taichi as ti
 
 

@@ -11,7 +11,6 @@ in by atomic add (a wall's into ``wall_acc``).  A contact that has separated for
 shear history.
 """
 
-
 import taichi as ti
 
 from ..walls import PLANE
@@ -32,7 +31,9 @@ class ContactLoops:
     The neighbour lists are set with :meth:`attach` before the first step.
     """
 
-    def __init__(self, state, walls, tables, wall_acc, bonds, terms, capacity: int, max_walls: int, real) -> None:
+    def __init__(
+        self, state, walls, tables, wall_acc, bonds, terms, capacity: int, max_walls: int, real
+    ) -> None:
         self.state = state
         self.walls = walls
         self.tables = tables
@@ -73,10 +74,23 @@ class ContactLoops:
                 vrel = (st.v[j] + st.w[j].cross(arm_j)) - (st.v[i] + st.w[i].cross(arm_i))
                 mj = st.m[j]
                 aj = st.mat[j]
-                kn, ks = stiffness(tb.kn[ai, aj], tb.ks[ai, aj], tb.emod[ai, aj], tb.kratio[ai, aj], ri, st.r[j],
-                                   False)
-                F, fs, fn = linear_force(gap, n, vrel, nbr.hist[i, k], kn, ks, tb.mu[ai, aj], tb.beta[ai, aj],
-                                         tb.beta_s[ai, aj], tb.dp_no_tension[ai, aj], mi * mj / (mi + mj), dt)
+                kn, ks = stiffness(
+                    tb.kn[ai, aj], tb.ks[ai, aj], tb.emod[ai, aj], tb.kratio[ai, aj], ri, st.r[j], False
+                )
+                F, fs, fn = linear_force(
+                    gap,
+                    n,
+                    vrel,
+                    nbr.hist[i, k],
+                    kn,
+                    ks,
+                    tb.mu[ai, aj],
+                    tb.beta[ai, aj],
+                    tb.beta_s[ai, aj],
+                    tb.dp_no_tension[ai, aj],
+                    mi * mj / (mi + mj),
+                    dt,
+                )
                 nbr.hist[i, k] = fs
                 if ti.static(self.has_bonds):
                     self.bonds.on_contact(i, j, ai, aj)
@@ -114,10 +128,23 @@ class ContactLoops:
                 aw = walls.mat[w]
                 arm = (st.r[i] + 0.5 * gap) * n
                 vrel = walls.vel[w] - (st.v[i] + st.w[i].cross(arm))
-                kn, ks = stiffness(tb.kn[ai, aw], tb.ks[ai, aw], tb.emod[ai, aw], tb.kratio[ai, aw], st.r[i], st.r[i],
-                                   True)
-                F, fs, fn = linear_force(gap, n, vrel, self.hist_w[i, w], kn, ks, tb.mu[ai, aw], tb.beta[ai, aw],
-                                         tb.beta_s[ai, aw], tb.dp_no_tension[ai, aw], st.m[i], dt)
+                kn, ks = stiffness(
+                    tb.kn[ai, aw], tb.ks[ai, aw], tb.emod[ai, aw], tb.kratio[ai, aw], st.r[i], st.r[i], True
+                )
+                F, fs, fn = linear_force(
+                    gap,
+                    n,
+                    vrel,
+                    self.hist_w[i, w],
+                    kn,
+                    ks,
+                    tb.mu[ai, aw],
+                    tb.beta[ai, aw],
+                    tb.beta_s[ai, aw],
+                    tb.dp_no_tension[ai, aw],
+                    st.m[i],
+                    dt,
+                )
                 self.hist_w[i, w] = fs
                 if ti.static(self.has_bonds):
                     self.bonds.on_contact(i, -(w + 1), ai, aw)

@@ -60,8 +60,12 @@ class RollingResistance:
     def needed(materials) -> bool:
         """Does a pair of the material table have rolling resistance?"""
         n = len(materials.materials)
-        return any(materials.pair(i, j).rolling_friction > 0
-                   for i in range(n) for j in range(i, n) if materials.has_pair(i, j))
+        return any(
+            materials.pair(i, j).rolling_friction > 0
+            for i in range(n)
+            for j in range(i, n)
+            if materials.has_pair(i, j)
+        )
 
     @ti.func
     def pair(self, i, j, ri, ai, aj, n, gap, kn, dt, fi, ti_):
@@ -71,8 +75,15 @@ class RollingResistance:
         mur = self.tables.rolling_friction[ai, aj]
         if mur > 0.0:
             rj = st.r[j]
-            mr = rolling_torque(n, st.w[i] - st.w[j], mur, ri * rj / (ri + rj), kn * (-gap),
-                                1.0 / st.inertia[i] + 1.0 / st.inertia[j], dt)
+            mr = rolling_torque(
+                n,
+                st.w[i] - st.w[j],
+                mur,
+                ri * rj / (ri + rj),
+                kn * (-gap),
+                1.0 / st.inertia[i] + 1.0 / st.inertia[j],
+                dt,
+            )
             ti_ += mr
             st.t[j] -= mr
         return fi, ti_

@@ -13,7 +13,6 @@ name from the file to the kernel.  The parallel bonds' table is the bond store's
 (whole arrays, no recompilation), so a calibration can change any number between runs.
 """
 
-
 import numpy as np
 import taichi as ti
 
@@ -38,7 +37,9 @@ class PairTables:
         """Copy the table's numbers in; ``rolling_compiled``: whether the contact loops have
         the rolling term (a table asking for rolling resistance without it is refused)."""
         M = self.n_mat
-        arrays = {k: np.zeros((M, M), dtype=np.int32 if k in INT_KEYS else float) for k in LinearContact.keys()}
+        arrays = {
+            k: np.zeros((M, M), dtype=np.int32 if k in INT_KEYS else float) for k in LinearContact.keys()
+        }
         arrays["kratio"][:] = 1.0
         nm = len(materials.materials)
         for i in range(nm):
@@ -48,9 +49,12 @@ class PairTables:
                     for k in arrays:
                         arrays[k][i, j] = getattr(p, k)
         if arrays["rolling_friction"].max() > 0 and not rolling_compiled:
-            raise SettingError("rolling_friction", float(arrays["rolling_friction"].max()),
-                               "0 here: this simulation was built without rolling resistance (it is compiled in only "
-                               "when a pair has rolling_friction > 0 before the Simulation is built)")
+            raise SettingError(
+                "rolling_friction",
+                float(arrays["rolling_friction"].max()),
+                "0 here: this simulation was built without rolling resistance (it is compiled in only "
+                "when a pair has rolling_friction > 0 before the Simulation is built)",
+            )
         f = runtime.np_real()
         for k, arr in arrays.items():
             getattr(self, k).from_numpy(arr if k in INT_KEYS else arr.astype(f))

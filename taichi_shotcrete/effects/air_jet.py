@@ -41,7 +41,6 @@ against still air.  Every parameter lives in a Taichi field: switching the jet o
 its speed, spreading or position never recompiles the step.
 """
 
-
 import math
 
 import numpy as np
@@ -71,13 +70,31 @@ class AirJet:
 
     name = "air_jet"
 
-    def __init__(self, u0: float = 0.0, diameter: float = 0.05, origin=(0.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0),
-                 core_B: float = 5.8, spread: float = 0.094, rho_air: float = 1.2, mu_air: float = 1.8e-5,
-                 still_air: bool = False) -> None:
+    def __init__(
+        self,
+        u0: float = 0.0,
+        diameter: float = 0.05,
+        origin=(0.0, 0.0, 0.0),
+        axis=(1.0, 0.0, 0.0),
+        core_B: float = 5.8,
+        spread: float = 0.094,
+        rho_air: float = 1.2,
+        mu_air: float = 1.8e-5,
+        still_air: bool = False,
+    ) -> None:
         self.sim = None
         self._host: dict = {}
-        self.set(u0=u0, diameter=diameter, origin=origin, axis=axis, core_B=core_B, spread=spread,
-                 rho_air=rho_air, mu_air=mu_air, still_air=still_air)
+        self.set(
+            u0=u0,
+            diameter=diameter,
+            origin=origin,
+            axis=axis,
+            core_B=core_B,
+            spread=spread,
+            rho_air=rho_air,
+            mu_air=mu_air,
+            still_air=still_air,
+        )
 
     # ------------------------------------------------------------------ host side
     def set(self, **kw) -> None:

@@ -1,6 +1,5 @@
 """Gravity: F_i += m_i g  ([N]; g in [m/s^2])."""
 
-
 import taichi as ti
 
 

@@ -33,7 +33,6 @@ How it works
 * History moves with the pair when lists are rebuilt (matched by partner index).
 """
 
-
 import math
 
 import numpy as np
@@ -61,7 +60,8 @@ class DenseGrid:
         n_cells = int(np.prod(dims))
         if n_cells > MAX_CELLS:
             raise SettingError(
-                "domain", (tuple(lo), tuple(hi)),
+                "domain",
+                (tuple(lo), tuple(hi)),
                 f"a box of at most {MAX_CELLS:.0e} grid cells of edge {h:.3g} m "
                 f"(this one needs {n_cells:.3g}); shrink the domain or raise skin",
             )
@@ -107,8 +107,9 @@ class NeighborSearch:
         split_ratio: particles with R > split_ratio * r_min go to the coarse level.
     """
 
-    def __init__(self, state, lo, hi, r_min, r_max, skin, max_neighbors, split_ratio, real,
-                 serial: bool = False) -> None:
+    def __init__(
+        self, state, lo, hi, r_min, r_max, skin, max_neighbors, split_ratio, real, serial: bool = False
+    ) -> None:
         if not (max_neighbors >= 1):
             raise SettingError("max_neighbors", max_neighbors, "an integer >= 1")
         if not (skin > 0 and math.isfinite(skin)):

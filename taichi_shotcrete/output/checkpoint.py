@@ -42,8 +42,14 @@ def _is_field(v) -> bool:
 
 def owners(sim) -> dict[str, object]:
     """The objects whose Taichi fields make up the state, by a stable name."""
-    out: dict[str, object] = {"sim": sim, "state": sim.state, "walls": sim.walls, "tables": sim.tables,
-                              "contacts": sim.contact_loops, "checks": sim.checks}
+    out: dict[str, object] = {
+        "sim": sim,
+        "state": sim.state,
+        "walls": sim.walls,
+        "tables": sim.tables,
+        "contacts": sim.contact_loops,
+        "checks": sim.checks,
+    }
     if sim.bond_store is not None:
         out["bonds"] = sim.bond_store
     if sim.nbr is not None:
@@ -81,8 +87,13 @@ def _jsonable(v):
     return v
 
 
-def save(path: str | os.PathLike, sim, loop: dict, scene_arrays: dict | None = None,
-         scene_values: dict | None = None) -> dict:
+def save(
+    path: str | os.PathLike,
+    sim,
+    loop: dict,
+    scene_arrays: dict | None = None,
+    scene_values: dict | None = None,
+) -> dict:
     """Write the simulation's full state, the caller's arrays and values (the scene's part:
     ``SprayScene.checkpoint_state``) and the run-loop state ``loop`` (JSON-able) to ``path``.
 
@@ -96,9 +107,14 @@ def save(path: str | os.PathLike, sim, loop: dict, scene_arrays: dict | None = N
         arrays[f"scene/{k}"] = np.asarray(a)
     py = {
         "format": FORMAT,
-        "sim": {"time": sim.time, "steps": sim.steps, "count": sim.state.count,
-                "builds": sim.nbr.builds, "dt_requested": sim.dt_requested,
-                "writers_next": [w.next_time for w in sim.writers]},
+        "sim": {
+            "time": sim.time,
+            "steps": sim.steps,
+            "count": sim.state.count,
+            "builds": sim.nbr.builds,
+            "dt_requested": sim.dt_requested,
+            "writers_next": [w.next_time for w in sim.writers],
+        },
         "terms": [_jsonable({k: v for k, v in vars(t).items() if k.endswith("_host")}) for t in sim.forces],
         "scene": _jsonable(scene_values or {}),
         "loop": _jsonable(loop),
@@ -133,21 +149,33 @@ def load(path: str | os.PathLike, sim, expect: dict | None = None) -> dict:
             raise SettingError("checkpoint", str(path), f"a checkpoint of format {FORMAT}")
         for k, v in (expect or {}).items():
             if py["scene"].get(k) != _jsonable(v):
-                raise SettingError("--resume", str(path), "a checkpoint of the same settings and seed",
-                                   "the run folder's settings.json does not match this checkpoint")
+                raise SettingError(
+                    "--resume",
+                    str(path),
+                    "a checkpoint of the same settings and seed",
+                    "the run folder's settings.json does not match this checkpoint",
+                )
         flds = fields(sim)
         stored = {k[2:] for k in z.files if k.startswith("f/")}
         if stored != set(flds):
             missing = sorted(set(flds) ^ stored)[:4]
-            raise SettingError("checkpoint", str(path), "a checkpoint of this version of the simulation",
-                               f"fields differ: {missing}")
+            raise SettingError(
+                "checkpoint",
+                str(path),
+                "a checkpoint of this version of the simulation",
+                f"fields differ: {missing}",
+            )
         for k, fld in flds.items():
             a = z[f"f/{k}"]
             if tuple(a.shape) != tuple(fld.to_numpy().shape):
-                raise SettingError("checkpoint", str(path), "a checkpoint of the same capacities",
-                                   f"field {k} has shape {a.shape}")
+                raise SettingError(
+                    "checkpoint",
+                    str(path),
+                    "a checkpoint of the same capacities",
+                    f"field {k} has shape {a.shape}",
+                )
             fld.from_numpy(a)
-        scene_arrays = {k[len("scene/"):]: np.array(z[k]) for k in z.files if k.startswith("scene/")}
+        scene_arrays = {k[len("scene/") :]: np.array(z[k]) for k in z.files if k.startswith("scene/")}
     s = py["sim"]
     sim.time, sim.steps = float(s["time"]), int(s["steps"])
     sim.state.count = int(s["count"])
@@ -156,4 +184,9 @@ def load(path: str | os.PathLike, sim, expect: dict | None = None) -> dict:
     for t, host in zip(sim.forces, py["terms"]):
         for k, v in host.items():
             setattr(t, k, tuple(v) if isinstance(v, list) else v)
-    return {"loop": py["loop"], "writers_next": s["writers_next"], "arrays": scene_arrays, "values": py["scene"]}
+    return {
+        "loop": py["loop"],
+        "writers_next": s["writers_next"],
+        "arrays": scene_arrays,
+        "values": py["scene"],
+    }

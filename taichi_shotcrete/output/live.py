@@ -44,8 +44,16 @@ class LiveView:
         res: window size in pixels.
     """
 
-    def __init__(self, sim, info: dict, folder: str | os.PathLike, states_of, every_s: float = 0.005,
-                 show: bool | None = None, res: tuple[int, int] = (960, 540)) -> None:
+    def __init__(
+        self,
+        sim,
+        info: dict,
+        folder: str | os.PathLike,
+        states_of,
+        every_s: float = 0.005,
+        show: bool | None = None,
+        res: tuple[int, int] = (960, 540),
+    ) -> None:
         self.sim = sim
         self.info = dict(info)
         self.states_of = states_of
@@ -80,8 +88,12 @@ class LiveView:
             self.window = None
             self.show = False
             self.backend = "pyvista"
-            print(f"shotcrete: live view: GGUI unavailable ({type(e).__name__}: {e}); "
-                  "saving pyvista frames instead", file=sys.stderr, flush=True)
+            print(
+                f"shotcrete: live view: GGUI unavailable ({type(e).__name__}: {e}); "
+                "saving pyvista frames instead",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def _wall_fields(self) -> None:
         import taichi as ti
@@ -180,11 +192,22 @@ class LiveView:
         self.gscene.ambient_light((0.6, 0.6, 0.6))
         self.gscene.point_light(pos=(0.0, -3.0, 2.0), color=(0.7, 0.7, 0.7))
         if len(act):
-            self.gscene.particles(self.pos, radius=float(snap["r"].max()), per_vertex_color=self.col,
-                                  per_vertex_radius=self.rad, index_count=len(act))
+            self.gscene.particles(
+                self.pos,
+                radius=float(snap["r"].max()),
+                per_vertex_color=self.col,
+                per_vertex_radius=self.rad,
+                index_count=len(act),
+            )
         if self.n_wall_idx:
-            self.gscene.mesh(self.wv, self.wi, normals=self.wn, color=(0.75, 0.75, 0.78), two_sided=True,
-                             index_count=self.n_wall_idx)
+            self.gscene.mesh(
+                self.wv,
+                self.wi,
+                normals=self.wn,
+                color=(0.75, 0.75, 0.78),
+                two_sided=True,
+                index_count=self.n_wall_idx,
+            )
         self.canvas.set_background_color((1.0, 1.0, 1.0))
         self.canvas.scene(self.gscene)
         g = self.window.get_gui()

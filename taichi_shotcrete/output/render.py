@@ -46,8 +46,16 @@ def _pv():
 class _Views:
     """Two fixed-camera plotters (side and front) reused for every frame."""
 
-    def __init__(self, info: dict, walls, color_by: str = "state", front_half_m: float = 0.25,
-                 front_depth_m: float = 0.08, side_size=SIDE_SIZE, front_size=FRONT_SIZE) -> None:
+    def __init__(
+        self,
+        info: dict,
+        walls,
+        color_by: str = "state",
+        front_half_m: float = 0.25,
+        front_depth_m: float = 0.08,
+        side_size=SIDE_SIZE,
+        front_size=FRONT_SIZE,
+    ) -> None:
         if color_by not in COLOR_BY:
             raise SettingError("--color-by", color_by, " or ".join(COLOR_BY))
         pv = _pv()
@@ -92,8 +100,11 @@ class _Views:
         self.front.enable_parallel_projection()
         self.front.camera.parallel_scale = front_half_m
         self.front.camera.clipping_range = (1.0, 20.0)
-        legend = ("  ".join(f"{c}: {s}" for c, s in zip(("grey", "blue", "green", "red"), STATE_NAMES))
-                  if color_by == "state" else f"speed 0..{self.clim[1]:.0f} m/s (viridis)")
+        legend = (
+            "  ".join(f"{c}: {s}" for c, s in zip(("grey", "blue", "green", "red"), STATE_NAMES))
+            if color_by == "state"
+            else f"speed 0..{self.clim[1]:.0f} m/s (viridis)"
+        )
         self.side.add_text(legend, position="lower_left", font_size=9, color="black", name="legend")
         self.front.add_text("front view of the deposit", position="lower_left", font_size=9, color="black")
         for p in (self.side, self.front):
@@ -113,9 +124,18 @@ class _Views:
         images = []
         for plot, sel in ((self.side, np.ones(len(pts), bool)), (self.front, near)):
             if sel.any():
-                g = self._glyphs(pts[sel], np.asarray(radius)[sel], np.asarray(state)[sel], np.asarray(speed)[sel])
-                plot.add_mesh(g, scalars="scalar", cmap=self.cmap, clim=self.clim, show_scalar_bar=False,
-                              name="particles", smooth_shading=True)
+                g = self._glyphs(
+                    pts[sel], np.asarray(radius)[sel], np.asarray(state)[sel], np.asarray(speed)[sel]
+                )
+                plot.add_mesh(
+                    g,
+                    scalars="scalar",
+                    cmap=self.cmap,
+                    clim=self.clim,
+                    show_scalar_bar=False,
+                    name="particles",
+                    smooth_shading=True,
+                )
             else:
                 plot.remove_actor("particles")
             plot.add_text(text, position="upper_left", font_size=12, color="black", name="time")
@@ -147,13 +167,24 @@ def frames_of(vtu_dir: Path) -> list[tuple[float, str]]:
     """(time, particles file) of every frame of a series, in time order."""
     pvd = vtu_dir / PVD_NAME
     if not pvd.is_file():
-        raise SettingError("RUN_DIR", str(vtu_dir.parent), "a run folder with vtu/spray.pvd "
-                           "(run 'shotcrete run ... --vtu' first)")
+        raise SettingError(
+            "RUN_DIR",
+            str(vtu_dir.parent),
+            "a run folder with vtu/spray.pvd (run 'shotcrete run ... --vtu' first)",
+        )
     return sorted((e["time"], e["file"]) for e in read_pvd(pvd) if e["part"] == 0)
 
 
-def render_run(run_dir: str | os.PathLike, movie: bool = False, color_by: str = "state", fps: int = 10,
-               every: int = 1, max_frames: int | None = None, only: list[int] | None = None, log=None) -> dict:
+def render_run(
+    run_dir: str | os.PathLike,
+    movie: bool = False,
+    color_by: str = "state",
+    fps: int = 10,
+    every: int = 1,
+    max_frames: int | None = None,
+    only: list[int] | None = None,
+    log=None,
+) -> dict:
     """Render a run's series (module docstring); returns the files written and timings.
 
     Args:
@@ -213,12 +244,24 @@ def render_run(run_dir: str | os.PathLike, movie: bool = False, color_by: str = 
     if movie:
         os.replace(tmp_mp4, mp4)
     per_frame = (time.perf_counter() - t1) / max(len(frames), 1)
-    return {"frames": len(frames), "pngs": written, "movie": str(mp4) if movie else None,
-            "setup_s": t_setup, "per_frame_s": per_frame}
+    return {
+        "frames": len(frames),
+        "pngs": written,
+        "movie": str(mp4) if movie else None,
+        "setup_s": t_setup,
+        "per_frame_s": per_frame,
+    }
 
 
-def render_arrays(snap: dict, state: np.ndarray, sim, info: dict, path: str, time_s: float,
-                  size: tuple[int, int] = SIDE_SIZE) -> str:
+def render_arrays(
+    snap: dict,
+    state: np.ndarray,
+    sim,
+    info: dict,
+    path: str,
+    time_s: float,
+    size: tuple[int, int] = SIDE_SIZE,
+) -> str:
     """One side view of a live state (the live view's fallback without GGUI): ``sim``'s walls,
     ``info`` the scene's geometry (``scene.json``)."""
     from .vtk import walls_mesh
@@ -228,8 +271,9 @@ def render_arrays(snap: dict, state: np.ndarray, sim, info: dict, path: str, tim
     views = _Views(info, walls, "state", side_size=size)
     try:
         act = snap["active"] != 0
-        side, _ = views.draw(snap["x"][act], snap["r"][act], state[act],
-                             np.linalg.norm(snap["v"][act], axis=1), time_s)
+        side, _ = views.draw(
+            snap["x"][act], snap["r"][act], state[act], np.linalg.norm(snap["v"][act], axis=1), time_s
+        )
     finally:
         views.close()
     _write_png(Path(path), side)

@@ -28,14 +28,24 @@ from . import checkpoint
 from .vtk import VtuSeries, check_every
 
 
-def options(out_dir: str | os.PathLike, vtu: bool = False, vtu_every_s: float = 0.005,
-            checkpoint_every_s: float = 0.05, view: bool = False, view_every_s: float = 0.005) -> dict:
+def options(
+    out_dir: str | os.PathLike,
+    vtu: bool = False,
+    vtu_every_s: float = 0.005,
+    checkpoint_every_s: float = 0.05,
+    view: bool = False,
+    view_every_s: float = 0.005,
+) -> dict:
     """Checked output options of a replicate set (``vtu``/``view`` for seed 1 only;
     ``checkpoint_every_s`` = 0 turns checkpoints off)."""
-    return {"out_dir": str(out_dir), "vtu": bool(vtu),
-            "vtu_every_s": check_every("--vtu-every", vtu_every_s),
-            "checkpoint_every_s": check_every("--checkpoint-every", checkpoint_every_s),
-            "view": bool(view), "view_every_s": check_every("--view-every", view_every_s)}
+    return {
+        "out_dir": str(out_dir),
+        "vtu": bool(vtu),
+        "vtu_every_s": check_every("--vtu-every", vtu_every_s),
+        "checkpoint_every_s": check_every("--checkpoint-every", checkpoint_every_s),
+        "view": bool(view),
+        "view_every_s": check_every("--view-every", view_every_s),
+    }
 
 
 def for_seed(opts: dict | None, seed: int) -> dict | None:
@@ -44,12 +54,16 @@ def for_seed(opts: dict | None, seed: int) -> dict | None:
         return None
     out = Path(opts["out_dir"])
     first = seed == 1
-    return {"vtu_dir": str(out / "vtu") if opts["vtu"] and first else None,
-            "vtu_every_s": opts["vtu_every_s"],
-            "checkpoint": str(out / "checkpoints" / f"seed_{seed}.npz") if opts["checkpoint_every_s"] > 0 else None,
-            "checkpoint_every_s": opts["checkpoint_every_s"],
-            "view_dir": str(out / "view") if opts["view"] and first else None,
-            "view_every_s": opts["view_every_s"]}
+    return {
+        "vtu_dir": str(out / "vtu") if opts["vtu"] and first else None,
+        "vtu_every_s": opts["vtu_every_s"],
+        "checkpoint": str(out / "checkpoints" / f"seed_{seed}.npz")
+        if opts["checkpoint_every_s"] > 0
+        else None,
+        "checkpoint_every_s": opts["checkpoint_every_s"],
+        "view_dir": str(out / "view") if opts["view"] and first else None,
+        "view_every_s": opts["view_every_s"],
+    }
 
 
 class RunOutputs:
@@ -99,8 +113,13 @@ class RunOutputs:
         if self.o.get("view_dir"):
             from .live import LiveView
 
-            self.view = LiveView(sim, scene.output_info(), self.o["view_dir"], scene.particle_states,
-                                 every_s=self.o["view_every_s"])
+            self.view = LiveView(
+                sim,
+                scene.output_info(),
+                self.o["view_dir"],
+                scene.particle_states,
+                every_s=self.o["view_every_s"],
+            )
 
     def chunk(self, scene, loop: dict) -> None:
         sim = scene.sim

@@ -1,6 +1,7 @@
 """The figures of a run over time (``shotcrete run --trace``): rebound rate, spray range and
 the deposit's speeds at every stuck check, read from the per-seed CSVs the scene writes
-(``SprayScene.run(trace_csv=...)`` through :class:`TraceWriter`) and drawn in one figure, so a user can see when the
+(``SprayScene.run(trace_csv=...)`` through :class:`TraceWriter`) and drawn in one figure, so a user can see
+when the
 figures settle and whether the stop rule fired on a plateau or in mid-swing."""
 
 from __future__ import annotations
@@ -61,7 +62,9 @@ def plot_traces(paths, png) -> str:
         k0 = arr.index(True) if any(arr) else len(arr)
         for i, key in enumerate(("rebound_pct", "spray_range_mm")):
             ax[i].plot(t["time_s"][: k0 + 1], t[key][: k0 + 1], lw=0.6, alpha=0.5, color=col)
-            ax[i].plot(t["time_s"][k0:], t[key][k0:], lw=1.5, color=col, label=Path(p).stem if i == 0 else None)
+            ax[i].plot(
+                t["time_s"][k0:], t[key][k0:], lw=1.5, color=col, label=Path(p).stem if i == 0 else None
+            )
             if k0 < len(arr):
                 ax[i].axvline(t["time_s"][k0], color=col, lw=0.6, ls=":")
         ax[2].semilogy(t["time_s"], t["deposit_median_speed_m_s"], color=col, lw=1.2)

@@ -68,7 +68,7 @@ def contact_counts(sim, snap: dict) -> np.ndarray:
         touch = (np.linalg.norm(x[j] - x[i], axis=1) < r[i] + r[j]) & act[i] & act[j]
         np.add.at(cnt, i[touch], 1)
         np.add.at(cnt, j[touch], 1)
-    for k, wall in enumerate(sim.walls.walls):
+    for wall in sim.walls.walls:
         cnt += (act & (_wall_distance(wall, x) < r)).astype(np.int32)
     return cnt
 
@@ -149,13 +149,25 @@ def bonds_mesh(sim, snap: dict):
     lines = np.arange(2 * n, dtype=np.int64).reshape(-1, 2)
     if n:
         fs = np.asarray(b["fs"])[keep].astype(np.float64)
-        cd = {"state": np.asarray(b["state"])[keep].astype(np.int32), "to_wall": to_wall.astype(np.int32),
-              "fn": np.asarray(b["fn"])[keep].astype(np.float64), "fs": fs,
-              "fs_mag": np.linalg.norm(fs, axis=1), "mt": np.asarray(b["mt"])[keep].astype(np.float64),
-              "mb_mag": np.linalg.norm(np.asarray(b["mb"])[keep], axis=1).astype(np.float64)}
+        cd = {
+            "state": np.asarray(b["state"])[keep].astype(np.int32),
+            "to_wall": to_wall.astype(np.int32),
+            "fn": np.asarray(b["fn"])[keep].astype(np.float64),
+            "fs": fs,
+            "fs_mag": np.linalg.norm(fs, axis=1),
+            "mt": np.asarray(b["mt"])[keep].astype(np.float64),
+            "mb_mag": np.linalg.norm(np.asarray(b["mb"])[keep], axis=1).astype(np.float64),
+        }
     else:
-        cd = {"state": np.zeros(0, np.int32), "to_wall": np.zeros(0, np.int32), "fn": np.zeros(0),
-              "fs": np.zeros((0, 3)), "fs_mag": np.zeros(0), "mt": np.zeros(0), "mb_mag": np.zeros(0)}
+        cd = {
+            "state": np.zeros(0, np.int32),
+            "to_wall": np.zeros(0, np.int32),
+            "fn": np.zeros(0),
+            "fs": np.zeros((0, 3)),
+            "fs_mag": np.zeros(0),
+            "mt": np.zeros(0),
+            "mb_mag": np.zeros(0),
+        }
     return meshio.Mesh(pts, [meshio.CellBlock("line", lines)], cell_data={k: [v] for k, v in cd.items()})
 
 
@@ -178,8 +190,11 @@ def walls_mesh(sim):
     if not pts:
         pts, tris = [np.zeros((0, 3))], [np.zeros((0, 3), np.int64)]
     wid = np.asarray(wid, np.int32)
-    return meshio.Mesh(np.vstack(pts), [meshio.CellBlock("triangle", np.vstack(tris).astype(np.int64))],
-                       cell_data={"wall": [wid], "kind": [np.asarray(kind, np.int32)]})
+    return meshio.Mesh(
+        np.vstack(pts),
+        [meshio.CellBlock("triangle", np.vstack(tris).astype(np.int64))],
+        cell_data={"wall": [wid], "kind": [np.asarray(kind, np.int32)]},
+    )
 
 
 def read_pvd(path: str | os.PathLike) -> list[dict]:
@@ -188,8 +203,13 @@ def read_pvd(path: str | os.PathLike) -> list[dict]:
     root = ET.parse(path).getroot()
     out = []
     for ds in root.iter("DataSet"):
-        out.append({"time": float(ds.get("timestep")), "part": int(ds.get("part", 0)),
-                    "file": str(path.parent / ds.get("file"))})
+        out.append(
+            {
+                "time": float(ds.get("timestep")),
+                "part": int(ds.get("part", 0)),
+                "file": str(path.parent / ds.get("file")),
+            }
+        )
     return out
 
 
@@ -225,7 +245,9 @@ class VtuSeries:
         if self.walls_written:
             return
         _atomic_write_mesh(self.folder / WALLS_NAME, walls_mesh(sim))
-        _atomic_write_text(self.folder / SCENE_NAME, json.dumps(dict(info) | {"states": list(STATE_NAMES)}, indent=1))
+        _atomic_write_text(
+            self.folder / SCENE_NAME, json.dumps(dict(info) | {"states": list(STATE_NAMES)}, indent=1)
+        )
         self.walls_written = True
 
     def write_frame(self, sim, state: np.ndarray) -> str:
@@ -241,8 +263,11 @@ class VtuSeries:
         return str(self.folder / pname)
 
     def write_pvd(self) -> None:
-        lines = ['<?xml version="1.0"?>',
-                 '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', "  <Collection>"]
+        lines = [
+            '<?xml version="1.0"?>',
+            '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+            "  <Collection>",
+        ]
         for t, p, b in self.frames:
             for part, f in ((0, p), (1, b), (2, WALLS_NAME)):
                 lines.append(f'    <DataSet timestep="{t!r}" group="" part="{part}" file="{f}"/>')
@@ -255,5 +280,7 @@ def check_every(name: str, value: float, allow_zero: bool = True) -> float:
     v = float(value)
     ok = (v >= 0 if allow_zero else v > 0) and np.isfinite(v)
     if not ok:
-        raise SettingError(name, value, ">= 0 s simulated (0: every step)" if allow_zero else "> 0 s simulated")
+        raise SettingError(
+            name, value, ">= 0 s simulated (0: every step)" if allow_zero else "> 0 s simulated"
+        )
     return v

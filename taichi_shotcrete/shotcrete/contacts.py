@@ -72,10 +72,22 @@ def scale_contact_table(table: MaterialTable, c: SprayConfig) -> None:
             if not table.has_pair(a, b):
                 continue
             lin = table.pair(a, b)
-            table.set_pair(names[a], names[b], dataclasses.replace(
-                lin, mu=lin.mu * c.friction_scale, beta=min(0.99, lin.beta * c.damping_scale),
-                beta_s=min(0.99, lin.beta_s * c.damping_scale)))
+            table.set_pair(
+                names[a],
+                names[b],
+                dataclasses.replace(
+                    lin,
+                    mu=lin.mu * c.friction_scale,
+                    beta=min(0.99, lin.beta * c.damping_scale),
+                    beta_s=min(0.99, lin.beta_s * c.damping_scale),
+                ),
+            )
             bp = table.bond(a, b)
             if bp is not None:
-                table.set_bond(names[a], names[b], dataclasses.replace(
-                    bp, ten=bp.ten * c.bond_strength_scale, coh=bp.coh * c.bond_strength_scale))
+                table.set_bond(
+                    names[a],
+                    names[b],
+                    dataclasses.replace(
+                        bp, ten=bp.ten * c.bond_strength_scale, coh=bp.coh * c.bond_strength_scale
+                    ),
+                )

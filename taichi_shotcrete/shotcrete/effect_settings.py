@@ -87,14 +87,22 @@ def _scale_bond_strength(table: MaterialTable, a: str, b: str, s: float) -> None
 
 def make_air_jet(c: SprayConfig) -> AirJet:
     """The scene's air jet, off (u0 = 0) until :func:`air_jet_on`."""
-    return AirJet(u0=0.0, diameter=2 * c.outlet_radius_mm / 1e3, origin=(0.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0),
-                  core_B=c.air_jet_core_B, spread=c.air_jet_spread, still_air=False)
+    return AirJet(
+        u0=0.0,
+        diameter=2 * c.outlet_radius_mm / 1e3,
+        origin=(0.0, 0.0, 0.0),
+        axis=(1.0, 0.0, 0.0),
+        core_B=c.air_jet_core_B,
+        spread=c.air_jet_spread,
+        still_air=False,
+    )
 
 
 def air_jet_on(jet: AirJet, c: SprayConfig) -> None:
     """Switch the jet to the run's settings (at launch; no recompilation)."""
-    jet.set(u0=c.air_jet_speed_m_s, still_air=c.air_drag_still, core_B=c.air_jet_core_B,
-            spread=c.air_jet_spread)
+    jet.set(
+        u0=c.air_jet_speed_m_s, still_air=c.air_drag_still, core_B=c.air_jet_core_B, spread=c.air_jet_spread
+    )
 
 
 def launch_velocities(c: SprayConfig, n: int, seed: int) -> np.ndarray:

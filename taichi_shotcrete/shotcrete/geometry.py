@@ -42,9 +42,14 @@ class SprayGeometry:
     def of(cls, c: SprayConfig, solids_volume: float) -> SprayGeometry:
         """The geometry of a run whose batch has ``solids_volume`` [m^3] of particles."""
         r_in = c.pipe_radius_mm / 1e3
-        return cls(r_in=r_in, r_out=c.outlet_radius_mm / 1e3, cone_len=c.cone_length_m,
-                   place_length=solids_volume / (c.place_solid_fraction * math.pi * r_in**2),
-                   spray_distance=c.spray_distance_m, spray_angle_deg=c.spray_angle_deg)
+        return cls(
+            r_in=r_in,
+            r_out=c.outlet_radius_mm / 1e3,
+            cone_len=c.cone_length_m,
+            place_length=solids_volume / (c.place_solid_fraction * math.pi * r_in**2),
+            spray_distance=c.spray_distance_m,
+            spray_angle_deg=c.spray_angle_deg,
+        )
 
     @property
     def x_cone(self) -> float:
@@ -81,8 +86,12 @@ class SprayGeometry:
 
     def info(self) -> dict:
         """The geometry as the writers' ``scene.json`` holds it."""
-        return {"x_pipe_m": float(self.x_pipe), "x_cone_m": float(self.x_cone),
-                "spray_distance_m": float(self.spray_distance),
-                "wall_point_m": [float(a) for a in self.wall_point],
-                "wall_normal": [float(a) for a in self.wall_normal],
-                "pipe_radius_m": self.r_in, "outlet_radius_m": self.r_out}
+        return {
+            "x_pipe_m": float(self.x_pipe),
+            "x_cone_m": float(self.x_cone),
+            "spray_distance_m": float(self.spray_distance),
+            "wall_point_m": [float(a) for a in self.wall_point],
+            "wall_normal": [float(a) for a in self.wall_normal],
+            "pipe_radius_m": self.r_in,
+            "outlet_radius_m": self.r_out,
+        }

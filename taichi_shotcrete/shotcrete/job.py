@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 
-def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, output: dict | None = None,
-              trace_csv: str | None = None) -> dict:
+def run_spray(
+    cfg: dict,
+    seed: int,
+    arch: str,
+    frames_dir: str | None = None,
+    output: dict | None = None,
+    trace_csv: str | None = None,
+) -> dict:
     """Run one spraying simulation in this process, with its optional outputs: side/front
     frames into ``frames_dir``; ``output``: VTU series, checkpoints, live view
     (``output/run.py``); ``trace_csv``: the figures over time.  ``cfg``: the settings as
@@ -20,5 +26,6 @@ def run_spray(cfg: dict, seed: int, arch: str, frames_dir: str | None = None, ou
         from ..output.run import RunOutputs
 
         outputs = RunOutputs(output)
-    return SprayScene(SprayConfig.from_dict(cfg), seed).run(progress=False, frames_dir=frames_dir, output=outputs,
-                                                            trace_csv=trace_csv)
+    return SprayScene(SprayConfig.from_dict(cfg), seed).run(
+        progress=False, frames_dir=frames_dir, output=outputs, trace_csv=trace_csv
+    )

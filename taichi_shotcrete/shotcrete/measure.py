@@ -94,8 +94,9 @@ def split(scene, snap: dict, stuck: np.ndarray) -> dict[str, np.ndarray]:
     return {"stuck": stuck, "rebound": ~stuck & ~in_nozzle, "in_nozzle": in_nozzle}
 
 
-def spray_range(scene, stuck: np.ndarray, masses: np.ndarray,
-                x: np.ndarray | None = None) -> tuple[float, dict]:
+def spray_range(
+    scene, stuck: np.ndarray, masses: np.ndarray, x: np.ndarray | None = None
+) -> tuple[float, dict]:
     """Diameter [mm] of the circle holding the chosen mass fraction of the deposit, and the
     radial mass profile (10 mm rings); ``x``: the positions when the caller has them."""
     if not stuck.any():
@@ -114,8 +115,11 @@ def spray_range(scene, stuck: np.ndarray, masses: np.ndarray,
     r_q = float(rho[order][min(k, len(rho) - 1)])
     edges = np.arange(0.0, rho.max() + 0.01, 0.01)
     hist, _ = np.histogram(rho, bins=edges, weights=m) if len(edges) > 1 else (np.array([m.sum()]), None)
-    return 2e3 * r_q, {"ring_mm": (1e3 * edges[1:]).round(1).tolist(), "mass_kg": hist.tolist(),
-                       "centre_mm": (1e3 * c).round(2).tolist()}
+    return 2e3 * r_q, {
+        "ring_mm": (1e3 * edges[1:]).round(1).tolist(),
+        "mass_kg": hist.tolist(),
+        "centre_mm": (1e3 * c).round(2).tolist(),
+    }
 
 
 def pct(num: float, den: float) -> float:
@@ -159,8 +163,13 @@ def summarize(scene) -> dict:
     for lo, hi in zip(bins[:-1], bins[1:]):
         sel = sprayed & (d >= lo) & (d < hi)
         if sel.any():
-            rows.append({"d_mm": [float(lo), float(hi)], "sprayed_kg": float(m[sel].sum()),
-                         "rebound_pct": pct(m[sel & cls["rebound"]].sum(), m[sel].sum())})
+            rows.append(
+                {
+                    "d_mm": [float(lo), float(hi)],
+                    "sprayed_kg": float(m[sel].sum()),
+                    "rebound_pct": pct(m[sel & cls["rebound"]].sum(), m[sel].sum()),
+                }
+            )
     out["rebound_by_size"] = rows
     return out
 

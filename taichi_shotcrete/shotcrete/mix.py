@@ -45,8 +45,9 @@ def grading(cfg, batch_volume: float, rng: np.random.Generator) -> tuple[np.ndar
     return r, phase
 
 
-def place_in_cylinder(r: np.ndarray, x0: float, x1: float, radius: float,
-                      rng: np.random.Generator) -> np.ndarray:
+def place_in_cylinder(
+    r: np.ndarray, x0: float, x1: float, radius: float, rng: np.random.Generator
+) -> np.ndarray:
     """Uniform random centres inside the cylinder x in [x0, x1], rho <= radius - r."""
     n = len(r)
     rho = np.sqrt(rng.uniform(0, 1, n)) * np.maximum(radius - r, 0.0)

@@ -48,8 +48,19 @@ SIDE_M = 0.6  # domain half width across the jet [m]; particles beyond are remov
 CHUNK = 250  # steps between the run loop's looks at the state
 STUCK_EVERY = 8  # chunks between stuck checks before the rest rule is checked
 
-TRACE_COLUMNS = ("time_s", "steps", "wall_s", "arrived", "rebound_pct", "spray_range_mm", "stuck_kg",
-                 "sprayed_kg", "deposit_median_speed_m_s", "deposit_com_speed_m_s", "damped_kg")
+TRACE_COLUMNS = (
+    "time_s",
+    "steps",
+    "wall_s",
+    "arrived",
+    "rebound_pct",
+    "spray_range_mm",
+    "stuck_kg",
+    "sprayed_kg",
+    "deposit_median_speed_m_s",
+    "deposit_com_speed_m_s",
+    "damped_kg",
+)
 
 
 class SprayScene:
@@ -77,13 +88,22 @@ class SprayScene:
         hi = (math.ceil((g.spray_distance + 0.05) * 10) / 10, SIDE_M, SIDE_M)
         rmin = min(c.mortar_radius_mm[0], c.aggregate_range_mm[0] / 2) / 1e3
         rmax = max(c.mortar_radius_mm[1], c.aggregate_range_mm[1] / 2) / 1e3
-        self.sim = Simulation(scene_contact_table(c, "relax"), (lo, hi), capacity=-(-len(self.r) // 64) * 64,
-                              radius_range=(rmin, rmax), max_neighbors=48, max_walls=4, max_bonds=40,
-                              dt_safety=c.dt_safety)
+        self.sim = Simulation(
+            scene_contact_table(c, "relax"),
+            (lo, hi),
+            capacity=-(-len(self.r) // 64) * 64,
+            radius_range=(rmin, rmax),
+            max_neighbors=48,
+            max_walls=4,
+            max_bonds=40,
+            dt_safety=c.dt_safety,
+        )
         self.sim.add_wall(Plane((g.x_pipe, 0, 0), (1, 0, 0), "nozzle", display_size=2 * r_in))
         self.sim.add_wall(Cone((g.x_pipe, 0, 0), (1, 0, 0), r_in, r_in, g.pipe_len, "nozzle"))
         self.sim.add_wall(Cone((g.x_cone, 0, 0), (1, 0, 0), r_in, g.r_out, g.cone_len, "nozzle"))
-        self.wall_index = self.sim.add_wall(Plane(tuple(g.wall_point), tuple(g.wall_normal), "wall", display_size=1.0))
+        self.wall_index = self.sim.add_wall(
+            Plane(tuple(g.wall_point), tuple(g.wall_normal), "wall", display_size=1.0)
+        )
         self.gravity = Gravity((0, 0, 0))
         self.sim.add_force(self.gravity)
         self.air_jet = make_air_jet(c)  # always present, u0 = 0 until launch: no recompiling
@@ -139,16 +159,23 @@ class SprayScene:
         n = len(self.r)
         snap = sim.state.snapshot()
         rho = np.hypot(snap["x"][:n, 1], snap["x"][:n, 2])
-        escaped = (snap["active"][:n] != 0) & ((rho > self.geometry.r_in) | (snap["x"][:n, 0] < self.geometry.x_pipe))
+        escaped = (snap["active"][:n] != 0) & (
+            (rho > self.geometry.r_in) | (snap["x"][:n, 0] < self.geometry.x_pipe)
+        )
         if escaped.any():
             act = sim.state.active.to_numpy()
             act[np.flatnonzero(escaped)] = 0
             sim.state.active.from_numpy(act)
             self.mass_removed_before_launch = float(self.mass[escaped].sum())
         ov = measure.max_overlap_ratio(sim)
-        self.relax_report = {"cycles": done, "max_overlap_over_rmin": ov, "bound": c.relax_max_overlap,
-                             "within_bound": bool(ov <= c.relax_max_overlap), "removed": sim.removed_count,
-                             "escaped_pipe": int(escaped.sum())}
+        self.relax_report = {
+            "cycles": done,
+            "max_overlap_over_rmin": ov,
+            "bound": c.relax_max_overlap,
+            "within_bound": bool(ov <= c.relax_max_overlap),
+            "removed": sim.removed_count,
+            "escaped_pipe": int(escaped.sum()),
+        }
         self.timings["relax_s"] = time.perf_counter() - t0
         return self.relax_report
 
@@ -231,8 +258,14 @@ class SprayScene:
         self.left_nozzle |= (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
 
     # ------------------------------------------------------------------ the run loop
-    def run(self, progress: bool = False, frames_dir: str | None = None, frame_every_s: float = 0.02,
-            output=None, trace_csv: str | None = None) -> dict:
+    def run(
+        self,
+        progress: bool = False,
+        frames_dir: str | None = None,
+        frame_every_s: float = 0.02,
+        output=None,
+        trace_csv: str | None = None,
+    ) -> dict:
         """Relax, launch and spray (a scene already launched, by hand or from a checkpoint,
         just sprays); returns the run's measured figures.  With ``frames_dir``, a side and
         front view is drawn every ``frame_every_s`` of simulated time.  With ``trace_csv``,
@@ -294,11 +327,15 @@ class SprayScene:
             # the slow set may hold parts of the deposit that move towards the wall, so it is
             # overestimated: the run waits.)
             nozzle = act & (xs[:, 0] <= 0.0)
-            if loop["arrived_at"] is None and arrived(self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle):
+            if loop["arrived_at"] is None and arrived(
+                self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle
+            ):
                 loop["arrived_at"] = sim.time
             resting = loop["arrived_at"] is not None and sim.time >= loop["arrived_at"] + c.settle_s
             if tracer is not None and stuck_now is not None and not resting:
-                tracer.row(self.trace_row(snap, stuck_now, loop["arrived_at"], t0))  # the rest check traces its own
+                tracer.row(
+                    self.trace_row(snap, stuck_now, loop["arrived_at"], t0)
+                )  # the rest check traces its own
             if not resting:
                 continue
             if not damped and c.rest_local_damping > 0.0:
@@ -338,12 +375,22 @@ class SprayScene:
         self.timings["spray_s"] = time.perf_counter() - t0
         self.timings["total_s"] = time.perf_counter() - t_start
         out = measure.summarize(self)
-        out.update({
-            "seed": self.seed, "particles": len(self.r), "steps": sim.steps, "simulated_s": sim.time,
-            "dt_s": float(sim.dt[None]), "stop_reason": stop_reason, "arrived_s": loop["arrived_at"],
-            "relax": self.relax_report, "mix": self.fractions, "bonds": sim.bond_counts(),
-            "wall_time_s": self.timings["total_s"], "timings": self.timings,
-        })
+        out.update(
+            {
+                "seed": self.seed,
+                "particles": len(self.r),
+                "steps": sim.steps,
+                "simulated_s": sim.time,
+                "dt_s": float(sim.dt[None]),
+                "stop_reason": stop_reason,
+                "arrived_s": loop["arrived_at"],
+                "relax": self.relax_report,
+                "mix": self.fractions,
+                "bonds": sim.bond_counts(),
+                "wall_time_s": self.timings["total_s"],
+                "timings": self.timings,
+            }
+        )
         return out
 
     def _draw(self, path: str, title: str = "") -> str:
@@ -362,18 +409,33 @@ class SprayScene:
         m = self.mass
         cls = measure.outcome(self, snap, measure.split(self, snap, stuck))
         rng_mm, _ = measure.spray_range(self, stuck, m, snap["x"])
-        med, com = deposit_speeds(m[stuck], snap["v"][: len(m)][stuck]) if stuck.any() else (float("nan"),) * 2
+        med, com = (
+            deposit_speeds(m[stuck], snap["v"][: len(m)][stuck]) if stuck.any() else (float("nan"),) * 2
+        )
         damped = self.deposit_damped
         sprayed_kg = m[cls["sprayed"]].sum()
-        return (self.sim.time, self.sim.steps, time.perf_counter() - t0, int(arrived_at is not None),
-                measure.pct(m[cls["rebound"]].sum(), sprayed_kg), rng_mm, m[stuck].sum(), sprayed_kg, med, com,
-                m[damped].sum() if damped is not None else 0.0)
+        return (
+            self.sim.time,
+            self.sim.steps,
+            time.perf_counter() - t0,
+            int(arrived_at is not None),
+            measure.pct(m[cls["rebound"]].sum(), sprayed_kg),
+            rng_mm,
+            m[stuck].sum(),
+            sprayed_kg,
+            med,
+            com,
+            m[damped].sum() if damped is not None else 0.0,
+        )
 
     def output_info(self) -> dict:
         """What the writers need to know of the scene (``scene.json``: geometry and the ranges
         of the colour scales)."""
-        return self.geometry.info() | {"speed_m_s": float(self.cfg.speed_m_s), "r_max_m": float(np.max(self.r)),
-                                       "seed": int(self.seed)}
+        return self.geometry.info() | {
+            "speed_m_s": float(self.cfg.speed_m_s),
+            "r_max_m": float(np.max(self.r)),
+            "seed": int(self.seed),
+        }
 
     def particle_states(self, snap: dict) -> np.ndarray:
         """State code of every particle (``output/vtk.py`` ``STATE_NAMES``; ``measure.py``)."""
@@ -384,9 +446,13 @@ class SprayScene:
         arrays = {"left_nozzle": np.asarray(self.left_nozzle)}
         if self._stuck_since is not None:  # the deposit damping's clock
             arrays["stuck_since"] = np.asarray(self._stuck_since, dtype=np.float64)
-        values = {"cfg": self.cfg.as_dict(), "seed": self.seed,
-                  "mass_removed_before_launch": self.mass_removed_before_launch,
-                  "relax_report": self.relax_report, "timings": self.timings}
+        values = {
+            "cfg": self.cfg.as_dict(),
+            "seed": self.seed,
+            "mass_removed_before_launch": self.mass_removed_before_launch,
+            "relax_report": self.relax_report,
+            "timings": self.timings,
+        }
         return arrays, values
 
     def restore_checkpoint_state(self, arrays: dict, values: dict) -> None:
@@ -401,16 +467,29 @@ class SprayScene:
 def _progress_bar(max_time_s: float):
     from tqdm import tqdm
 
-    return tqdm(total=round(max_time_s, 4), unit="s(sim)", dynamic_ncols=True, mininterval=1.0,
-                bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s simulated [{elapsed}<{remaining}{postfix}]")
+    return tqdm(
+        total=round(max_time_s, 4),
+        unit="s(sim)",
+        dynamic_ncols=True,
+        mininterval=1.0,
+        bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s simulated [{elapsed}<{remaining}{postfix}]",
+    )
 
 
-def _show_progress(bar, scene: SprayScene, xs: np.ndarray, vs: np.ndarray, act: np.ndarray,
-                   incoming: np.ndarray) -> None:
+def _show_progress(
+    bar, scene: SprayScene, xs: np.ndarray, vs: np.ndarray, act: np.ndarray, incoming: np.ndarray
+) -> None:
     sim = scene.sim
     near = act & (xs[:, 0] > scene.cfg.spray_distance_m - 0.3) & (np.linalg.norm(vs, axis=1) < 1.0)
-    bar.set_postfix({"steps": sim.steps, "on wall": int(near.sum()), "left domain": sim.removed_count,
-                     "incoming": int(incoming.sum())}, refresh=False)
+    bar.set_postfix(
+        {
+            "steps": sim.steps,
+            "on wall": int(near.sum()),
+            "left domain": sim.removed_count,
+            "incoming": int(incoming.sum()),
+        },
+        refresh=False,
+    )
     bar.n = round(sim.time, 4)
     bar.refresh()
 

@@ -5,6 +5,9 @@ Every setting has a unit, an allowed range and a meaning, declared once with the
 (``docs/settings.md``, :func:`settings_markdown`) are made from the same declaration.  A bad
 value raises a :class:`~taichi_shotcrete.errors.SettingError` naming it, before any work
 starts.
+
+This file is longer than 500 lines because each of the scene's 52 settings is declared here
+once, with its unit, range and meaning.
 """
 
 from __future__ import annotations
@@ -20,8 +23,10 @@ from ..materials import did_you_mean
 def setting(default, doc: str, unit: str = "", lo=None, hi=None, allowed: str | None = None, group: str = ""):
     """A scene setting: its default, meaning, unit and allowed range [lo, hi] (checked by
     ``validate``; ``allowed`` replaces the range's wording in the error message and the page)."""
-    return field(default=default, metadata={"doc": doc, "unit": unit, "lo": lo, "hi": hi,
-                                            "allowed": allowed, "group": group})
+    return field(
+        default=default,
+        metadata={"doc": doc, "unit": unit, "lo": lo, "hi": hi, "allowed": allowed, "group": group},
+    )
 
 
 G_DESIGN = "design factors (the paper's Table 3)"
@@ -46,121 +51,325 @@ class SprayConfig:
     +x, the target wall is at x = ``spray_distance_m`` and gravity is -z, along the wall.
     """
 
-    aggregate_mm: str = setting("15", "aggregate size: a single size (15) or a class (5-11), a diameter unless "
-                                "aggregate_size_is = radius", "mm", allowed="a size or class within 2 .. 50 mm (diameter)",
-                                group=G_DESIGN)
+    aggregate_mm: str = setting(
+        "15",
+        "aggregate size: a single size (15) or a class (5-11), a diameter unless aggregate_size_is = radius",
+        "mm",
+        allowed="a size or class within 2 .. 50 mm (diameter)",
+        group=G_DESIGN,
+    )
     spray_distance_m: float = setting(1.0, "nozzle outlet to the target wall", "m", 0.1, 3.0, group=G_DESIGN)
-    contraction_angle_deg: float = setting(6.0, "the nozzle cone's half angle (the paper's contraction angle)", "deg",
-                                           1.0, 30.0, allowed="1.0 .. 30.0 deg (half angle)", group=G_DESIGN)
-    spray_angle_deg: float = setting(90.0, "angle between the jet axis and the wall", "deg", 30.0, 90.0,
-                                     group=G_DESIGN)
-    speed_m_s: float = setting(20.0, "launch speed of the mix along the axis (Table 4)", "m/s", 1.0, 100.0,
-                               group=G_DESIGN)
-    aggregate_size_is: str = setting("diameter", "how aggregate_mm is read", allowed="diameter or radius",
-                                     group=G_MIX)
-    mortar_radius_mm: tuple = setting((2.0, 3.0), "mortar ball radii, uniform between min and max", "mm",
-                                      allowed="0.5 <= min <= max <= 10 mm", group=G_MIX)
+    contraction_angle_deg: float = setting(
+        6.0,
+        "the nozzle cone's half angle (the paper's contraction angle)",
+        "deg",
+        1.0,
+        30.0,
+        allowed="1.0 .. 30.0 deg (half angle)",
+        group=G_DESIGN,
+    )
+    spray_angle_deg: float = setting(
+        90.0, "angle between the jet axis and the wall", "deg", 30.0, 90.0, group=G_DESIGN
+    )
+    speed_m_s: float = setting(
+        20.0, "launch speed of the mix along the axis (Table 4)", "m/s", 1.0, 100.0, group=G_DESIGN
+    )
+    aggregate_size_is: str = setting(
+        "diameter", "how aggregate_mm is read", allowed="diameter or radius", group=G_MIX
+    )
+    mortar_radius_mm: tuple = setting(
+        (2.0, 3.0),
+        "mortar ball radii, uniform between min and max",
+        "mm",
+        allowed="0.5 <= min <= max <= 10 mm",
+        group=G_MIX,
+    )
     mortar_fraction: float = setting(0.4, "mortar's share of the solids' volume", "", 0.0, 1.0, group=G_MIX)
-    porosity: float = setting(0.2, "the batch's porosity: the solids fill 1 - porosity of its volume", "", 0.0, 0.6,
-                              group=G_MIX)
-    mortar_density: float = setting(1500.0, "mortar ball density (Table 4)", "kg/m^3", 100.0, 10000.0, group=G_MIX)
-    aggregate_density: float = setting(2500.0, "aggregate density (Table 4)", "kg/m^3", 100.0, 10000.0, group=G_MIX)
-    local_damping: float = setting(0.7, "PFC local damping while the mix relaxes (Table 4)", "", 0.0, 0.99,
-                                   group=G_DAMP)
-    spray_local_damping: float = setting(0.0, "PFC local damping of mortar and aggregate once the jet is launched "
-                                         "(docs/physics.md §3: in flight it brakes bonded clusters)", "", 0.0, 0.99,
-                                         group=G_DAMP)
-    rest_local_damping: float = setting(0.0, "> 0: every particle carries this local damping from settle_s after "
-                                        "the arrival on (0.7 = Table 4); 0: off", "", 0.0, 0.99, group=G_DAMP)
-    deposit_local_damping: float = setting(0.7, "local damping of the deposit's (stuck) particles only, where PFC's "
-                                           "local damping is Galilean-valid: at rest on the wall (Table 4's 0.7); "
-                                           "0: off", "", 0.0, 0.99, group=G_DAMP)
-    deposit_damping_delay_s: float = setting(0.002, "... once stuck at every check for this long (a bounce is not)",
-                                             "s", 0.0, 0.1, group=G_DAMP)
-    deposit_layer_m: float = setting(0.1, "... and within this distance of the wall (a rope reaching out is not)",
-                                     "m", 0.001, 10.0, group=G_DAMP)
-    relax_cycles: int = setting(2000, "relaxation cycles (the paper's about 2000)", "cycles", 0, 100000,
-                                group=G_DAMP)
-    relax_zero_every: int = setting(25, "velocities zeroed every this many cycles while relaxing (paper: 5, at PFC's "
-                                    "time step; at ours 5 converges far slower)", "cycles", 1, 1000, group=G_DAMP)
-    relax_max_overlap: float = setting(0.05, "relaxation goes on until no overlap exceeds this share of the smaller "
-                                       "radius (at most 5 x relax_cycles)", "", 0.001, 1.0,
-                                       allowed="0.001 .. 1.0 (overlap / smaller radius)", group=G_DAMP)
-    pipe_radius_mm: float = setting(32.5, "inlet pipe radius", "mm", allowed="> outlet_radius_mm and <= 200 mm",
-                                    group=G_NOZZLE)
+    porosity: float = setting(
+        0.2, "the batch's porosity: the solids fill 1 - porosity of its volume", "", 0.0, 0.6, group=G_MIX
+    )
+    mortar_density: float = setting(
+        1500.0, "mortar ball density (Table 4)", "kg/m^3", 100.0, 10000.0, group=G_MIX
+    )
+    aggregate_density: float = setting(
+        2500.0, "aggregate density (Table 4)", "kg/m^3", 100.0, 10000.0, group=G_MIX
+    )
+    local_damping: float = setting(
+        0.7, "PFC local damping while the mix relaxes (Table 4)", "", 0.0, 0.99, group=G_DAMP
+    )
+    spray_local_damping: float = setting(
+        0.0,
+        "PFC local damping of mortar and aggregate once the jet is launched "
+        "(docs/physics.md §3: in flight it brakes bonded clusters)",
+        "",
+        0.0,
+        0.99,
+        group=G_DAMP,
+    )
+    rest_local_damping: float = setting(
+        0.0,
+        "> 0: every particle carries this local damping from settle_s after "
+        "the arrival on (0.7 = Table 4); 0: off",
+        "",
+        0.0,
+        0.99,
+        group=G_DAMP,
+    )
+    deposit_local_damping: float = setting(
+        0.7,
+        "local damping of the deposit's (stuck) particles only, where PFC's "
+        "local damping is Galilean-valid: at rest on the wall (Table 4's 0.7); "
+        "0: off",
+        "",
+        0.0,
+        0.99,
+        group=G_DAMP,
+    )
+    deposit_damping_delay_s: float = setting(
+        0.002, "... once stuck at every check for this long (a bounce is not)", "s", 0.0, 0.1, group=G_DAMP
+    )
+    deposit_layer_m: float = setting(
+        0.1,
+        "... and within this distance of the wall (a rope reaching out is not)",
+        "m",
+        0.001,
+        10.0,
+        group=G_DAMP,
+    )
+    relax_cycles: int = setting(
+        2000, "relaxation cycles (the paper's about 2000)", "cycles", 0, 100000, group=G_DAMP
+    )
+    relax_zero_every: int = setting(
+        25,
+        "velocities zeroed every this many cycles while relaxing (paper: 5, at PFC's "
+        "time step; at ours 5 converges far slower)",
+        "cycles",
+        1,
+        1000,
+        group=G_DAMP,
+    )
+    relax_max_overlap: float = setting(
+        0.05,
+        "relaxation goes on until no overlap exceeds this share of the smaller "
+        "radius (at most 5 x relax_cycles)",
+        "",
+        0.001,
+        1.0,
+        allowed="0.001 .. 1.0 (overlap / smaller radius)",
+        group=G_DAMP,
+    )
+    pipe_radius_mm: float = setting(
+        32.5, "inlet pipe radius", "mm", allowed="> outlet_radius_mm and <= 200 mm", group=G_NOZZLE
+    )
     outlet_radius_mm: float = setting(25.0, "nozzle outlet radius", "mm", 5.0, 100.0, group=G_NOZZLE)
-    batch_length_m: float = setting(0.10, "length of pipe the sprayed batch fills at the nominal porosity", "m",
-                                    0.005, 2.0, group=G_NOZZLE)
-    place_solid_fraction: float = setting(0.5, "solids' share of the pipe length the balls are placed in (random "
-                                          "balls cannot pack at 80 %)", "", 0.1, 0.8, group=G_NOZZLE)
-    bond_in_nozzle: bool = setting(False, "bonds form inside the nozzle too (by default only after the outlet)",
-                                   allowed="true or false", group=G_NOZZLE)
-    stiffness_unit: str = setting("kN/m", "how Table 6's unit-less stiffnesses are read (config.py)",
-                                  allowed="N/m, kN/m or MN/m", group=G_TABLE)
-    strength_unit: str = setting("Pa", "how Table 6's unit-less bond strengths are read", allowed="Pa, kPa or MPa",
-                                 group=G_TABLE)
-    settle_s: float = setting(0.05, "simulated time after the arrival before the rest rule is checked", "s", 0.0,
-                              5.0, group=G_RUN)
-    rest_speed_m_s: float = setting(0.5, "the deposit is at rest when its mass-weighted median speed is below this",
-                                    "m/s", 0.0, 10.0, group=G_RUN)
-    rest_com_speed_m_s: float = setting(0.05, "... and its centre of mass moves slower than this (no sliding)",
-                                        "m/s", 0.0, 10.0, group=G_RUN)
-    late_speed_m_s: float = setting(5.0, "particles flying towards the wall slower than this are not waited for "
-                                    "(late, measure.py) ...", "m/s", 0.0, 100.0,
-                                    allowed="0.0 .. 100.0 m/s (0: wait for every particle in flight)", group=G_RUN)
-    late_max_fraction: float = setting(0.05, "... while their mass is at most this share of the batch", "", 0.0, 1.0,
-                                       allowed="0.0 .. 1.0 (of the batch mass; 0: wait for every particle in flight)",
-                                       group=G_RUN)
+    batch_length_m: float = setting(
+        0.10,
+        "length of pipe the sprayed batch fills at the nominal porosity",
+        "m",
+        0.005,
+        2.0,
+        group=G_NOZZLE,
+    )
+    place_solid_fraction: float = setting(
+        0.5,
+        "solids' share of the pipe length the balls are placed in (random balls cannot pack at 80 %)",
+        "",
+        0.1,
+        0.8,
+        group=G_NOZZLE,
+    )
+    bond_in_nozzle: bool = setting(
+        False,
+        "bonds form inside the nozzle too (by default only after the outlet)",
+        allowed="true or false",
+        group=G_NOZZLE,
+    )
+    stiffness_unit: str = setting(
+        "kN/m",
+        "how Table 6's unit-less stiffnesses are read (config.py)",
+        allowed="N/m, kN/m or MN/m",
+        group=G_TABLE,
+    )
+    strength_unit: str = setting(
+        "Pa", "how Table 6's unit-less bond strengths are read", allowed="Pa, kPa or MPa", group=G_TABLE
+    )
+    settle_s: float = setting(
+        0.05, "simulated time after the arrival before the rest rule is checked", "s", 0.0, 5.0, group=G_RUN
+    )
+    rest_speed_m_s: float = setting(
+        0.5,
+        "the deposit is at rest when its mass-weighted median speed is below this",
+        "m/s",
+        0.0,
+        10.0,
+        group=G_RUN,
+    )
+    rest_com_speed_m_s: float = setting(
+        0.05, "... and its centre of mass moves slower than this (no sliding)", "m/s", 0.0, 10.0, group=G_RUN
+    )
+    late_speed_m_s: float = setting(
+        5.0,
+        "particles flying towards the wall slower than this are not waited for (late, measure.py) ...",
+        "m/s",
+        0.0,
+        100.0,
+        allowed="0.0 .. 100.0 m/s (0: wait for every particle in flight)",
+        group=G_RUN,
+    )
+    late_max_fraction: float = setting(
+        0.05,
+        "... while their mass is at most this share of the batch",
+        "",
+        0.0,
+        1.0,
+        allowed="0.0 .. 1.0 (of the batch mass; 0: wait for every particle in flight)",
+        group=G_RUN,
+    )
     max_time_s: float = setting(1.0, "simulated time at most", "s", 0.01, 100.0, group=G_RUN)
-    dt_safety: float = setting(0.5, "time step as a share of the critical estimate", "", 0.01, 1.0, group=G_RUN)
-    range_mass_fraction: float = setting(0.95, "the spray range is the diameter of the circle holding this share of "
-                                         "the deposited mass", "", 0.5, 1.0, group=G_RUN)
-    bond_strength_scale: float = setting(1.0, "x every parallel-bond tensile strength and cohesion", "", 1e-3, 1e6,
-                                         allowed="0.001 .. 1000000.0 (x Table 6 strengths)", group=G_SCALE)
-    friction_scale: float = setting(1.0, "x every friction coefficient (particle-particle and -wall)", "", 0.0, 10.0,
-                                    allowed="0.0 .. 10.0 (x Table 6 friction)", group=G_SCALE)
-    damping_scale: float = setting(1.0, "x every critical damping ratio (capped at 0.99)", "", 0.0, 1.98,
-                                   allowed="0.0 .. 1.98 (x Table 6 damping ratios; 0.5 x 1.98 = 0.99)", group=G_SCALE)
-    air_jet_speed_m_s: float = setting(0.0, "carrier air exit speed u0 (effects/air_jet.py); 0: no air jet", "m/s",
-                                       0.0, 300.0, allowed="0.0 .. 300.0 m/s (0: no air jet)", group=G_EFFECT)
-    air_jet_core_B: float = setting(5.8, "decay constant B of the air jet's centreline speed u_c = u0 B D / x "
-                                    "(Pope 2000, section 5.1)", "", 3.0, 10.0, allowed="3.0 .. 10.0 (Pope 2000: 5.8)",
-                                    group=G_EFFECT)
-    air_jet_spread: float = setting(0.094, "spreading rate S of the air jet's half width r_1/2 = S x (Pope 2000, "
-                                    "section 5.1)", "", 0.05, 0.2,
-                                    allowed="0.05 .. 0.2 (r_1/2 per distance; Pope 2000: 0.094)", group=G_EFFECT)
-    air_drag_still: bool = setting(False, "with no air jet, drag against still air", allowed="true or false",
-                                   group=G_EFFECT)
-    rolling_friction: float = setting(0.0, "rolling resistance mu_r (CDT) of the particle-particle and -wall pairs",
-                                      "", 0.0, 1.0, allowed="0.0 .. 1.0 (rolling resistance mu_r)", group=G_EFFECT)
-    cushion_wall_bond_scale: float = setting(1.0, "x mortar-wall bond strengths (bare wall against fresh layer)", "",
-                                             0.0, 100.0, allowed="0.0 .. 100.0 (x Table 6 mortar-wall bond strengths)",
-                                             group=G_EFFECT)
-    itz_bond_scale: float = setting(1.0, "x aggregate-mortar bond strengths (a weak interfacial transition zone)", "",
-                                    0.0, 100.0, allowed="0.0 .. 100.0 (x Table 6 aggregate-mortar bond strengths)",
-                                    group=G_EFFECT)
-    bond_zone_fraction: float = setting(1.0, "bonds form only in this last share of the spray distance before the "
-                                        "wall (1: anywhere past the outlet)", "", 0.01, 1.0,
-                                        allowed="0.01 .. 1.0 (share of the spray distance before the wall where bonds "
-                                                "may form; 1 = anywhere past the outlet)", group=G_EFFECT)
-    cushion_wall_damping_scale: float = setting(1.0, "x particle-wall damping ratios (capped at 0.99)", "", 0.0, 1.98,
-                                                allowed="0.0 .. 1.98 (x Table 6 particle-wall damping; 0.5 x 1.98 = "
-                                                        "0.99)", group=G_EFFECT)
-    angle_speed_coeff_per_deg: float = setting(0.0, "k of the exit speed speed_m_s (1 + k (angle - angle_ref_deg))",
-                                               "1/deg", -0.2, 0.2, allowed="-0.2 .. 0.2 per deg", group=G_EFFECT)
-    angle_ref_deg: float = setting(6.0, "contraction angle at which the exit speed is speed_m_s", "deg", 1.0, 30.0,
-                                   group=G_EFFECT)
-    angle_divergence_coeff: float = setting(0.0, "divergence half angle of the launch directions = coeff x "
-                                            "contraction angle", "", 0.0, 3.0,
-                                            allowed="0.0 .. 3.0 (divergence half angle / contraction angle)",
-                                            group=G_EFFECT)
+    dt_safety: float = setting(
+        0.5, "time step as a share of the critical estimate", "", 0.01, 1.0, group=G_RUN
+    )
+    range_mass_fraction: float = setting(
+        0.95,
+        "the spray range is the diameter of the circle holding this share of the deposited mass",
+        "",
+        0.5,
+        1.0,
+        group=G_RUN,
+    )
+    bond_strength_scale: float = setting(
+        1.0,
+        "x every parallel-bond tensile strength and cohesion",
+        "",
+        1e-3,
+        1e6,
+        allowed="0.001 .. 1000000.0 (x Table 6 strengths)",
+        group=G_SCALE,
+    )
+    friction_scale: float = setting(
+        1.0,
+        "x every friction coefficient (particle-particle and -wall)",
+        "",
+        0.0,
+        10.0,
+        allowed="0.0 .. 10.0 (x Table 6 friction)",
+        group=G_SCALE,
+    )
+    damping_scale: float = setting(
+        1.0,
+        "x every critical damping ratio (capped at 0.99)",
+        "",
+        0.0,
+        1.98,
+        allowed="0.0 .. 1.98 (x Table 6 damping ratios; 0.5 x 1.98 = 0.99)",
+        group=G_SCALE,
+    )
+    air_jet_speed_m_s: float = setting(
+        0.0,
+        "carrier air exit speed u0 (effects/air_jet.py); 0: no air jet",
+        "m/s",
+        0.0,
+        300.0,
+        allowed="0.0 .. 300.0 m/s (0: no air jet)",
+        group=G_EFFECT,
+    )
+    air_jet_core_B: float = setting(
+        5.8,
+        "decay constant B of the air jet's centreline speed u_c = u0 B D / x (Pope 2000, section 5.1)",
+        "",
+        3.0,
+        10.0,
+        allowed="3.0 .. 10.0 (Pope 2000: 5.8)",
+        group=G_EFFECT,
+    )
+    air_jet_spread: float = setting(
+        0.094,
+        "spreading rate S of the air jet's half width r_1/2 = S x (Pope 2000, section 5.1)",
+        "",
+        0.05,
+        0.2,
+        allowed="0.05 .. 0.2 (r_1/2 per distance; Pope 2000: 0.094)",
+        group=G_EFFECT,
+    )
+    air_drag_still: bool = setting(
+        False, "with no air jet, drag against still air", allowed="true or false", group=G_EFFECT
+    )
+    rolling_friction: float = setting(
+        0.0,
+        "rolling resistance mu_r (CDT) of the particle-particle and -wall pairs",
+        "",
+        0.0,
+        1.0,
+        allowed="0.0 .. 1.0 (rolling resistance mu_r)",
+        group=G_EFFECT,
+    )
+    cushion_wall_bond_scale: float = setting(
+        1.0,
+        "x mortar-wall bond strengths (bare wall against fresh layer)",
+        "",
+        0.0,
+        100.0,
+        allowed="0.0 .. 100.0 (x Table 6 mortar-wall bond strengths)",
+        group=G_EFFECT,
+    )
+    itz_bond_scale: float = setting(
+        1.0,
+        "x aggregate-mortar bond strengths (a weak interfacial transition zone)",
+        "",
+        0.0,
+        100.0,
+        allowed="0.0 .. 100.0 (x Table 6 aggregate-mortar bond strengths)",
+        group=G_EFFECT,
+    )
+    bond_zone_fraction: float = setting(
+        1.0,
+        "bonds form only in this last share of the spray distance before the "
+        "wall (1: anywhere past the outlet)",
+        "",
+        0.01,
+        1.0,
+        allowed="0.01 .. 1.0 (share of the spray distance before the wall where bonds "
+        "may form; 1 = anywhere past the outlet)",
+        group=G_EFFECT,
+    )
+    cushion_wall_damping_scale: float = setting(
+        1.0,
+        "x particle-wall damping ratios (capped at 0.99)",
+        "",
+        0.0,
+        1.98,
+        allowed="0.0 .. 1.98 (x Table 6 particle-wall damping; 0.5 x 1.98 = 0.99)",
+        group=G_EFFECT,
+    )
+    angle_speed_coeff_per_deg: float = setting(
+        0.0,
+        "k of the exit speed speed_m_s (1 + k (angle - angle_ref_deg))",
+        "1/deg",
+        -0.2,
+        0.2,
+        allowed="-0.2 .. 0.2 per deg",
+        group=G_EFFECT,
+    )
+    angle_ref_deg: float = setting(
+        6.0, "contraction angle at which the exit speed is speed_m_s", "deg", 1.0, 30.0, group=G_EFFECT
+    )
+    angle_divergence_coeff: float = setting(
+        0.0,
+        "divergence half angle of the launch directions = coeff x contraction angle",
+        "",
+        0.0,
+        3.0,
+        allowed="0.0 .. 3.0 (divergence half angle / contraction angle)",
+        group=G_EFFECT,
+    )
 
     # ----------------------------------------------------------------- derived
     @property
     def exit_speed_m_s(self) -> float:
         """Axial launch speed [m/s]: speed_m_s (1 + k (contraction angle - angle_ref_deg))."""
-        return self.speed_m_s * (1.0 + self.angle_speed_coeff_per_deg
-                                 * (self.contraction_angle_deg - self.angle_ref_deg))
+        return self.speed_m_s * (
+            1.0 + self.angle_speed_coeff_per_deg * (self.contraction_angle_deg - self.angle_ref_deg)
+        )
 
     @property
     def divergence_half_angle_deg(self) -> float:
@@ -196,22 +405,38 @@ class SprayConfig:
             md = f.metadata
             v = getattr(self, f.name)
             if md.get("lo") is not None:
-                if not (isinstance(v, (int, float)) and not isinstance(v, bool) and md["lo"] <= v <= md["hi"]):
+                if not (
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and md["lo"] <= v <= md["hi"]
+                ):
                     raise SettingError(f.name, v, _allowed(f))
             elif isinstance(f.default, bool) and not isinstance(v, bool):
                 raise SettingError(f.name, v, "true or false")
         if not (self.outlet_radius_mm < self.pipe_radius_mm <= 200.0):
-            raise SettingError("pipe_radius_mm", self.pipe_radius_mm, f"> outlet_radius_mm = {self.outlet_radius_mm} and <= 200 mm")
+            raise SettingError(
+                "pipe_radius_mm",
+                self.pipe_radius_mm,
+                f"> outlet_radius_mm = {self.outlet_radius_mm} and <= 200 mm",
+            )
         if 2 * hi / 1e3 > self.outlet_radius_mm * 2 / 1e3:
-            raise SettingError("aggregate_mm", self.aggregate_mm, f"aggregate smaller than the {2 * self.outlet_radius_mm} mm outlet")
+            raise SettingError(
+                "aggregate_mm",
+                self.aggregate_mm,
+                f"aggregate smaller than the {2 * self.outlet_radius_mm} mm outlet",
+            )
         if not (1.0 <= self.exit_speed_m_s <= 100.0):
-            raise SettingError("angle_speed_coeff_per_deg", self.angle_speed_coeff_per_deg,
-                               "a value giving an exit speed within 1 .. 100 m/s",
-                               f"gives {self.exit_speed_m_s:.4g} m/s at {self.contraction_angle_deg} deg")
+            raise SettingError(
+                "angle_speed_coeff_per_deg",
+                self.angle_speed_coeff_per_deg,
+                "a value giving an exit speed within 1 .. 100 m/s",
+                f"gives {self.exit_speed_m_s:.4g} m/s at {self.contraction_angle_deg} deg",
+            )
         if not (self.divergence_half_angle_deg <= 45.0):
-            raise SettingError("angle_divergence_coeff", self.angle_divergence_coeff,
-                               "a value giving a divergence half angle <= 45 deg",
-                               f"gives {self.divergence_half_angle_deg:.4g} deg")
+            raise SettingError(
+                "angle_divergence_coeff",
+                self.angle_divergence_coeff,
+                "a value giving a divergence half angle <= 45 deg",
+                f"gives {self.divergence_half_angle_deg:.4g} deg",
+            )
         from ..config import STIFFNESS_UNITS, STRENGTH_UNITS
 
         if self.stiffness_unit not in STIFFNESS_UNITS:
@@ -255,23 +480,46 @@ def _allowed(f) -> str:
 def settings_markdown() -> str:
     """``docs/settings.md``: every setting of :class:`SprayConfig` with its unit, allowed
     values, default and meaning, by group, and the presets."""
-    lines = ["# Scene settings", "",
-             "Every setting of the spraying scene (`SprayConfig`, `taichi_shotcrete/shotcrete/settings.py`), as "
-             "`--set key=value` takes it. Generated by `python3 -m taichi_shotcrete.shotcrete.settings_page > docs/settings.md` from the "
-             "settings' declarations, which `validate` checks too; a test keeps this page in step with the code.", ""]
+    lines = [
+        "# Scene settings",
+        "",
+        "Every setting of the spraying scene (`SprayConfig`, `taichi_shotcrete/shotcrete/settings.py`), as "
+        "`--set key=value` takes it. Generated by `python3 -m taichi_shotcrete.shotcrete.settings_page > "
+        "docs/settings.md` from the "
+        "settings' declarations, which `validate` checks too; a test keeps this page in step with the code.",
+        "",
+    ]
     group = None
     for f in fields(SprayConfig):
         md = f.metadata
         if md["group"] != group:
             group = md["group"]
-            lines += ([""] if lines[-1] else []) + [f"## {group[0].upper()}{group[1:]}", "", "| setting | unit | allowed | default | meaning |",
-                      "|---|---|---|---|---|"]
+            lines += ([""] if lines[-1] else []) + [
+                f"## {group[0].upper()}{group[1:]}",
+                "",
+                "| setting | unit | allowed | default | meaning |",
+                "|---|---|---|---|---|",
+            ]
         d = f.default
-        shown = ("true" if d else "false") if isinstance(d, bool) else ",".join(f"{x:g}" for x in d) \
-            if isinstance(d, tuple) else f"{d:g}" if isinstance(d, float) else str(d)
+        shown = (
+            ("true" if d else "false")
+            if isinstance(d, bool)
+            else ",".join(f"{x:g}" for x in d)
+            if isinstance(d, tuple)
+            else f"{d:g}"
+            if isinstance(d, float)
+            else str(d)
+        )
         lines.append(f"| `{f.name}` | {md['unit'] or '-'} | {_allowed(f)} | `{shown}` | {md['doc']} |")
-    lines += ["", "## Presets", "", "`--quick` selects the quick preset (tests and first tries); without it the "
-              "default preset runs.", "", "| preset | settings changed from the defaults |", "|---|---|"]
+    lines += [
+        "",
+        "## Presets",
+        "",
+        "`--quick` selects the quick preset (tests and first tries); without it the default preset runs.",
+        "",
+        "| preset | settings changed from the defaults |",
+        "|---|---|",
+    ]
     for name, ch in PRESETS.items():
         lines.append(f"| `{name}` | " + (", ".join(f"`{k}={v}`" for k, v in ch.items()) or "none") + " |")
     return "\n".join(lines) + "\n"
@@ -314,8 +562,13 @@ PRESETS = {
     # what results are quoted at
     "default": {},
     # small batch for tests and first tries: the 8 quick field groups x 2 seeds in minutes
-    "quick": {"batch_length_m": 0.025, "relax_cycles": 1500, "settle_s": 0.02, "dt_safety": 0.5,
-              "max_time_s": 0.5},
+    "quick": {
+        "batch_length_m": 0.025,
+        "relax_cycles": 1500,
+        "settle_s": 0.02,
+        "dt_safety": 0.5,
+        "max_time_s": 0.5,
+    },
 }
 
 

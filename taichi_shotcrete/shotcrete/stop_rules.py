@@ -10,8 +10,13 @@ import numpy as np
 from .settings import SprayConfig
 
 
-def arrived(mass: np.ndarray, in_flight: np.ndarray, vx: np.ndarray, c: SprayConfig,
-            in_nozzle: np.ndarray | None = None) -> bool:
+def arrived(
+    mass: np.ndarray,
+    in_flight: np.ndarray,
+    vx: np.ndarray,
+    c: SprayConfig,
+    in_nozzle: np.ndarray | None = None,
+) -> bool:
     """Has the batch arrived?  True when the particles flying towards the wall at
     ``late_speed_m_s`` or faster hold under 0.5 % of the batch mass and the slower ones at most
     ``late_max_fraction`` of it.  Material still in the nozzle (``in_nozzle``) counts as slow

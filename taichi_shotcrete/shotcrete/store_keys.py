@@ -21,22 +21,31 @@ ADDED_SETTINGS_OFF = {"itz_bond_scale": 1.0}
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
 #: then they are left out of the key, so changing them does not orphan the stored runs.
-INERT_WHILE = {"deposit_damping_delay_s": ("deposit_local_damping", 0.0),
-               "deposit_layer_m": ("deposit_local_damping", 0.0)}
+INERT_WHILE = {
+    "deposit_damping_delay_s": ("deposit_local_damping", 0.0),
+    "deposit_layer_m": ("deposit_local_damping", 0.0),
+}
 
 #: Settings that do nothing while the other settings are so that ``test(cfg)`` holds
 #: (``{setting: (off value, test)}``): then the key holds their off value, so the run is the
 #: stored run without them.  The angle coupling's exit speed, speed_m_s (1 + k (angle -
 #: angle_ref_deg)), is speed_m_s exactly at the reference angle, whatever k is.
-OFF_WHEN = {"angle_speed_coeff_per_deg":
-            (0.0, lambda cfg: cfg.get("contraction_angle_deg") == cfg.get("angle_ref_deg"))}
+OFF_WHEN = {
+    "angle_speed_coeff_per_deg": (
+        0.0,
+        lambda cfg: cfg.get("contraction_angle_deg") == cfg.get("angle_ref_deg"),
+    )
+}
 
 
 def key_settings(cfg: dict) -> dict:
     """The settings that enter a run's store key: those that can change its result."""
-    out = {k: v for k, v in cfg.items()
-           if not (k in ADDED_SETTINGS_OFF and v == ADDED_SETTINGS_OFF[k])
-           and not (k in INERT_WHILE and cfg.get(INERT_WHILE[k][0]) == INERT_WHILE[k][1])}
+    out = {
+        k: v
+        for k, v in cfg.items()
+        if not (k in ADDED_SETTINGS_OFF and v == ADDED_SETTINGS_OFF[k])
+        and not (k in INERT_WHILE and cfg.get(INERT_WHILE[k][0]) == INERT_WHILE[k][1])
+    }
     for k, (off, test) in OFF_WHEN.items():
         if k in out and test(cfg):
             out[k] = off

@@ -6,16 +6,33 @@
 pass/fail.
 """
 
-
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
-from .bonds import (case_bond_bend, case_bond_contact, case_bond_freq, case_bond_shear, case_bond_shear_compressed,
-                    case_bond_tension, case_bond_twist, case_bond_wall)
+from .bonds import (
+    case_bond_bend,
+    case_bond_contact,
+    case_bond_freq,
+    case_bond_shear,
+    case_bond_shear_compressed,
+    case_bond_tension,
+    case_bond_twist,
+    case_bond_wall,
+)
 from .common import CaseResult, duration_closed_form, restitution_closed_form
-from .contact import (case_cone_inside, case_coulomb, case_duration_pp, case_duration_wall, case_energy,
-                      case_momentum, case_plane_tilted, case_restitution_pp, case_restitution_wall, case_rolling)
+from .contact import (
+    case_cone_inside,
+    case_coulomb,
+    case_duration_pp,
+    case_duration_wall,
+    case_energy,
+    case_momentum,
+    case_plane_tilted,
+    case_restitution_pp,
+    case_restitution_wall,
+    case_rolling,
+)
 from .grid import case_grid_mono, case_grid_poly12
 
 #: every case by name, in the order ``shotcrete verify`` runs them
@@ -58,4 +75,12 @@ def check_names(names: list[str] | None) -> list[str]:
 def run_cases(names: list[str] | None = None) -> list[CaseResult]:
     return [CASES[n]() for n in check_names(names)]
 
-__all__ = ["CASES", "CaseResult", "check_names", "duration_closed_form", "restitution_closed_form", "run_cases"]
+
+__all__ = [
+    "CASES",
+    "CaseResult",
+    "check_names",
+    "duration_closed_form",
+    "restitution_closed_form",
+    "run_cases",
+]

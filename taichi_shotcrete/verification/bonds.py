@@ -12,7 +12,6 @@ from ..materials import LinearContact, Material, MaterialTable
 from ..walls import Plane
 from .common import KN, RHO, CaseResult, R, _result, _sim
 
-
 # ---------------------------------------------------------------- parallel bonds
 KB = 1e10  # bond stiffness [Pa/m]
 
@@ -23,15 +22,25 @@ TEN = 1e6  # tensile strength [Pa]
 COH = 1e6  # cohesion [Pa]
 
 
-def _bond_table(fa_deg: float = 0.0, kn_contact: float = KN, local_damping: float = 0.0,
-                ten: float = TEN, coh: float = COH):
+def _bond_table(
+    fa_deg: float = 0.0,
+    kn_contact: float = KN,
+    local_damping: float = 0.0,
+    ten: float = TEN,
+    coh: float = COH,
+):
     from ..materials import ParallelBond
 
     mats = [Material("mortar", RHO, local_damping), Material("wall", RHO), Material("aggregate", 2500.0)]
     t = MaterialTable(mats)
     c = LinearContact(kn=kn_contact, ks=kn_contact * 2 / 7, mu=0.3, beta=0.3)
-    for a, b in (("mortar", "mortar"), ("mortar", "wall"), ("aggregate", "aggregate"),
-                 ("aggregate", "wall"), ("aggregate", "mortar")):
+    for a, b in (
+        ("mortar", "mortar"),
+        ("mortar", "wall"),
+        ("aggregate", "aggregate"),
+        ("aggregate", "wall"),
+        ("aggregate", "mortar"),
+    ):
         t.set_pair(a, b, c)
     pb = ParallelBond(kn=KB, ks=KB, ten=ten, coh=coh, fa_deg=fa_deg, lam=1.0, mcf=1.0)
     t.set_bond("mortar", "mortar", pb)
@@ -53,8 +62,12 @@ def _load_until_break(sim, max_steps: int):
     for k in range(max_steps):
         if int(sim.bond_store.status[0, 0]) != 1:  # particle 0 owns the pair's only bond
             return last, k
-        last = {"fn": float(sim.bond_store.fn[0, 0]), "fs": np.array(sim.bond_store.fs[0, 0].to_numpy()),
-                "mt": float(sim.bond_store.mt[0, 0]), "mb": np.array(sim.bond_store.mb[0, 0].to_numpy())}
+        last = {
+            "fn": float(sim.bond_store.fn[0, 0]),
+            "fs": np.array(sim.bond_store.fs[0, 0].to_numpy()),
+            "mt": float(sim.bond_store.mt[0, 0]),
+            "mb": np.array(sim.bond_store.mb[0, 0].to_numpy()),
+        }
         sim.step(1)
     return last, max_steps
 
@@ -74,9 +87,15 @@ def case_bond_tension() -> CaseResult:
     peak = -float(last["fn"])
     step_inc = KB * area * udot * dt
     c = sim.bond_counts()
-    res = _result("bond_tension", peak, TEN * area, step_inc / (TEN * area),
-                  "bonded pair pulled apart: tensile force at break vs sigma_c A [N] "
-                  "(tolerance: one step's increment)", elastic_rel_error=elastic_err, counts=c)
+    res = _result(
+        "bond_tension",
+        peak,
+        TEN * area,
+        step_inc / (TEN * area),
+        "bonded pair pulled apart: tensile force at break vs sigma_c A [N] (tolerance: one step's increment)",
+        elastic_rel_error=elastic_err,
+        counts=c,
+    )
     res.passed = res.passed and elastic_err < 1e-6 and c["broken_tension"] == 1
     return res
 
@@ -95,8 +114,15 @@ def case_bond_shear() -> CaseResult:
     last, _ = _load_until_break(sim, 4 * half)
     tau = float(np.linalg.norm(last["fs"])) / area
     c = sim.bond_counts()
-    res = _result("bond_shear", tau, COH, 0.01, "bonded pair sheared: shear stress at break vs "
-                  "cohesion [Pa]", elastic_rel_error=elastic_err, counts=c)
+    res = _result(
+        "bond_shear",
+        tau,
+        COH,
+        0.01,
+        "bonded pair sheared: shear stress at break vs cohesion [Pa]",
+        elastic_rel_error=elastic_err,
+        counts=c,
+    )
     res.passed = res.passed and elastic_err < 1e-3 and c["broken_shear"] == 1
     return res
 
@@ -116,9 +142,15 @@ def case_bond_shear_compressed() -> CaseResult:
     sigma = -float(last["fn"]) / area  # tension positive: negative here
     expected = COH - sigma * math.tan(math.radians(fa))
     c = sim.bond_counts()
-    res = _result("bond_shear_compressed", tau, expected, 0.01,
-                  "bonded pair pressed then sheared (phi = 30 deg): shear stress at break vs "
-                  "c - sigma tan(phi) [Pa]", sigma=sigma, counts=c)
+    res = _result(
+        "bond_shear_compressed",
+        tau,
+        expected,
+        0.01,
+        "bonded pair pressed then sheared (phi = 30 deg): shear stress at break vs c - sigma tan(phi) [Pa]",
+        sigma=sigma,
+        counts=c,
+    )
     res.passed = res.passed and sigma < -0.2 * COH and c["broken_shear"] == 1
     return res
 
@@ -140,9 +172,15 @@ def case_bond_bend() -> CaseResult:
     last, _ = _load_until_break(sim, 4 * half)
     mb_break = float(np.linalg.norm(last["mb"]))
     c = sim.bond_counts()
-    res = _result("bond_bend", mb_break, TEN * inertia / R, 0.001,
-                  "bonded pair bent: bending moment at break vs sigma_c I / R [N m]",
-                  elastic_rel_error=elastic_err, counts=c)
+    res = _result(
+        "bond_bend",
+        mb_break,
+        TEN * inertia / R,
+        0.001,
+        "bonded pair bent: bending moment at break vs sigma_c I / R [N m]",
+        elastic_rel_error=elastic_err,
+        counts=c,
+    )
     res.passed = res.passed and elastic_err < 1e-6 and c["broken_tension"] == 1
     return res
 
@@ -163,9 +201,15 @@ def case_bond_twist() -> CaseResult:
     last, _ = _load_until_break(sim, 4 * half)
     mt_break = abs(float(last["mt"]))
     c = sim.bond_counts()
-    res = _result("bond_twist", mt_break, COH * polar / R, 0.001,
-                  "bonded pair twisted: twisting moment at break vs c J / R [N m]",
-                  elastic_rel_error=elastic_err, counts=c)
+    res = _result(
+        "bond_twist",
+        mt_break,
+        COH * polar / R,
+        0.001,
+        "bonded pair twisted: twisting moment at break vs c J / R [N m]",
+        elastic_rel_error=elastic_err,
+        counts=c,
+    )
     res.passed = res.passed and elastic_err < 1e-6 and c["broken_shear"] == 1
     return res
 
@@ -191,9 +235,15 @@ def case_bond_freq() -> CaseResult:
     up = np.flatnonzero((sep[:-1] < 0) & (sep[1:] >= 0))
     tc = t[up] - sep[up] * (t[up + 1] - t[up]) / (sep[up + 1] - sep[up])
     measured = float(np.diff(tc).mean())
-    return _result("bond_freq", measured, period, 0.01,
-                   "free bonded pair: period of axial vibration vs 2 pi sqrt(m_c / (kn_bar A)) [s]",
-                   periods=len(tc) - 1, amplitude=float(np.abs(sep).max()))
+    return _result(
+        "bond_freq",
+        measured,
+        period,
+        0.01,
+        "free bonded pair: period of axial vibration vs 2 pi sqrt(m_c / (kn_bar A)) [s]",
+        periods=len(tc) - 1,
+        amplitude=float(np.abs(sep).max()),
+    )
 
 
 def case_bond_wall() -> CaseResult:
@@ -220,9 +270,14 @@ def case_bond_wall() -> CaseResult:
         if sim.bond_counts()["broken_tension"]:
             g_break = g
             break
-    res = _result("bond_wall", g_break or float("inf"), g_c, 0.02,
-                  "ball bonded under a ceiling, gravity ramped: gravity at pull-off vs "
-                  "sigma_c A / m [m/s^2]", held_ratio=held)
+    res = _result(
+        "bond_wall",
+        g_break or float("inf"),
+        g_c,
+        0.02,
+        "ball bonded under a ceiling, gravity ramped: gravity at pull-off vs sigma_c A / m [m/s^2]",
+        held_ratio=held,
+    )
     res.passed = res.passed and abs(held - 1) < 1e-3
     return res
 
@@ -233,14 +288,25 @@ def case_bond_contact() -> CaseResult:
     sim = _sim(_bond_table(ten=2e3, coh=2e3), capacity=4, dt=2e-7, max_bonds=2)
     sim.add_wall(Plane((0, 0, 0), (0, 0, 1), "wall"))
     sim.add_particles([[0, 0, R + 1e-5]], R, "mortar", v=[[0, 0, -1.0]])
-    sim.add_particles([[0.02 - R - 1e-5, 0, 0.02], [0.02 + R + 1e-5, 0, 0.02]], R, "aggregate",
-                      v=[[1.0, 0, 0], [-1.0, 0, 0]])
+    sim.add_particles(
+        [[0.02 - R - 1e-5, 0, 0.02], [0.02 + R + 1e-5, 0, 0.02]],
+        R,
+        "aggregate",
+        v=[[1.0, 0, 0], [-1.0, 0, 0]],
+    )
     sim.step(3000)
     c = sim.bond_counts()
     vz = float(sim.state.v[0][2])
     measured = c["formed"] + c["broken_tension"] + c["broken_shear"]
-    res = _result("bond_contact", measured, 2, 0, "ball hits a wall: bonds formed + broken "
-                  "(expect 1 + 1); colliding aggregate balls form none", relative=False,
-                  counts=c, rebound_vz=vz)
+    res = _result(
+        "bond_contact",
+        measured,
+        2,
+        0,
+        "ball hits a wall: bonds formed + broken (expect 1 + 1); colliding aggregate balls form none",
+        relative=False,
+        counts=c,
+        rebound_vz=vz,
+    )
     res.passed = res.passed and c["formed"] == 1 and vz > 0
     return res

@@ -9,7 +9,6 @@ from dataclasses import asdict, dataclass, field
 from .. import runtime
 from ..materials import LinearContact, Material, MaterialTable
 
-
 R = 2.5e-3  # [m] ball radius used by the single-contact cases
 
 
@@ -39,8 +38,9 @@ def _result(name, measured, expected, tol, description, relative=True, **details
         err = abs(measured - expected) / abs(expected)
     else:
         err = abs(measured - expected)
-    return CaseResult(name, float(measured), float(expected), float(err), float(tol),
-                      bool(err <= tol), description, details)
+    return CaseResult(
+        name, float(measured), float(expected), float(err), float(tol), bool(err <= tol), description, details
+    )
 
 
 def _table(contact: LinearContact, wall: LinearContact | None = None) -> MaterialTable:

@@ -10,7 +10,17 @@ import numpy as np
 
 from ..materials import LinearContact
 from ..walls import Cone, Plane
-from .common import KN, RHO, CaseResult, R, _result, _sim, _table, duration_closed_form, restitution_closed_form
+from .common import (
+    KN,
+    RHO,
+    CaseResult,
+    R,
+    _result,
+    _sim,
+    _table,
+    duration_closed_form,
+    restitution_closed_form,
+)
 
 
 # ---------------------------------------------------------------- impacts
@@ -20,8 +30,7 @@ def _pair_impact(beta: float = 0.3, v0: float = 1.0):
     tc = duration_closed_form(KN, m / 2, beta)
     sim = _sim(table, dt=tc / 2000)
     gap0 = 2e-6
-    sim.add_particles([[-R - gap0, 0, 0], [R + gap0, 0, 0]], R, "ball",
-                      v=[[v0 / 2, 0, 0], [-v0 / 2, 0, 0]])
+    sim.add_particles([[-R - gap0, 0, 0], [R + gap0, 0, 0]], R, "ball", v=[[v0 / 2, 0, 0], [-v0 / 2, 0, 0]])
     steps_in = 0
     for _ in range(8000):
         sim.step(1)
@@ -38,16 +47,27 @@ def _pair_impact(beta: float = 0.3, v0: float = 1.0):
 def case_restitution_pp() -> CaseResult:
     beta = 0.3
     e, _, _ = _pair_impact(beta)
-    return _result("restitution_pp", e, restitution_closed_form(beta), 0.01,
-                   "two-sphere head-on impact: coefficient of restitution vs exp(-beta pi/sqrt(1-beta^2))",
-                   beta=beta)
+    return _result(
+        "restitution_pp",
+        e,
+        restitution_closed_form(beta),
+        0.01,
+        "two-sphere head-on impact: coefficient of restitution vs exp(-beta pi/sqrt(1-beta^2))",
+        beta=beta,
+    )
 
 
 def case_duration_pp() -> CaseResult:
     beta = 0.3
     _, t, tc = _pair_impact(beta)
-    return _result("duration_pp", t, tc, 0.01,
-                   "two-sphere head-on impact: contact duration vs pi/(omega_0 sqrt(1-beta^2))", beta=beta)
+    return _result(
+        "duration_pp",
+        t,
+        tc,
+        0.01,
+        "two-sphere head-on impact: contact duration vs pi/(omega_0 sqrt(1-beta^2))",
+        beta=beta,
+    )
 
 
 def _wall_impact(wall, x0, v0, beta=0.3, mu=0.0, steps=20000):
@@ -72,15 +92,27 @@ def _wall_impact(wall, x0, v0, beta=0.3, mu=0.0, steps=20000):
 def case_restitution_wall() -> CaseResult:
     beta = 0.3
     v, _, _, _ = _wall_impact(Plane((0, 0, 0), (0, 0, 1), "wall"), (0, 0, R + 2e-6), (0, 0, -1.0), beta)
-    return _result("restitution_wall", v[2] / 1.0, restitution_closed_form(beta), 0.01,
-                   "sphere-plane normal impact: restitution vs closed form (m_c = m)", beta=beta)
+    return _result(
+        "restitution_wall",
+        v[2] / 1.0,
+        restitution_closed_form(beta),
+        0.01,
+        "sphere-plane normal impact: restitution vs closed form (m_c = m)",
+        beta=beta,
+    )
 
 
 def case_duration_wall() -> CaseResult:
     beta = 0.3
     _, n_in, dt, tc = _wall_impact(Plane((0, 0, 0), (0, 0, 1), "wall"), (0, 0, R + 2e-6), (0, 0, -1.0), beta)
-    return _result("duration_wall", n_in * dt, tc, 0.01,
-                   "sphere-plane normal impact: contact duration vs closed form (m_c = m)", beta=beta)
+    return _result(
+        "duration_wall",
+        n_in * dt,
+        tc,
+        0.01,
+        "sphere-plane normal impact: contact duration vs closed form (m_c = m)",
+        beta=beta,
+    )
 
 
 def _reflection_angle(v_out, n_out, t_hat) -> float:
@@ -98,9 +130,14 @@ def case_plane_tilted() -> CaseResult:
     v, _, _, _ = _wall_impact(Plane((0, 0, 0), tuple(n), "wall"), tuple((R + 2e-6) * n), tuple(v0), beta)
     measured = _reflection_angle(v, n, t)
     expected = math.degrees(math.atan2(0.7, e * 1.0))
-    return _result("plane_tilted", measured, expected, 0.01,
-                   "oblique frictionless impact on a 30 deg plane: outgoing angle from the normal [deg]",
-                   v_out=v.tolist())
+    return _result(
+        "plane_tilted",
+        measured,
+        expected,
+        0.01,
+        "oblique frictionless impact on a 30 deg plane: outgoing angle from the normal [deg]",
+        v_out=v.tolist(),
+    )
 
 
 def case_cone_inside() -> CaseResult:
@@ -123,10 +160,16 @@ def case_cone_inside() -> CaseResult:
     v, _, _, _ = _wall_impact(cone, tuple(x0), tuple(v0), beta)
     measured = _reflection_angle(v, n3, t3)
     expected = math.degrees(math.atan2(float(v0 @ t3), -e * float(v0 @ n3)))
-    return _result("cone_inside", measured, expected, 0.01,
-                   "radial frictionless impact on the inside of a 5.7 deg (half angle) cone: "
-                   "outgoing angle from the local normal [deg]", half_angle_deg=cone.half_angle_deg,
-                   v_out=v.tolist())
+    return _result(
+        "cone_inside",
+        measured,
+        expected,
+        0.01,
+        "radial frictionless impact on the inside of a 5.7 deg (half angle) cone: "
+        "outgoing angle from the local normal [deg]",
+        half_angle_deg=cone.half_angle_deg,
+        v_out=v.tolist(),
+    )
 
 
 # ---------------------------------------------------------------- invariants
@@ -151,18 +194,27 @@ def case_momentum() -> CaseResult:
     p0, L0 = sim.momentum()
     s = sim.state.snapshot()
     p_scale = float((s["m"] * np.linalg.norm(s["v"], axis=1)).sum())
-    L_scale = float((s["m"] * np.linalg.norm(np.cross(s["x"], s["v"]), axis=1)).sum()
-                    + (s["inertia"] * np.linalg.norm(s["w"], axis=1)).sum())
+    L_scale = float(
+        (s["m"] * np.linalg.norm(np.cross(s["x"], s["v"]), axis=1)).sum()
+        + (s["inertia"] * np.linalg.norm(s["w"], axis=1)).sum()
+    )
     seen = 0
     for _ in range(30):
         sim.step(100)
         seen += sim.contacts()[0]
     p1, L1 = sim.momentum()
     err = max(np.linalg.norm(p1 - p0) / p_scale, np.linalg.norm(L1 - L0) / L_scale)
-    return _result("momentum", err, 0.0, 1e-9,
-                   "40 spinning spheres colliding with friction and dashpots, no walls/gravity/local "
-                   "damping: relative change of total linear and angular momentum (f64)",
-                   relative=False, neighbour_builds=sim.nbr.builds, contacts_sampled=seen)
+    return _result(
+        "momentum",
+        err,
+        0.0,
+        1e-9,
+        "40 spinning spheres colliding with friction and dashpots, no walls/gravity/local "
+        "damping: relative change of total linear and angular momentum (f64)",
+        relative=False,
+        neighbour_builds=sim.nbr.builds,
+        contacts_sampled=seen,
+    )
 
 
 def case_energy() -> CaseResult:
@@ -170,8 +222,13 @@ def case_energy() -> CaseResult:
     table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=10.0, beta=0.0))
     sim = _sim(table, dt=5e-8)
     dx = 0.5 * math.sqrt((2 * R) ** 2 - (1.2 * R) ** 2) + 1e-6
-    sim.add_particles([[-dx, -0.6 * R, 0], [dx, 0.6 * R, 0]], R, "ball",
-                      v=[[0.5, 0, 0], [-0.5, 0, 0]], w=[[0, 0, 100.0], [0, 50.0, 0]])
+    sim.add_particles(
+        [[-dx, -0.6 * R, 0], [dx, 0.6 * R, 0]],
+        R,
+        "ball",
+        v=[[0.5, 0, 0], [-0.5, 0, 0]],
+        w=[[0, 0, 100.0], [0, 50.0, 0]],
+    )
     e0 = sim.energy()["total"]
     steps_in = 0
     for _ in range(200):
@@ -181,9 +238,15 @@ def case_energy() -> CaseResult:
         if steps_in and not pp:
             break
     e1 = sim.energy()["total"]
-    return _result("energy", e1, e0, 0.005,
-                   "oblique collision of spinning spheres, no damping, no sliding: kinetic energy "
-                   "after vs before [J]", contact_steps=steps_in, contacts_at_end=pp)
+    return _result(
+        "energy",
+        e1,
+        e0,
+        0.005,
+        "oblique collision of spinning spheres, no damping, no sliding: kinetic energy after vs before [J]",
+        contact_steps=steps_in,
+        contacts_at_end=pp,
+    )
 
 
 def case_rolling() -> CaseResult:
@@ -202,9 +265,15 @@ def case_rolling() -> CaseResult:
     sim.run(until=2.0 * t_roll)
     v = float(sim.state.v.to_numpy()[0, 0])
     w = float(sim.state.w.to_numpy()[0, 1])
-    return _result("rolling", v, 5 / 7 * v0, 0.02,
-                   "sphere sliding on a plane with friction: final speed vs 5/7 v0 [m/s]",
-                   omega_r=w * R, t_roll=t_roll)
+    return _result(
+        "rolling",
+        v,
+        5 / 7 * v0,
+        0.02,
+        "sphere sliding on a plane with friction: final speed vs 5/7 v0 [m/s]",
+        omega_r=w * R,
+        t_roll=t_roll,
+    )
 
 
 def case_coulomb() -> CaseResult:
@@ -228,6 +297,12 @@ def case_coulomb() -> CaseResult:
         if fn_lin > 0:
             ratios.append(math.hypot(f[0], f[1]) / (mu * fn_lin))
     ratios = np.array(ratios)
-    return _result("coulomb", float(ratios.max()), 1.0, 1e-6,
-                   "sphere sliding on a plane: max |F_s| / (mu F_n) over the sliding phase",
-                   mean_ratio=float(ratios.mean()), steps=len(ratios))
+    return _result(
+        "coulomb",
+        float(ratios.max()),
+        1.0,
+        1e-6,
+        "sphere sliding on a plane: max |F_s| / (mu F_n) over the sliding phase",
+        mean_ratio=float(ratios.mean()),
+        steps=len(ratios),
+    )

@@ -3,7 +3,6 @@ force, monodisperse and at radius ratio 12."""
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from .. import runtime
@@ -12,8 +11,9 @@ from .common import KN, CaseResult, _result, _sim, _table
 
 
 # ---------------------------------------------------------------- neighbour search
-def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int,
-               serial: bool | None = None) -> CaseResult:
+def _grid_case(
+    name: str, ratio: float, n_small: int, n_large: int, seed: int, serial: bool | None = None
+) -> CaseResult:
     from ..neighbor.brute import brute_force_pairs
 
     rng = np.random.default_rng(seed)
@@ -47,12 +47,23 @@ def _grid_case(name: str, ratio: float, n_small: int, n_large: int, seed: int,
     bad1, pairs1 = mismatches()
     # move everything and rebuild: cells left by the first build must not leak into the second
     x2 = np.clip(x + rng.uniform(-4e-3, 4e-3, x.shape), lo, hi)
-    sim.state.x.from_numpy(np.vstack([x2, np.zeros((sim.state.capacity - len(r), 3))]).astype(runtime.np_real()))
+    sim.state.x.from_numpy(
+        np.vstack([x2, np.zeros((sim.state.capacity - len(r), 3))]).astype(runtime.np_real())
+    )
     sim._build()
     bad2, pairs2 = mismatches()
-    return _result(name, bad1 + bad2, 0, 0, f"dense grid vs brute force, {len(r)} spheres, radius ratio "
-                   f"{r.max() / r.min():.1f}, two builds: pairs missing, extra or repeated", relative=False,
-                   pairs=[pairs1, pairs2], two_level=sim.nbr.two_level, removed=sim.removed_count)
+    return _result(
+        name,
+        bad1 + bad2,
+        0,
+        0,
+        f"dense grid vs brute force, {len(r)} spheres, radius ratio "
+        f"{r.max() / r.min():.1f}, two builds: pairs missing, extra or repeated",
+        relative=False,
+        pairs=[pairs1, pairs2],
+        two_level=sim.nbr.two_level,
+        removed=sim.removed_count,
+    )
 
 
 def case_grid_mono() -> CaseResult:

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from taichi_shotcrete.errors import SettingError
+from taichi_shotcrete.batch.field import read_groups
 from taichi_shotcrete.calibration.baselines import paper_mae, regression_mae
 from taichi_shotcrete.calibration.calibrate import calibrate
 from taichi_shotcrete.calibration.surrogate import Param, Surrogate, parse_param
-from taichi_shotcrete.batch.field import read_groups
+from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete.settings import preset
 
 HEADER = "group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"
@@ -35,8 +35,16 @@ def test_data_validation_names_line_and_column(tmp_path):
     with pytest.raises(SettingError, match="group number not used before"):
         read_groups(_csv(tmp_path, "1,15,0.6,6,225,12\n1,5,0.6,6,225,12\n"))
     rows = read_groups(_csv(tmp_path, "1,15,0.6,6,225,12\n"))
-    assert rows == [{"group": 1, "aggregate_mm": 15.0, "spray_distance_m": 0.6, "contraction_angle_deg": 6.0,
-                     "spray_range_mm": 225.0, "rebound_pct": 12.0}]
+    assert rows == [
+        {
+            "group": 1,
+            "aggregate_mm": 15.0,
+            "spray_distance_m": 0.6,
+            "contraction_angle_deg": 6.0,
+            "spray_range_mm": 225.0,
+            "rebound_pct": 12.0,
+        }
+    ]
 
 
 def test_baselines_on_the_field_data():
@@ -64,8 +72,14 @@ def test_baselines_on_the_field_data():
 def test_param_parsing_errors():
     assert parse_param("bond_strength_scale=3:1000") == Param("bond_strength_scale", 3.0, 1000.0, True)
     assert parse_param("friction_scale=0.5:2:lin").log is False
-    for bad in ("bond_strength_scale", "bond_strength_scale=3", "bond_strength_scale=9:3", "nosuch=1:2",
-                "bond_strength_scale=0:10:log", "aggregate_mm=5:10"):
+    for bad in (
+        "bond_strength_scale",
+        "bond_strength_scale=3",
+        "bond_strength_scale=9:3",
+        "nosuch=1:2",
+        "bond_strength_scale=0:10:log",
+        "aggregate_mm=5:10",
+    ):
         with pytest.raises(SettingError):
             parse_param(bad)
 
@@ -79,7 +93,6 @@ def test_surrogate_reproduces_a_smooth_function():
     assert np.abs(s(q) - f(q)).max() < 0.35  # 4 % of the range of f from 16 random points
 
 
-
 def test_surrogate_clips_its_extrapolation_to_the_outputs_range():
     # a steep fall towards 0 %: the linear tail of the spline goes below zero beyond the points
     u = np.array([[0.0, 0.0], [0.3, 0.0], [0.0, 0.3], [0.3, 0.3]])
@@ -90,6 +103,7 @@ def test_surrogate_clips_its_extrapolation_to_the_outputs_range():
     assert bounded(far)[0] == 0.0
     inside = np.array([[0.15, 0.15]])
     assert bounded(inside)[0] == pytest.approx(free(inside)[0])  # inside the range: untouched
+
 
 # a closed-form stand-in for the spraying run: rebound falls with bond strength and rises
 # with distance; the range grows with friction and size; seeds add +-0.2 pp / 2 mm noise
@@ -110,14 +124,23 @@ def test_calibration_recovers_known_parameters(tmp_path):
     rows = []
     base = preset("quick")
     for k, (a, d, ang) in enumerate(design, start=1):
-        cfg = base.with_settings({"aggregate_mm": str(a), "spray_distance_m": d, "contraction_angle_deg": ang}
-                                 | truth).as_dict()
+        cfg = base.with_settings(
+            {"aggregate_mm": str(a), "spray_distance_m": d, "contraction_angle_deg": ang} | truth
+        ).as_dict()
         r = [fake_run(cfg, s, "cpu") for s in (101, 102, 103)]
-        rows.append({"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
-                     "rebound_pct": float(np.mean([x["rebound_pct"] for x in r])),
-                     "spray_range_mm": float(np.mean([x["spray_range_mm"] for x in r]))})
-    rep = calibrate(rows, base, tmp_path, points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None,
-                    fn=fake_run)
+        rows.append(
+            {
+                "group": k,
+                "aggregate_mm": float(a),
+                "spray_distance_m": d,
+                "contraction_angle_deg": float(ang),
+                "rebound_pct": float(np.mean([x["rebound_pct"] for x in r])),
+                "spray_range_mm": float(np.mean([x["spray_range_mm"] for x in r])),
+            }
+        )
+    rep = calibrate(
+        rows, base, tmp_path, points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None, fn=fake_run
+    )
     assert rep["fitted"]["bond_strength_scale"] == pytest.approx(20.0, rel=0.15)
     assert rep["fitted"]["friction_scale"] == pytest.approx(1.5, rel=0.1)
     assert rep["in_sample_mae_rebound_pp"] < 0.4
@@ -126,8 +149,13 @@ def test_calibration_recovers_known_parameters(tmp_path):
     assert rep["loo_mae_range_mm"] < 6.0
     assert rep["paper"] is None  # these are not the paper's groups
     on_disk = json.loads((tmp_path / "report.json").read_text())
-    for key in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp", "loo_mae_range_mm",
-                "groups"):
+    for key in (
+        "in_sample_mae_rebound_pp",
+        "in_sample_mae_range_mm",
+        "loo_mae_rebound_pp",
+        "loo_mae_range_mm",
+        "groups",
+    ):
         assert key in on_disk
     assert len(on_disk["groups"]) == len(rows)
     assert (tmp_path / "fitted.toml").read_text().count("=") == 2
@@ -139,8 +167,9 @@ def test_calibration_recovers_known_parameters(tmp_path):
         calls.append(seed)
         return fake_run(cfg, seed, arch)
 
-    rep2 = calibrate(rows, base, tmp_path, points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None,
-                     fn=counting)
+    rep2 = calibrate(
+        rows, base, tmp_path, points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None, fn=counting
+    )
     assert calls == []
     assert rep2["fitted"] == rep["fitted"]
 
@@ -153,20 +182,57 @@ def test_quick_calibration_cli_with_real_runs(tmp_path):
 
     data = tmp_path / "two.csv"
     data.write_text(HEADER + "1,15,0.6,6,225,12.52\n2,15,0.6,8,231,11.41\n")
-    tiny = ["--set", "batch_length_m=0.01", "--set", "relax_cycles=300", "--set", "settle_s=0.005",
-            "--set", "max_time_s=0.06"]
-    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "calibrate", "--quick", "--data", str(data),
-                        "--out", str(tmp_path / "cal"), "--param", "bond_strength_scale=10:60", "--points", "3",
-                        "--check-seeds", "2", "--store", str(tmp_path / "shared")] + tiny,
-                       capture_output=True, text=True, timeout=1200)
+    tiny = [
+        "--set",
+        "batch_length_m=0.01",
+        "--set",
+        "relax_cycles=300",
+        "--set",
+        "settle_s=0.005",
+        "--set",
+        "max_time_s=0.06",
+    ]
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_shotcrete.cli",
+            "calibrate",
+            "--quick",
+            "--data",
+            str(data),
+            "--out",
+            str(tmp_path / "cal"),
+            "--param",
+            "bond_strength_scale=10:60",
+            "--points",
+            "3",
+            "--check-seeds",
+            "2",
+            "--store",
+            str(tmp_path / "shared"),
+        ]
+        + tiny,
+        capture_output=True,
+        text=True,
+        timeout=1200,
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     rep = json.loads((tmp_path / "cal" / "report.json").read_text())
-    for key in ("in_sample_mae_rebound_pp", "in_sample_mae_range_mm", "loo_mae_rebound_pp", "loo_mae_range_mm"):
+    for key in (
+        "in_sample_mae_rebound_pp",
+        "in_sample_mae_range_mm",
+        "loo_mae_rebound_pp",
+        "loo_mae_range_mm",
+    ):
         assert np.isfinite(rep[key]) and rep[key] >= 0
     assert 10 <= rep["fitted"]["bond_strength_scale"] <= 60
     assert rep["runs"] == 3 * 2 + 2 * 2
     # the runs went to --store, not to OUT/runs
-    assert len(list((tmp_path / "shared").glob("*.json"))) == rep["runs"] and not (tmp_path / "cal" / "runs").exists()
+    assert (
+        len(list((tmp_path / "shared").glob("*.json"))) == rep["runs"]
+        and not (tmp_path / "cal" / "runs").exists()
+    )
     assert len(rep["groups"]) == 2 and all(np.isfinite(g["rebound_pct_ci95"]) for g in rep["groups"])
     assert "leave-one-group-out" in p.stdout
 
@@ -175,7 +241,9 @@ def test_packaged_calibration_is_read_by_params():
     from taichi_shotcrete.cli import build_parser
     from taichi_shotcrete.cli.common import base_config as _base_config
 
-    args = build_parser().parse_args(["run", "--quick", "--params", "calibrated-quick", "--set", "friction_scale=1.1"])
+    args = build_parser().parse_args(
+        ["run", "--quick", "--params", "calibrated-quick", "--set", "friction_scale=1.1"]
+    )
     cfg = _base_config(args)
     assert cfg.bond_strength_scale == pytest.approx(18.3508, rel=1e-4)
     assert cfg.friction_scale == 1.1  # --set comes after --params
@@ -188,9 +256,17 @@ def test_packaged_calibration_is_read_by_params():
 def _four_groups():
     """Four made-up "measured" groups at the corners of the field design."""
     design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8)]
-    return [{"group": k, "aggregate_mm": float(a), "spray_distance_m": d, "contraction_angle_deg": float(ang),
-             "rebound_pct": 5.0 + k, "spray_range_mm": 200.0 + 10 * k}
-            for k, (a, d, ang) in enumerate(design, start=1)]
+    return [
+        {
+            "group": k,
+            "aggregate_mm": float(a),
+            "spray_distance_m": d,
+            "contraction_angle_deg": float(ang),
+            "rebound_pct": 5.0 + k,
+            "spray_range_mm": 200.0 + 10 * k,
+        }
+        for k, (a, d, ang) in enumerate(design, start=1)
+    ]
 
 
 def test_fit_only_writes_the_fit_before_any_check_run(tmp_path):
@@ -205,8 +281,18 @@ def test_fit_only_writes_the_fit_before_any_check_run(tmp_path):
         phases.append(seed)
         return fake_run(cfg, seed, arch)
 
-    fit = calibrate(rows, base, tmp_path, points=6, seeds=1, check_seeds=2, workers=0, log=lambda m: None,
-                    fn=counting, fit_only=True)
+    fit = calibrate(
+        rows,
+        base,
+        tmp_path,
+        points=6,
+        seeds=1,
+        check_seeds=2,
+        workers=0,
+        log=lambda m: None,
+        fn=counting,
+        fit_only=True,
+    )
     assert len(phases) == 6 * 4  # the design only
     assert not (tmp_path / "report.json").exists()
     on_disk = json.loads((tmp_path / "fit.json").read_text())
@@ -215,8 +301,9 @@ def test_fit_only_writes_the_fit_before_any_check_run(tmp_path):
     loo = np.mean([abs(r["loo_rebound_pct"] - r["measured_rebound_pct"]) for r in on_disk["groups"]])
     assert on_disk["loo_mae_rebound_pp"] == pytest.approx(loo)
     phases.clear()
-    rep = calibrate(rows, base, tmp_path, points=6, seeds=1, check_seeds=2, workers=0, log=lambda m: None,
-                    fn=counting)
+    rep = calibrate(
+        rows, base, tmp_path, points=6, seeds=1, check_seeds=2, workers=0, log=lambda m: None, fn=counting
+    )
     assert len(phases) == 2 * 4  # only the check runs
     assert rep["fitted"] == pytest.approx(fit["fitted"])
     assert rep["loo_mae_rebound_pp"] == pytest.approx(fit["loo_mae_rebound_pp"])
@@ -233,18 +320,48 @@ def test_given_trials_join_the_design_and_are_checked(tmp_path):
         calls.append((cfg["bond_strength_scale"], cfg["friction_scale"]))
         return fake_run(cfg, seed, arch)
 
-    given = [{"bond_strength_scale": 7.25, "friction_scale": 0.5}, {"bond_strength_scale": 300.0, "friction_scale": 2.0}]
-    fit = calibrate(rows, base, tmp_path, points=2, seeds=1, check_seeds=1, workers=0, log=lambda m: None,
-                    fn=counting, fit_only=True, given_trials=given)
+    given = [
+        {"bond_strength_scale": 7.25, "friction_scale": 0.5},
+        {"bond_strength_scale": 300.0, "friction_scale": 2.0},
+    ]
+    fit = calibrate(
+        rows,
+        base,
+        tmp_path,
+        points=2,
+        seeds=1,
+        check_seeds=1,
+        workers=0,
+        log=lambda m: None,
+        fn=counting,
+        fit_only=True,
+        given_trials=given,
+    )
     assert fit["design"]["points"] == 4 and len(calls) == 4 * 4
     assert calls[-8:] == [(7.25, 0.5)] * 4 + [(300.0, 2.0)] * 4  # exactly as given
     for bad in ({"bond_strength_scale": 2000.0, "friction_scale": 1.0}, {"bond_strength_scale": 10.0}):
         with pytest.raises(SettingError, match="given_trials"):
-            calibrate(rows, base, tmp_path / "x", points=4, workers=0, log=lambda m: None, fn=counting,
-                      given_trials=[bad])
+            calibrate(
+                rows,
+                base,
+                tmp_path / "x",
+                points=4,
+                workers=0,
+                log=lambda m: None,
+                fn=counting,
+                given_trials=[bad],
+            )
     with pytest.raises(SettingError, match="--points"):
-        calibrate(rows, base, tmp_path / "y", points=1, workers=0, log=lambda m: None, fn=counting,
-                  given_trials=given[:1])
+        calibrate(
+            rows,
+            base,
+            tmp_path / "y",
+            points=1,
+            workers=0,
+            log=lambda m: None,
+            fn=counting,
+            given_trials=given[:1],
+        )
 
 
 def test_refine_rounds_add_each_fit_to_the_design_and_reuse_its_check_runs(tmp_path):
@@ -256,12 +373,29 @@ def test_refine_rounds_add_each_fit_to_the_design_and_reuse_its_check_runs(tmp_p
     calls = []
 
     def counting(cfg, seed, arch):
-        calls.append((cfg["bond_strength_scale"], cfg["friction_scale"], cfg["spray_distance_m"],
-                      cfg["aggregate_diameter_range_mm"][0], seed))
+        calls.append(
+            (
+                cfg["bond_strength_scale"],
+                cfg["friction_scale"],
+                cfg["spray_distance_m"],
+                cfg["aggregate_diameter_range_mm"][0],
+                seed,
+            )
+        )
         return fake_run(cfg, seed, arch)
 
-    rep = calibrate(rows, base, tmp_path, points=4, seeds=1, check_seeds=1, workers=0, log=lambda m: None,
-                    fn=counting, refine=2)
+    rep = calibrate(
+        rows,
+        base,
+        tmp_path,
+        points=4,
+        seeds=1,
+        check_seeds=1,
+        workers=0,
+        log=lambda m: None,
+        fn=counting,
+        refine=2,
+    )
     hist = rep["refine_history"]
     assert [h["round"] for h in hist] == [0, 1, 2]
     assert len(calls) == len(set(calls)) == 4 * 4 + 3 * 4  # the design, then one check per round
@@ -276,6 +410,16 @@ def test_refine_rounds_add_each_fit_to_the_design_and_reuse_its_check_runs(tmp_p
     assert hist[2]["check_objective"] < 0.95 * hist[0]["check_objective"]  # 48.7 -> 43.2
     calls.clear()
     with pytest.raises(SettingError, match="--refine"):
-        calibrate(rows, base, tmp_path / "x", points=4, seeds=2, check_seeds=1, workers=0, log=lambda m: None,
-                  fn=counting, refine=1)
+        calibrate(
+            rows,
+            base,
+            tmp_path / "x",
+            points=4,
+            seeds=2,
+            check_seeds=1,
+            workers=0,
+            log=lambda m: None,
+            fn=counting,
+            refine=1,
+        )
     assert calls == []

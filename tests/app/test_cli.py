@@ -6,8 +6,9 @@ import sys
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", *args],
-                          capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_shotcrete.cli", *args], capture_output=True, text=True, timeout=600
+    )
 
 
 def test_verify_json_fields():

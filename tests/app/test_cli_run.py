@@ -6,30 +6,76 @@ import subprocess
 import sys
 
 
-
 def test_cli_run_quick(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
-                        "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",
-                        "--out", str(tmp_path), "--workers", "2"],
-                       capture_output=True, text=True, timeout=900)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_shotcrete.cli",
+            "run",
+            "--quick",
+            "--seeds",
+            "2",
+            "--set",
+            "spray_distance_m=0.2",
+            "--set",
+            "batch_length_m=0.012",
+            "--out",
+            str(tmp_path),
+            "--workers",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     s = json.loads((tmp_path / "summary.json").read_text())
-    for k in ("rebound_pct", "rebound_pct_ci95", "spray_range_mm", "spray_range_mm_ci95", "seeds",
-              "particles", "mass_sprayed_kg", "wall_time_s"):
+    for k in (
+        "rebound_pct",
+        "rebound_pct_ci95",
+        "spray_range_mm",
+        "spray_range_mm_ci95",
+        "seeds",
+        "particles",
+        "mass_sprayed_kg",
+        "wall_time_s",
+    ):
         assert k in s
     assert s["seeds"] == 2 and 0 <= s["rebound_pct"] <= 100
     assert (tmp_path / "settings.json").exists()
     assert len(list((tmp_path / "runs").glob("seed_*.json"))) == 2
     # a second call finds both runs done and repeats none
-    p2 = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--seeds", "2",
-                         "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.012",
-                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    p2 = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_shotcrete.cli",
+            "run",
+            "--quick",
+            "--seeds",
+            "2",
+            "--set",
+            "spray_distance_m=0.2",
+            "--set",
+            "batch_length_m=0.012",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert "runs done 1/2" in p.stderr  # the executor's progress line
     assert p2.returncode == 0 and "runs done" not in p2.stderr
     assert json.loads((tmp_path / "summary.json").read_text())["rebound_pct"] == s["rebound_pct"]
 
 
 def test_cli_run_bad_setting():
-    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick",
-                        "--set", "spray_distance_m=9"], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "taichi_shotcrete.cli", "run", "--quick", "--set", "spray_distance_m=9"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2 and "spray_distance_m" in p.stderr

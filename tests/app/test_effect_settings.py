@@ -31,7 +31,14 @@ def test_defaults_are_off_and_registry_matches_settings():
 
     cfg = SprayConfig().validate()
     assert cfg.exit_speed_m_s == cfg.speed_m_s and cfg.divergence_half_angle_deg == 0.0
-    assert set(CANDIDATES) == {"air_jet", "cushion", "itz", "bond_on_impact", "rolling_resistance", "angle_coupling"}
+    assert set(CANDIDATES) == {
+        "air_jet",
+        "cushion",
+        "itz",
+        "bond_on_impact",
+        "rolling_resistance",
+        "angle_coupling",
+    }
     for name, cand in CANDIDATES.items():
         assert cand.name == name and cand.description
         for key, off in {**cand.off, **cand.fixed}.items():
@@ -55,7 +62,9 @@ def test_default_scene_has_no_candidate_effect(base_scene):
             if ref.has_pair(i, j):
                 assert t.pair(t.index(a), t.index(b)) == ref.pair(i, j)
                 rb = ref.bond(i, j)
-                assert t.bond(t.index(a), t.index(b)) == (None if rb is None else replace(rb, form_on_contact=False))
+                assert t.bond(t.index(a), t.index(b)) == (
+                    None if rb is None else replace(rb, form_on_contact=False)
+                )
     assert s.air_jet in s.sim.body_terms and s.air_jet.params["u0"] == 0.0 and not s.air_jet.on
     s = scene()  # launched: the module's base scene stays as built
     s.launch()
@@ -149,8 +158,12 @@ def test_angle_coupling_launch_velocities():
     from taichi_shotcrete.shotcrete import SprayConfig
     from taichi_shotcrete.shotcrete.effect_settings import launch_velocities
 
-    cfg = SprayConfig(contraction_angle_deg=8.0, angle_speed_coeff_per_deg=0.03, angle_ref_deg=6.0,
-                      angle_divergence_coeff=0.5).validate()
+    cfg = SprayConfig(
+        contraction_angle_deg=8.0,
+        angle_speed_coeff_per_deg=0.03,
+        angle_ref_deg=6.0,
+        angle_divergence_coeff=0.5,
+    ).validate()
     u = 20.0 * (1 + 0.03 * (8.0 - 6.0))
     assert cfg.exit_speed_m_s == pytest.approx(u, rel=1e-15)
     n = 40000
@@ -170,8 +183,14 @@ def test_angle_coupling_launch_velocities():
     # the same seed gives the same directions; the scene's launch uses them
     assert np.array_equal(v, launch_velocities(cfg, n, seed=3))
     # in the scene (with the air jet on too: one scene for both)
-    s = scene(contraction_angle_deg=8.0, angle_speed_coeff_per_deg=0.03, angle_divergence_coeff=0.5,
-              air_jet_speed_m_s=30.0, air_jet_core_B=6.0, air_jet_spread=0.1)
+    s = scene(
+        contraction_angle_deg=8.0,
+        angle_speed_coeff_per_deg=0.03,
+        angle_divergence_coeff=0.5,
+        air_jet_speed_m_s=30.0,
+        air_jet_core_B=6.0,
+        air_jet_spread=0.1,
+    )
     assert not s.air_jet.on  # relaxation sees no air
     s.launch()
     got = s.sim.state.v.to_numpy()[: len(s.r)]
@@ -183,13 +202,24 @@ def test_angle_coupling_launch_velocities():
     assert s.air_jet.air_velocity_at([[0.1, 0, 0]])[0] == pytest.approx([30.0, 0, 0], rel=1e-12)
 
 
-@pytest.mark.parametrize("key, value", [
-    ("air_jet_speed_m_s", "-1"), ("air_jet_core_B", "50"), ("air_jet_spread", "0"),
-    ("air_drag_still", "maybe"), ("rolling_friction", "-0.1"), ("cushion_wall_bond_scale", "-1"), ("itz_bond_scale", "-0.5"),
-    ("cushion_wall_damping_scale", "2.5"), ("angle_speed_coeff_per_deg", "0.5"),
-    ("angle_speed_coeff_per_deg", "-0.2"), ("angle_ref_deg", "0"), ("angle_divergence_coeff", "4"),
-    ("angle_divergence_coeff", "2.9"),
-])
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("air_jet_speed_m_s", "-1"),
+        ("air_jet_core_B", "50"),
+        ("air_jet_spread", "0"),
+        ("air_drag_still", "maybe"),
+        ("rolling_friction", "-0.1"),
+        ("cushion_wall_bond_scale", "-1"),
+        ("itz_bond_scale", "-0.5"),
+        ("cushion_wall_damping_scale", "2.5"),
+        ("angle_speed_coeff_per_deg", "0.5"),
+        ("angle_speed_coeff_per_deg", "-0.2"),
+        ("angle_ref_deg", "0"),
+        ("angle_divergence_coeff", "4"),
+        ("angle_divergence_coeff", "2.9"),
+    ],
+)
 def test_bad_effect_settings_name_the_setting(key, value):
     from taichi_shotcrete.shotcrete import preset
 

@@ -12,11 +12,11 @@ import time
 
 import pytest
 
-from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.batch.executor import Job, connect_dask, run_jobs
+from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete.settings import preset
 
-SCRIPT = textwrap.dedent('''
+SCRIPT = textwrap.dedent("""
     import json, os, sys, time
     from taichi_shotcrete.batch.executor import Job, run_jobs
 
@@ -36,15 +36,20 @@ SCRIPT = textwrap.dedent('''
         jobs = [Job({"x": 1}, s) for s in range(1, 9)]
         res = run_jobs(jobs, sys.argv[2], workers=2, fn=slow, log=lambda m: print(m, flush=True))
         print("RESULT", json.dumps([r["rebound_pct"] for r in res]), flush=True)
-''')
+""")
 
 
 def test_killed_batch_restarts_without_losing_or_repeating_runs(tmp_path):
     script = tmp_path / "batch.py"
     script.write_text(SCRIPT)
     log, store = tmp_path / "log.txt", tmp_path / "store"
-    p = subprocess.Popen([sys.executable, str(script), str(log), str(store)], start_new_session=True,
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    p = subprocess.Popen(
+        [sys.executable, str(script), str(log), str(store)],
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     t0 = time.time()
     while time.time() - t0 < 60:
         if store.exists() and len(list(store.glob("*.json"))) >= 3:
@@ -55,8 +60,9 @@ def test_killed_batch_restarts_without_losing_or_repeating_runs(tmp_path):
     time.sleep(0.6)  # orphaned pool workers finish their sleep and find no parent
     stored_before = {json.loads(f.read_text())["seed"] for f in store.glob("*.json")}
     assert 3 <= len(stored_before) < 8
-    out = subprocess.run([sys.executable, str(script), str(log), str(store)], capture_output=True, text=True,
-                         timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(script), str(log), str(store)], capture_output=True, text=True, timeout=120
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     line = next(x for x in out.stdout.splitlines() if x.startswith("RESULT"))
     assert json.loads(line[6:]) == [float(s) for s in range(1, 9)]  # none lost, in order
@@ -68,17 +74,29 @@ def test_killed_batch_restarts_without_losing_or_repeating_runs(tmp_path):
 
 
 def tiny(**kw):
-    return preset("quick").with_settings({"batch_length_m": 0.01, "relax_cycles": 300, "settle_s": 0.005,
-                                          "max_time_s": 0.06, "spray_distance_m": 0.6,
-                                          "bond_strength_scale": 30.0} | kw)
+    return preset("quick").with_settings(
+        {
+            "batch_length_m": 0.01,
+            "relax_cycles": 300,
+            "settle_s": 0.005,
+            "max_time_s": 0.06,
+            "spray_distance_m": 0.6,
+            "bond_strength_scale": 30.0,
+        }
+        | kw
+    )
 
 
 def test_dask_local_cluster_equals_local_pool(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     jobs = [Job(tiny().as_dict(), s, tag={"n": s}) for s in (1, 2)]
     local = run_jobs(jobs, tmp_path / "local", workers=1, log=lambda m: None)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         remote = run_jobs(jobs, tmp_path / "dask", dask=client, log=lambda m: None)
         again = run_jobs(jobs, tmp_path / "dask", dask=cluster.scheduler_address, log=lambda m: None)
     for a, b, c in zip(local, remote, again):
@@ -153,4 +171,6 @@ def test_speed_coupling_at_the_reference_angle_is_the_run_without_it():
     ref = replace(p, contraction_angle_deg=p.angle_ref_deg)
     for k in (-0.05, 0.05):
         assert replace(ref, angle_speed_coeff_per_deg=k).exit_speed_m_s == ref.exit_speed_m_s
-        assert replace(p, contraction_angle_deg=8.0, angle_speed_coeff_per_deg=k).exit_speed_m_s != p.speed_m_s
+        assert (
+            replace(p, contraction_angle_deg=8.0, angle_speed_coeff_per_deg=k).exit_speed_m_s != p.speed_m_s
+        )

@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.batch.field import read_groups
 from taichi_shotcrete.calibration.loop import run_loop
 from taichi_shotcrete.calibration.ranking import rank_candidates
 from taichi_shotcrete.calibration.synthetic import synthesize, synthetic_proof
+from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete.settings import preset
 
 
@@ -46,8 +46,15 @@ def fake_run(cfg, seed, arch):
     ks = cfg["angle_speed_coeff_per_deg"]  # exit speed with the angle
     rb += 60.0 * ks * (t - 6.0) * (1.0 + a / 10.0)
     sr += 25.0 * cfg["angle_divergence_coeff"] * t * d
-    nz = np.random.default_rng([int(seed), int(round(100 * a)), int(round(100 * d)), int(round(100 * t))]).normal(size=2)
-    return {"rebound_pct": rb + 0.1 * nz[0], "spray_range_mm": sr + 1.0 * nz[1], "particles": 1, "wall_time_s": 0.0}
+    nz = np.random.default_rng(
+        [int(seed), int(round(100 * a)), int(round(100 * d)), int(round(100 * t))]
+    ).normal(size=2)
+    return {
+        "rebound_pct": rb + 0.1 * nz[0],
+        "spray_range_mm": sr + 1.0 * nz[1],
+        "particles": 1,
+        "wall_time_s": 0.0,
+    }
 
 
 BASE_TRUTH = {"bond_strength_scale": 15.0, "friction_scale": 1.2}
@@ -56,9 +63,20 @@ DESIGN = read_groups()
 
 def make_data(tmp_path, effect=None, settings=None, distort=None, noise=0.0):
     out = tmp_path / "data.csv"
-    synthesize(DESIGN, preset("quick").with_settings(BASE_TRUTH), out, effect=effect,
-               settings=(settings or {}) | BASE_TRUTH, noise_pp=noise, noise_range_mm=10 * noise, seeds=3,
-               workers=0, log=lambda m: None, fn=fake_run, store=tmp_path / "synth_runs")
+    synthesize(
+        DESIGN,
+        preset("quick").with_settings(BASE_TRUTH),
+        out,
+        effect=effect,
+        settings=(settings or {}) | BASE_TRUTH,
+        noise_pp=noise,
+        noise_range_mm=10 * noise,
+        seeds=3,
+        workers=0,
+        log=lambda m: None,
+        fn=fake_run,
+        store=tmp_path / "synth_runs",
+    )
     if distort:
         rows = list(csv.DictReader(open(out)))
         for r in rows:
@@ -71,23 +89,36 @@ def make_data(tmp_path, effect=None, settings=None, distort=None, noise=0.0):
 
 
 def loop(tmp_path, data, **kw):
-    return run_loop(data, preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=3, workers=0,
-                    log=lambda m: None, fn=fake_run, store=tmp_path / "runs",
-                    **({"max_effects": 1, "measurement_sd": (0.08, 0.8)} | kw))  # synth: 3 seeds + 0.05 pp noise
+    return run_loop(
+        data,
+        preset("quick"),
+        tmp_path / "loop",
+        points=10,
+        seeds=1,
+        check_seeds=3,
+        workers=0,
+        log=lambda m: None,
+        fn=fake_run,
+        store=tmp_path / "runs",
+        **({"max_effects": 1, "measurement_sd": (0.08, 0.8)} | kw),
+    )  # synth: 3 seeds + 0.05 pp noise
 
 
 def _total(err):
     return err["loo"]["rebound_pp"] + err["loo"]["range_mm"] / 10
 
 
-@pytest.mark.parametrize("effect,settings", [
-    ("air_jet", {"air_jet_speed_m_s": 40.0}),
-    ("cushion", {"cushion_wall_bond_scale": 1.8}),
-    ("rolling_resistance", {"rolling_friction": 0.2}),
-    ("itz", {"itz_bond_scale": 0.4}),
-    ("bond_on_impact", {"bond_zone_fraction": 0.2}),
-    ("angle_coupling", {"angle_speed_coeff_per_deg": 0.04}),
-])
+@pytest.mark.parametrize(
+    "effect,settings",
+    [
+        ("air_jet", {"air_jet_speed_m_s": 40.0}),
+        ("cushion", {"cushion_wall_bond_scale": 1.8}),
+        ("rolling_resistance", {"rolling_friction": 0.2}),
+        ("itz", {"itz_bond_scale": 0.4}),
+        ("bond_on_impact", {"bond_zone_fraction": 0.2}),
+        ("angle_coupling", {"angle_speed_coeff_per_deg": 0.04}),
+    ],
+)
 def test_each_effect_is_traced_back(tmp_path, effect, settings):
     data = make_data(tmp_path, effect, settings, noise=0.05)
     rep = loop(tmp_path, data)
@@ -117,7 +148,10 @@ def test_distortion_no_candidate_makes_is_unexplained(tmp_path):
     md = (tmp_path / "loop" / "report.md").read_text()
     # the signatures per group beside the residual, one column per candidate setting
     rows = [ln for ln in md.splitlines() if ln.startswith("| 2 | ")]
-    assert len(rows) == 2 and all(ln.count("|") == 4 + sum(len(d["ends"]) for c in rep["candidates"] for d in c["signature"].values()) for ln in rows)
+    assert len(rows) == 2 and all(
+        ln.count("|") == 4 + sum(len(d["ends"]) for c in rep["candidates"] for d in c["signature"].values())
+        for ln in rows
+    )
     assert f"+{rep['base_residuals'][2]['rebound_pp']:.2f} |" in rows[0]
 
 
@@ -128,9 +162,12 @@ def test_ranking_prefers_the_signature_that_matches():
     sig_b = rng.normal(size=(8, 2))
     base_rows = [{"rebound_pct": -0.7 * sig_a[k, 0], "spray_range_mm": -7.0 * sig_a[k, 1]} for k in range(8)]
     J = np.zeros((16, 0))
-    ranked = rank_candidates(groups, base_rows, J, {"a": {"s": sig_a * np.array([1, 10])},
-                                                     "b": {"s": sig_b * np.array([1, 10])}})
-    assert ranked[0]["name"] == "a" and ranked[0]["helps"] and ranked[0]["amplitudes"]["s"] == pytest.approx(0.7)
+    ranked = rank_candidates(
+        groups, base_rows, J, {"a": {"s": sig_a * np.array([1, 10])}, "b": {"s": sig_b * np.array([1, 10])}}
+    )
+    assert (
+        ranked[0]["name"] == "a" and ranked[0]["helps"] and ranked[0]["amplitudes"]["s"] == pytest.approx(0.7)
+    )
     assert not next(c for c in ranked if c["name"] == "b")["helps"]
     # a candidate's score and p value do not depend on which others are ranked beside it
     alone = rank_candidates(groups, base_rows, J, {"b": {"s": sig_b * np.array([1, 10])}})[0]
@@ -142,7 +179,9 @@ def test_synth_bad_input(tmp_path):
     with pytest.raises(SettingError, match="--effect"):
         synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", effect="magic", workers=0, fn=fake_run)
     with pytest.raises(SettingError, match="--set"):
-        synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", effect="air_jet", settings={}, workers=0, fn=fake_run)
+        synthesize(
+            DESIGN, preset("quick"), tmp_path / "x.csv", effect="air_jet", settings={}, workers=0, fn=fake_run
+        )
     with pytest.raises(SettingError, match="--noise"):
         synthesize(DESIGN, preset("quick"), tmp_path / "x.csv", noise_pp=-1, workers=0, fn=fake_run)
 
@@ -156,16 +195,39 @@ def test_rank_only_traces_without_recalibrating(tmp_path):
 
 def test_synthetic_proof_confusion_table(tmp_path):
     """The confusion table: each effect's data traced to it, plain data to none."""
-    cases = (("none", {}), ("air_jet", {"air_jet_speed_m_s": 60.0}), ("cushion", {"cushion_wall_bond_scale": 0.2}),
-             ("rolling_resistance", {"rolling_friction": 0.3}), ("angle_coupling", {"angle_speed_coeff_per_deg": 0.05}))
-    rep = synthetic_proof(DESIGN, preset("quick"), tmp_path / "proof", cases=cases, points=10, check_seeds=3,
-                          signature_seeds=3, synth_seeds=(1001, 1002), noise_pp=0.1, noise_draws=2,
-                          measurement_sd=(0.1, 1.0), workers=0, log=lambda m: None, fn=fake_run)
+    cases = (
+        ("none", {}),
+        ("air_jet", {"air_jet_speed_m_s": 60.0}),
+        ("cushion", {"cushion_wall_bond_scale": 0.2}),
+        ("rolling_resistance", {"rolling_friction": 0.3}),
+        ("angle_coupling", {"angle_speed_coeff_per_deg": 0.05}),
+    )
+    rep = synthetic_proof(
+        DESIGN,
+        preset("quick"),
+        tmp_path / "proof",
+        cases=cases,
+        points=10,
+        check_seeds=3,
+        signature_seeds=3,
+        synth_seeds=(1001, 1002),
+        noise_pp=0.1,
+        noise_draws=2,
+        measurement_sd=(0.1, 1.0),
+        workers=0,
+        log=lambda m: None,
+        fn=fake_run,
+    )
     rows = {r["true"]: r for r in rep["confusion"]}
     assert all(r["trials"] == 4 for r in rows.values())
     for name, r in rows.items():
         assert r[name] >= 3, (name, r)  # at least 3 of 4 trials traced to the true effect (or to none)
-    assert rep["detected_in_half_or_more"].keys() == {"air_jet", "cushion", "rolling_resistance", "angle_coupling"}
+    assert rep["detected_in_half_or_more"].keys() == {
+        "air_jet",
+        "cushion",
+        "rolling_resistance",
+        "angle_coupling",
+    }
     lines = (tmp_path / "proof" / "confusion.csv").read_text().splitlines()
     assert lines[0].startswith("true,strength,trials,none,air_jet") and len(lines) == 6
     assert (tmp_path / "proof" / "confusion.png").stat().st_size > 10_000
@@ -188,8 +250,8 @@ def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
     test and the ranking add nothing; the report says it was asked for."""
     from types import SimpleNamespace
 
-    from taichi_shotcrete.cli.loop import _added
     from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.cli.loop import _added
 
     data = make_data(tmp_path, None, noise=0.05)
     rep = loop(tmp_path, data, add=["rolling_resistance"])
@@ -201,9 +263,11 @@ def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
     assert "as asked with --add" in (tmp_path / "loop" / "report.md").read_text()
     plain = loop(tmp_path, data)  # the same runs without --add: nothing added
     assert plain["selected_effects"] == [] and plain["forced"] == []
+
     # bad names are refused before any run, naming the option and the choices
     def no_run(*a, **k):
         raise AssertionError("ran")
+
     with pytest.raises(SettingError, match="--add"):
         run_loop(data, preset("quick"), tmp_path / "x", fn=no_run, workers=0, add=["magic"])
     with pytest.raises(SettingError, match="did you mean 'itz'"):
@@ -238,8 +302,18 @@ def test_refit_takes_over_the_base_design_and_fit(tmp_path):
         return fake_run(cfg, seed, arch) | {"wall_time_s": 2.5}
 
     data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
-    kw = dict(points=10, seeds=1, check_seeds=3, workers=0, log=lambda m: None, fn=counted, store=tmp_path / "runs",
-              max_effects=1, measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    kw = dict(
+        points=10,
+        seeds=1,
+        check_seeds=3,
+        workers=0,
+        log=lambda m: None,
+        fn=counted,
+        store=tmp_path / "runs",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+    )
     rep = run_loop(data, preset("quick"), tmp_path / "loop", **kw)
     assert rep["selected_effects"] == ["bond_on_impact"]
     assert len(calls) == len(set(calls))  # nothing run twice
@@ -268,7 +342,7 @@ def test_refit_takes_over_the_base_design_and_fit(tmp_path):
     n = len(calls)
     again = run_loop(data, preset("quick"), tmp_path / "again", **kw)["cost"]
     assert len(calls) == n and again["runs"] == n and again["runs_now"] == 0 and again["core_s"] == 2.5 * n
-    assert "Cost: %d runs" % n in (tmp_path / "again" / "report.md").read_text()
+    assert f"Cost: {n} runs" in (tmp_path / "again" / "report.md").read_text()
 
 
 def test_prefetched_signatures_change_nothing_but_the_batches(tmp_path):
@@ -287,9 +361,22 @@ def test_prefetched_signatures_change_nothing_but_the_batches(tmp_path):
             calls.append(json.dumps([cfg, seed], sort_keys=True, default=float))
             return fake_run(cfg, seed, arch)
 
-        rep = run_loop(data, preset("quick"), tmp_path / f"loop_{pre}", points=10, seeds=1, check_seeds=3, workers=0,
-                       log=logs.append, fn=counted, store=tmp_path / f"runs_{pre}", max_effects=2,
-                       measurement_sd=(0.08, 0.8), candidates=cands, prefetch=pre)
+        rep = run_loop(
+            data,
+            preset("quick"),
+            tmp_path / f"loop_{pre}",
+            points=10,
+            seeds=1,
+            check_seeds=3,
+            workers=0,
+            log=logs.append,
+            fn=counted,
+            store=tmp_path / f"runs_{pre}",
+            max_effects=2,
+            measurement_sd=(0.08, 0.8),
+            candidates=cands,
+            prefetch=pre,
+        )
         out[pre] = (rep, calls, logs)
     (r1, c1, l1), (r0, c0, l0) = out[True], out[False]
     assert r1["selected_effects"] == r0["selected_effects"] and r1["selected_effects"][0] == "bond_on_impact"
@@ -298,7 +385,8 @@ def test_prefetched_signatures_change_nothing_but_the_batches(tmp_path):
     assert len(c1) == len(set(c1)) and len(c0) == len(set(c0))
     assert set(c0) <= set(c1)
     assert all(json.loads(c)[1] > 3 for c in set(c1) - set(c0))
-    # the base check batch: 8 groups x 3 seeds, beside 2 candidates x 8 groups x 3 seeds and the 24 paired runs
+    # the base check batch: 8 groups x 3 seeds, beside 2 candidates x 8 groups x 3 seeds and the 24 paired
+    # runs
     assert any("beside 72 run(s) of the next step" in m for m in l1)
     assert not any("beside" in m for m in l0)
 
@@ -315,8 +403,15 @@ def test_one_check_seed_leaves_the_seed_spread_unmeasured():
     noise = rng.normal(0.0, 1.0, (len(groups), 2)) * [1.0, 10.0]  # seed noise only: no structure
 
     def rep(n, h):
-        rows = [{"rebound_pct": g["rebound_pct"] - e[0], "spray_range_mm": g["spray_range_mm"] - e[1],
-                 "rebound_pct_ci95": h[0], "spray_range_mm_ci95": h[1]} for g, e in zip(groups, noise)]
+        rows = [
+            {
+                "rebound_pct": g["rebound_pct"] - e[0],
+                "spray_range_mm": g["spray_range_mm"] - e[1],
+                "rebound_pct_ci95": h[0],
+                "spray_range_mm_ci95": h[1],
+            }
+            for g, e in zip(groups, noise)
+        ]
         return {"design": {"check_seeds": n}, "groups": rows}
 
     one = structure(groups, rep(1, (math.nan, math.nan)))
@@ -325,7 +420,8 @@ def test_one_check_seed_leaves_the_seed_spread_unmeasured():
         assert one[k]["beyond_noise"] == (one[k]["factor_p"] < 0.05)
     three = structure(groups, rep(3, (2.5, 25.0)))  # se = h / t(0.975, 2) = 0.58 pp, 5.8 mm
     assert three["rebound_pp"]["seed_spread_measured"] and three["rebound_pp"]["sigma"] == pytest.approx(
-        math.hypot(2.5 / 4.302653, 0.3), rel=1e-5)
+        math.hypot(2.5 / 4.302653, 0.3), rel=1e-5
+    )
     assert np.isfinite(three["rebound_pp"]["chi2_p"])
 
 
@@ -333,20 +429,41 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     """With one check seed and prefetched signatures, the structure test takes the seed
     spread from every run at the fit (check seed 1, signature seed 2): the pooled sample
     variance over the groups of fake_run's values, over sqrt(1)."""
-    from taichi_shotcrete.calibration.candidates import CANDIDATES
     from taichi_shotcrete.batch.field import group_config
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
 
     data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
     logs = []
-    rep = run_loop(data, preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=1, signature_seeds=1,
-                   workers=0, log=logs.append, fn=fake_run, store=tmp_path / "runs", max_effects=1,
-                   measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    rep = run_loop(
+        data,
+        preset("quick"),
+        tmp_path / "loop",
+        points=10,
+        seeds=1,
+        check_seeds=1,
+        signature_seeds=1,
+        workers=0,
+        log=logs.append,
+        fn=fake_run,
+        store=tmp_path / "runs",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+    )
     st = rep["history"][0]["structure"]
     fitted = rep["history"][0]["fitted"]
     want = []
     for key in ("rebound_pct", "spray_range_mm"):
-        v = [np.var([fake_run(group_config(preset("quick"), g).with_settings(fitted).as_dict(), s, "cpu")[key]
-                     for s in (1, 2)], ddof=1) for g in data]
+        v = [
+            np.var(
+                [
+                    fake_run(group_config(preset("quick"), g).with_settings(fitted).as_dict(), s, "cpu")[key]
+                    for s in (1, 2)
+                ],
+                ddof=1,
+            )
+            for g in data
+        ]
         want.append(math.sqrt(np.mean(v)))
     assert want[0] > 0.01 and want[1] > 0.1
     assert st["rebound_pp"]["sigma"] == pytest.approx(math.hypot(want[0], 0.08), rel=1e-9)
@@ -369,21 +486,63 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     # nothing added (a distortion no candidate makes): the final fit is the base fit
     (tmp_path / "d2").mkdir()
     data2 = make_data(tmp_path / "d2", None, distort={2: 3.0, 7: -3.0, 4: 2.0}, noise=0.05)
-    rep2 = run_loop(data2, preset("quick"), tmp_path / "loop2", points=10, seeds=1, check_seeds=1, signature_seeds=1,
-                    workers=0, log=lambda m: None, fn=fake_run, store=tmp_path / "runs2", max_effects=1,
-                    measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]})
+    rep2 = run_loop(
+        data2,
+        preset("quick"),
+        tmp_path / "loop2",
+        points=10,
+        seeds=1,
+        check_seeds=1,
+        signature_seeds=1,
+        workers=0,
+        log=lambda m: None,
+        fn=fake_run,
+        store=tmp_path / "runs2",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+    )
     assert rep2["selected_effects"] == []
     f2 = rep2["final_fitted"]
-    w2 = [math.sqrt(np.mean([np.var([fake_run(group_config(preset("quick"), g).with_settings(f2).as_dict(), s,
-                                              "cpu")[key] for s in (1, 2)], ddof=1) for g in data2]))
-          for key in ("rebound_pct", "spray_range_mm")]
+    w2 = [
+        math.sqrt(
+            np.mean(
+                [
+                    np.var(
+                        [
+                            fake_run(group_config(preset("quick"), g).with_settings(f2).as_dict(), s, "cpu")[
+                                key
+                            ]
+                            for s in (1, 2)
+                        ],
+                        ddof=1,
+                    )
+                    for g in data2
+                ]
+            )
+        )
+        for key in ("rebound_pct", "spray_range_mm")
+    ]
     assert rep2["seed_spread_ci95"]["rebound_pp"] == pytest.approx(t8 * w2[0], rel=1e-9)
     assert rep2["seed_spread_source"] == "check runs and the signature's runs at the fit"
     # without prefetch the signature runs come after the test: the spread stays unmeasured
-    rep0 = run_loop(data, preset("quick"), tmp_path / "loop0", points=10, seeds=1, check_seeds=1, signature_seeds=1,
-                    workers=0, log=lambda m: None, fn=fake_run, store=tmp_path / "runs0", max_effects=1,
-                    measurement_sd=(0.08, 0.8), candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
-                    prefetch=False)
+    rep0 = run_loop(
+        data,
+        preset("quick"),
+        tmp_path / "loop0",
+        points=10,
+        seeds=1,
+        check_seeds=1,
+        signature_seeds=1,
+        workers=0,
+        log=lambda m: None,
+        fn=fake_run,
+        store=tmp_path / "runs0",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+        prefetch=False,
+    )
     assert math.isnan(rep0["history"][0]["structure"]["rebound_pp"]["chi2_p"])
     assert rep0["seed_spread_ci95"]["rebound_pp"] is None and rep0["seed_spread_source"] is None
     assert all(v is None for v in rep0["gain_exceeds_seed_spread"].values())
@@ -393,8 +552,10 @@ def test_signature_values_run_both_ends_when_off_is_inside_the_range():
     from taichi_shotcrete.calibration.candidates import CANDIDATES
     from taichi_shotcrete.calibration.ranking import signature_values
 
-    assert signature_values(CANDIDATES["cushion"]) == {"cushion_wall_bond_scale": (2.0, 0.2),
-                                                       "cushion_wall_damping_scale": (1.5, 0.5)}
+    assert signature_values(CANDIDATES["cushion"]) == {
+        "cushion_wall_bond_scale": (2.0, 0.2),
+        "cushion_wall_damping_scale": (1.5, 0.5),
+    }
     assert signature_values(CANDIDATES["air_jet"]) == {"air_jet_speed_m_s": (60.0,)}
     assert signature_values(CANDIDATES["itz"]) == {"itz_bond_scale": (0.2,)}
     assert signature_values(CANDIDATES["angle_coupling"])["angle_speed_coeff_per_deg"] == (0.05, -0.05)
@@ -404,7 +565,9 @@ def one_sided_cushion_run(cfg, seed, arch):
     """``fake_run`` with a cushion that acts below 1 only (as measured at the default preset,
     where doubling the wall bond changes no run: no mortar-wall bond comes near breaking)."""
     out = fake_run(cfg | {"cushion_wall_bond_scale": 1.0}, seed, arch)
-    weak = max(0.0, 1.0 - cfg["cushion_wall_bond_scale"])  # a bare wall that holds less: more rebound close up
+    weak = max(
+        0.0, 1.0 - cfg["cushion_wall_bond_scale"]
+    )  # a bare wall that holds less: more rebound close up
     out["rebound_pct"] += 6.0 * weak / cfg["spray_distance_m"]
     return out
 
@@ -414,15 +577,43 @@ def test_an_effect_on_one_side_of_off_is_traced_back(tmp_path):
 
     out = tmp_path / "data.csv"
     truth = BASE_TRUTH | {"cushion_wall_bond_scale": 0.3}
-    synthesize(DESIGN, preset("quick").with_settings(BASE_TRUTH), out, effect="cushion", settings=truth,
-               noise_pp=0.05, noise_range_mm=0.5, seeds=3, workers=0, log=lambda m: None,
-               fn=one_sided_cushion_run, store=tmp_path / "synth_runs")
-    rep = run_loop(read_groups(out), preset("quick"), tmp_path / "loop", points=10, seeds=1, check_seeds=3,
-                   workers=0, log=lambda m: None, fn=one_sided_cushion_run, store=tmp_path / "runs", max_effects=1,
-                   measurement_sd=(0.08, 0.8), candidates={k: CANDIDATES[k] for k in ("cushion", "air_jet", "itz")})
+    synthesize(
+        DESIGN,
+        preset("quick").with_settings(BASE_TRUTH),
+        out,
+        effect="cushion",
+        settings=truth,
+        noise_pp=0.05,
+        noise_range_mm=0.5,
+        seeds=3,
+        workers=0,
+        log=lambda m: None,
+        fn=one_sided_cushion_run,
+        store=tmp_path / "synth_runs",
+    )
+    rep = run_loop(
+        read_groups(out),
+        preset("quick"),
+        tmp_path / "loop",
+        points=10,
+        seeds=1,
+        check_seeds=3,
+        workers=0,
+        log=lambda m: None,
+        fn=one_sided_cushion_run,
+        store=tmp_path / "runs",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={k: CANDIDATES[k] for k in ("cushion", "air_jet", "itz")},
+    )
     cushion = next(c for c in rep["candidates"] if c["name"] == "cushion")
-    ends = {e["value"]: e["per_group"]["5"]["rebound_pp"] for e in cushion["signature"]["cushion_wall_bond_scale"]["ends"]}
-    assert abs(ends[2.0]) < 0.01 and ends[0.2] == pytest.approx(6.0 * 0.8 / 0.6, abs=0.01)  # same seeds: no noise
+    ends = {
+        e["value"]: e["per_group"]["5"]["rebound_pp"]
+        for e in cushion["signature"]["cushion_wall_bond_scale"]["ends"]
+    }
+    assert abs(ends[2.0]) < 0.01 and ends[0.2] == pytest.approx(
+        6.0 * 0.8 / 0.6, abs=0.01
+    )  # same seeds: no noise
     assert rep["selected_effects"] == ["cushion"]
     assert _total(rep["final_error"]) < 0.5 * _total(rep["base_error"])
 
@@ -452,10 +643,23 @@ def test_detection_power_finds_a_strong_signature_and_not_noise():
     rng = np.random.default_rng(5)
     J = rng.normal(size=(16, 2))
     a = np.array([g["aggregate_mm"] for g in DESIGN], dtype=float)
-    sig = {"big": {"s": np.column_stack([0.8 * a, np.zeros(8)])},  # up to 12 pp where the aggregate is large
-           "other": {"s": np.column_stack([np.zeros(8), 40.0 * (np.arange(8) % 2 - 0.5)])}}
-    pw = detection_power(DESIGN, J, sig, (1.0, 10.0), (0.3, 3.0), n_sig=1, check_seeds=1, trials=12,
-                         strengths=(0.02, 2.0), permutations=60, log=lambda m: None)
+    sig = {
+        "big": {"s": np.column_stack([0.8 * a, np.zeros(8)])},  # up to 12 pp where the aggregate is large
+        "other": {"s": np.column_stack([np.zeros(8), 40.0 * (np.arange(8) % 2 - 0.5)])},
+    }
+    pw = detection_power(
+        DESIGN,
+        J,
+        sig,
+        (1.0, 10.0),
+        (0.3, 3.0),
+        n_sig=1,
+        check_seeds=1,
+        trials=12,
+        strengths=(0.02, 2.0),
+        permutations=60,
+        log=lambda m: None,
+    )
     row = {(r["view"], r["true"], r["strength"]): r for r in pw["rows"]}
     assert row[("exact", "big", 2.0)]["correct_share"] >= 0.8
     assert row[("exact", "big", 0.02)]["correct_share"] <= 0.25  # 0.2 pp at most: within the noise
@@ -465,10 +669,25 @@ def test_detection_power_finds_a_strong_signature_and_not_noise():
 
 def test_loop_power_trials_writes_the_estimate(tmp_path):
     data = make_data(tmp_path, "itz", {"itz_bond_scale": 0.4}, noise=0.05)
-    rep = loop(tmp_path, data, power_trials=3, candidates={k: v for k, v in __import__(
-        "taichi_shotcrete.calibration.candidates", fromlist=["CANDIDATES"]).CANDIDATES.items() if k in ("itz", "air_jet")})
-    assert rep["power"]["trials"] == 3 and {r["true"] for r in rep["power"]["rows"]} == {"none", "itz", "air_jet"}
+    rep = loop(
+        tmp_path,
+        data,
+        power_trials=3,
+        candidates={
+            k: v
+            for k, v in __import__(
+                "taichi_shotcrete.calibration.candidates", fromlist=["CANDIDATES"]
+            ).CANDIDATES.items()
+            if k in ("itz", "air_jet")
+        },
+    )
+    assert rep["power"]["trials"] == 3 and {r["true"] for r in rep["power"]["rows"]} == {
+        "none",
+        "itz",
+        "air_jet",
+    }
     from taichi_shotcrete.calibration.residual import OUTPUTS
+
     st = rep["history"][0]["structure"]  # the power estimate's noise is the base structure test's own
     assert rep["power"]["sigma"] == pytest.approx([st[nm]["sigma"] for _, nm, _ in OUTPUTS], rel=1e-12)
     for f in ("power.md", "power.csv", "power_exact.png", "power_noisy.png"):
@@ -483,15 +702,28 @@ def test_ranking_in_sigma_units_is_the_ranking_of_rescaled_data():
     from taichi_shotcrete.calibration.residual import rank_units
 
     rng = np.random.default_rng(8)
-    groups = [dict(g) | {"rebound_pct": x[0], "spray_range_mm": x[1]}
-              for g, x in zip(DESIGN, rng.normal(size=(8, 2)) * [3.0, 60.0])]
+    groups = [
+        dict(g) | {"rebound_pct": x[0], "spray_range_mm": x[1]}
+        for g, x in zip(DESIGN, rng.normal(size=(8, 2)) * [3.0, 60.0])
+    ]
     zero = [{"rebound_pct": 0.0, "spray_range_mm": 0.0} for _ in groups]
     J = rng.normal(size=(16, 2))
-    sig = {"a": {"s": rng.normal(size=(8, 2)) * [2.0, 40.0]}, "b": {"s": rng.normal(size=(8, 2)) * [1.0, 90.0]}}
+    sig = {
+        "a": {"s": rng.normal(size=(8, 2)) * [2.0, 40.0]},
+        "b": {"s": rng.normal(size=(8, 2)) * [1.0, 90.0]},
+    }
     f = np.array([0.5, 0.2])
-    scaled = [g | {"rebound_pct": g["rebound_pct"] * f[0], "spray_range_mm": g["spray_range_mm"] * f[1]} for g in groups]
-    ref = rank_candidates(scaled, zero, J * np.repeat(f, 8)[:, None], {k: {s: v * f for s, v in d.items()}
-                                                                     for k, d in sig.items()}, permutations=50)
+    scaled = [
+        g | {"rebound_pct": g["rebound_pct"] * f[0], "spray_range_mm": g["spray_range_mm"] * f[1]}
+        for g in groups
+    ]
+    ref = rank_candidates(
+        scaled,
+        zero,
+        J * np.repeat(f, 8)[:, None],
+        {k: {s: v * f for s, v in d.items()} for k, d in sig.items()},
+        permutations=50,
+    )
     got = rank_candidates(groups, zero, J, sig, permutations=50, sigma=(2.0, 50.0))
     for a, b in zip(sorted(ref, key=lambda c: c["name"]), sorted(got, key=lambda c: c["name"])):
         assert a["loo_score"] == pytest.approx(b["loo_score"]) and a["p_value"] == b["p_value"]
@@ -507,7 +739,9 @@ def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
     A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
     r = np.array([1.0, -2.0, -1.0])
     assert np.linalg.lstsq(A, r, rcond=None)[0][1] < 0  # free: column 1 takes a negative coefficient
-    assert _fit(A, r, nonneg=[1]) == pytest.approx([0.0, 0.0], abs=1e-12)  # held at 0, column 0 refitted alone
+    assert _fit(A, r, nonneg=[1]) == pytest.approx(
+        [0.0, 0.0], abs=1e-12
+    )  # held at 0, column 0 refitted alone
     rng = np.random.default_rng(4)
     sig = rng.normal(size=(8, 2)) * [3.0, 30.0]
     groups = [dict(g) | {"rebound_pct": -x[0], "spray_range_mm": -x[1]} for g, x in zip(DESIGN, sig)]
@@ -516,7 +750,9 @@ def test_a_one_sided_setting_gets_no_credit_for_the_opposite_of_its_signature():
     free = rank_candidates(groups, zero, J, {"c": {"s": sig}}, permutations=20)[0]
     held = rank_candidates(groups, zero, J, {"c": {"s": sig}}, permutations=20, one_sided={"c": {"s"}})[0]
     assert free["amplitudes"]["s"] == pytest.approx(-1.0) and free["gain"] > 0.9 * free["base_loo_score"]
-    assert held["amplitudes"]["s"] == 0.0 and held["gain"] == pytest.approx(0.0, abs=1e-12) and not held["helps"]
+    assert (
+        held["amplitudes"]["s"] == 0.0 and held["gain"] == pytest.approx(0.0, abs=1e-12) and not held["helps"]
+    )
 
 
 def test_structure_projects_by_generalised_least_squares():

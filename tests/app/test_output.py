@@ -18,12 +18,23 @@ import pytest
 
 from taichi_shotcrete.errors import SettingError
 
-TINY = {"batch_length_m": "0.01", "max_time_s": "0.03", "spray_distance_m": "0.3", "relax_cycles": "500",
-        "bond_strength_scale": "20"}  # calibrated strength: a deposit forms (uncalibrated, ~99 % rebounds)
+TINY = {
+    "batch_length_m": "0.01",
+    "max_time_s": "0.03",
+    "spray_distance_m": "0.3",
+    "relax_cycles": "500",
+    "bond_strength_scale": "20",
+}  # calibrated strength: a deposit forms (uncalibrated, ~99 % rebounds)
 VTU_EVERY = 0.004
 CKPT_EVERY = 0.01
-FIGURES = ("rebound_pct", "spray_range_mm", "rebound_mortar_pct", "rebound_aggregate_pct",
-           "mass_sprayed_kg", "mass_stuck_kg")
+FIGURES = (
+    "rebound_pct",
+    "spray_range_mm",
+    "rebound_mortar_pct",
+    "rebound_aggregate_pct",
+    "mass_sprayed_kg",
+    "mass_stuck_kg",
+)
 
 
 def _cfg():
@@ -39,13 +50,23 @@ def spray(tmp_path_factory):
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
     out = tmp_path_factory.mktemp("spray")
-    opts = for_seed(options(out, vtu=True, vtu_every_s=VTU_EVERY, checkpoint_every_s=CKPT_EVERY,
-                            view=True, view_every_s=0.01), 1)
+    opts = for_seed(
+        options(
+            out, vtu=True, vtu_every_s=VTU_EVERY, checkpoint_every_s=CKPT_EVERY, view=True, view_every_s=0.01
+        ),
+        1,
+    )
     outputs = RunOutputs(opts)
     scene = SprayScene(_cfg(), 1)
     t0 = time.perf_counter()
     result = scene.run(output=outputs)
-    return {"dir": out, "scene": scene, "outputs": outputs, "result": result, "wall_s": time.perf_counter() - t0}
+    return {
+        "dir": out,
+        "scene": scene,
+        "outputs": outputs,
+        "result": result,
+        "wall_s": time.perf_counter() - t0,
+    }
 
 
 def test_vtu_round_trip(spray, tmp_path):
@@ -69,8 +90,9 @@ def test_vtu_round_trip(spray, tmp_path):
     assert set(np.unique(m.point_data["state"])) <= {0, 1, 2, 3}
     b = meshio.read(tmp_path / "bonds_0000.vtu")
     bonds = scene.sim.bonds()
-    keep = (snap["active"][bonds["owner"]] != 0) & np.where(bonds["partner"] >= 0,
-                                                           snap["active"][np.maximum(bonds["partner"], 0)] != 0, True)
+    keep = (snap["active"][bonds["owner"]] != 0) & np.where(
+        bonds["partner"] >= 0, snap["active"][np.maximum(bonds["partner"], 0)] != 0, True
+    )
     assert b.cells[0].type == "line" and len(b.cells[0].data) == keep.sum()
     np.testing.assert_array_equal(b.cell_data["fn"][0], bonds["fn"][keep])
     np.testing.assert_array_equal(b.cell_data["state"][0], bonds["state"][keep])
@@ -97,7 +119,9 @@ def test_pvd_lists_every_frame_and_pyvista_reads_it(spray):
     np.testing.assert_allclose(reader.time_values, times)
     for _, p, b in frames:
         mp = pv.read(str(vtu / p))
-        assert {"radius", "velocity", "angular_velocity", "material", "state", "contacts"} <= set(mp.point_data)
+        assert {"radius", "velocity", "angular_velocity", "material", "state", "contacts"} <= set(
+            mp.point_data
+        )
         assert set(np.unique(mp.celltypes)) <= {pv.CellType.VERTEX}
         mb = pv.read(str(vtu / b))
         assert mb.n_cells == 0 or set(np.unique(mb.celltypes)) == {pv.CellType.LINE}
@@ -109,7 +133,7 @@ def test_pvd_lists_every_frame_and_pyvista_reads_it(spray):
 
 
 def _colour_pixels(img: np.ndarray, hexcol: str, tol: int = 60) -> np.ndarray:
-    rgb = np.array([int(hexcol[i:i + 2], 16) for i in (1, 3, 5)])
+    rgb = np.array([int(hexcol[i : i + 2], 16) for i in (1, 3, 5)])
     return np.abs(img[..., :3].astype(int) - rgb).sum(-1) < tol
 
 
@@ -136,13 +160,13 @@ def test_rendered_frames_show_jet_and_deposit(spray, rendered):
     # early frame: blue particles in flight between the nozzle (left) and the wall (right)
     w = side0.shape[1]
     blue = _colour_pixels(side0, STATE_HEX[1])
-    assert blue[:, w // 4:].sum() > 200
+    assert blue[:, w // 4 :].sum() > 200
     # last frame: green (stuck) particles near the wall in the side view, and on the front view
     green_side = _colour_pixels(side1, STATE_HEX[2])
-    assert green_side[:, int(0.8 * w):].sum() > 50
+    assert green_side[:, int(0.8 * w) :].sum() > 50
     fh, fw = front1.shape[:2]
     green_front = _colour_pixels(front1, STATE_HEX[2])
-    assert green_front[fh // 4: 3 * fh // 4, fw // 4: 3 * fw // 4].sum() > 50
+    assert green_front[fh // 4 : 3 * fh // 4, fw // 4 : 3 * fw // 4].sum() > 50
 
 
 def test_movie_has_one_frame_per_rendered_frame(spray, rendered):
@@ -178,8 +202,12 @@ def test_checkpoint_restores_every_field(spray, tmp_path):
     scene = spray["scene"]
     since = scene._stuck_since.copy()  # the deposit damping's clock: some particles stuck, some not
     assert np.isfinite(since).any() and np.isinf(since).any()
-    info = checkpoint.save(tmp_path / "c.npz", scene.sim, {"arrived_at": None, "next_frame": 0.0, "n_frames": 0},
-                           *scene.checkpoint_state())
+    info = checkpoint.save(
+        tmp_path / "c.npz",
+        scene.sim,
+        {"arrived_at": None, "next_frame": 0.0, "n_frames": 0},
+        *scene.checkpoint_state(),
+    )
     before = {k: f.to_numpy() for k, f in checkpoint.fields(scene.sim).items()}
     t, steps = scene.sim.time, scene.sim.steps
     scene.sim.state.x.fill(0)
@@ -192,13 +220,17 @@ def test_checkpoint_restores_every_field(spray, tmp_path):
     np.testing.assert_array_equal(scene._stuck_since, since)
     for k, f in checkpoint.fields(scene.sim).items():
         np.testing.assert_array_equal(f.to_numpy(), before[k], err_msg=k)
-    assert {"contacts:hist_w", "nbr:hist", "nbr:x_build", "nbr.fine:count", "state:x", "bonds:fn"} <= set(before)
+    assert {"contacts:hist_w", "nbr:hist", "nbr:x_build", "nbr.fine:count", "state:x", "bonds:fn"} <= set(
+        before
+    )
     assert info["bytes"] > 0
     other = _cfg().with_settings({"speed_m_s": "25"})
     with pytest.raises(SettingError, match="--resume"):
         checkpoint.load(tmp_path / "c.npz", scene.sim, expect={"cfg": other.as_dict(), "seed": scene.seed})
     with pytest.raises(SettingError, match="--resume"):
-        checkpoint.load(tmp_path / "c.npz", scene.sim, expect={"cfg": scene.cfg.as_dict(), "seed": scene.seed + 1})
+        checkpoint.load(
+            tmp_path / "c.npz", scene.sim, expect={"cfg": scene.cfg.as_dict(), "seed": scene.seed + 1}
+        )
 
 
 def _cli(*args, **kw):
@@ -223,13 +255,29 @@ def test_killed_run_resumes_to_the_same_figures(spray, tmp_path):
     5.3 cannot read a VTU with no cells, such as a bonds file before the first bond)."""
     import pyvista as pv
 
-    from taichi_shotcrete.output.vtk import read_pvd
     from taichi_shotcrete.batch.replicates import summarize
+    from taichi_shotcrete.output.vtk import read_pvd
 
     d = tmp_path / "run"
     sets = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
-    args = _cli("run", "--quick", "--seeds", "1", "--workers", "1", "--threads", "1", *sets, "--vtu",
-                "--vtu-every", str(VTU_EVERY), "--checkpoint-every", str(CKPT_EVERY), "--out", str(d))
+    args = _cli(
+        "run",
+        "--quick",
+        "--seeds",
+        "1",
+        "--workers",
+        "1",
+        "--threads",
+        "1",
+        *sets,
+        "--vtu",
+        "--vtu-every",
+        str(VTU_EVERY),
+        "--checkpoint-every",
+        str(CKPT_EVERY),
+        "--out",
+        str(d),
+    )
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     ck = d / "checkpoints" / "seed_1.npz"
     t0 = time.time()
@@ -241,7 +289,9 @@ def test_killed_run_resumes_to_the_same_figures(spray, tmp_path):
     assert not (d / "summary.json").exists()
     for e in read_pvd(d / "vtu" / "spray.pvd"):  # the half-written series is readable
         pv.read(e["file"])
-    q = subprocess.run(_cli("run", "--resume", str(d)), capture_output=True, text=True, timeout=600, check=False)
+    q = subprocess.run(
+        _cli("run", "--resume", str(d)), capture_output=True, text=True, timeout=600, check=False
+    )
     assert q.returncode == 0, q.stderr[-3000:]
     assert "resumed from" in q.stderr
     got = json.loads((d / "summary.json").read_text())

@@ -1,31 +1,11 @@
 """The spraying scene: mix grading, single-particle impacts, mass bookkeeping, the CLI."""
 
-
-
-
-
-
-
-
-
-
 import numpy as np
-
-
 import pytest
 
-
 import taichi_shotcrete as ts
-
-
 from taichi_shotcrete.errors import SettingError
-
-
 from taichi_shotcrete.shotcrete import preset
-
-
-
-
 from taichi_shotcrete.simulation import Simulation
 
 
@@ -35,8 +15,11 @@ def _single_impact(bond_strength: float | None):
 
     t = paper_contact_table(stiffness_unit="kN/m", local_damping=0.0)
     if bond_strength is not None:
-        t.set_bond("aggregate", "wall", ts.ParallelBond(kn=2e7, ks=1e7, ten=bond_strength,
-                                                          coh=bond_strength, lam=0.5))
+        t.set_bond(
+            "aggregate",
+            "wall",
+            ts.ParallelBond(kn=2e7, ks=1e7, ten=bond_strength, coh=bond_strength, lam=0.5),
+        )
     sim = Simulation(t, ((-0.2, -0.2, -0.2), (0.05, 0.2, 0.2)), capacity=2, max_bonds=4, dt_safety=0.5)
     sim.add_wall(ts.Plane((0, 0, 0), (-1, 0, 0), "wall"))
     r = 7.5e-3
@@ -46,7 +29,7 @@ def _single_impact(bond_strength: float | None):
         sim.step(50)
         fronts.append(float(sim.state.x[0][0]) + r)
     # farthest the ball's front got from the wall during the second half
-    return float(sim.state.v[0][0]), min(fronts[len(fronts) // 2:]), sim.bond_counts()
+    return float(sim.state.v[0][0]), min(fronts[len(fronts) // 2 :]), sim.bond_counts()
 
 
 def test_single_aggregate_rebounds_from_bare_wall():
@@ -67,8 +50,9 @@ def test_mass_bookkeeping_every_chunk():
     from taichi_shotcrete.shotcrete import measure
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
-    cfg = preset("quick").with_settings({"spray_distance_m": "0.15", "batch_length_m": "0.01",
-                                         "relax_cycles": "50"})
+    cfg = preset("quick").with_settings(
+        {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "50"}
+    )
     sc = SprayScene(cfg, seed=4)
     total = sc.mass.sum()
     sc.relax()
@@ -104,7 +88,7 @@ def test_arrival_waits_for_slow_particles_unless_few():
     def flying(n_slow, n_fast):
         f = np.zeros(1000, bool)
         f[:n_slow] = True
-        f[500:500 + n_fast] = True
+        f[500 : 500 + n_fast] = True
         return f
 
     assert arrived(m, flying(49, 4), vx, cfg)  # 4.9 % slow, 0.4 % fast
@@ -155,12 +139,25 @@ def test_rest_and_deposit_local_damping(tmp_path):
     from taichi_shotcrete.shotcrete import measure
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
-    tiny = {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "50", "settle_s": "0.002",
-            "max_time_s": "0.06"}
+    tiny = {
+        "spray_distance_m": "0.15",
+        "batch_length_m": "0.01",
+        "relax_cycles": "50",
+        "settle_s": "0.002",
+        "max_time_s": "0.06",
+    }
     assert preset("default").rest_local_damping == 0.0 and preset("default").deposit_local_damping == 0.7
-    sc = SprayScene(preset("quick").with_settings({**tiny, "rest_local_damping": "0.7",
-                                                   "deposit_local_damping": "0.6",
-                                                   "deposit_damping_delay_s": "0"}), seed=4)
+    sc = SprayScene(
+        preset("quick").with_settings(
+            {
+                **tiny,
+                "rest_local_damping": "0.7",
+                "deposit_local_damping": "0.6",
+                "deposit_damping_delay_s": "0",
+            }
+        ),
+        seed=4,
+    )
     sc.relax()
     sc.launch()
     k = sc.table.index("mortar"), sc.table.index("aggregate")
@@ -189,8 +186,12 @@ def test_rest_and_deposit_local_damping(tmp_path):
     assert set(np.unique(a).tolist()) <= {-1.0, 0.6}
     # set at the last rest check, one chunk before the end at most: the same particles
     assert ((a == 0.6) == stuck).mean() > 0.95
-    for key, bad in (("rest_local_damping", "1.5"), ("deposit_local_damping", "1.5"),
-                     ("deposit_damping_delay_s", "1.5"), ("deposit_layer_m", "0")):
+    for key, bad in (
+        ("rest_local_damping", "1.5"),
+        ("deposit_local_damping", "1.5"),
+        ("deposit_damping_delay_s", "1.5"),
+        ("deposit_layer_m", "0"),
+    ):
         with pytest.raises(SettingError, match=key):
             preset("quick").with_settings({key: bad})
 
@@ -205,19 +206,31 @@ def test_deposit_damping_waits_until_a_particle_has_stayed_stuck():
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
     got = []
-    sim = SimpleNamespace(time=0.0, state=SimpleNamespace(capacity=4, alpha_p=SimpleNamespace(
-        from_numpy=lambda a: got.append(a.copy()))))
+    sim = SimpleNamespace(
+        time=0.0,
+        state=SimpleNamespace(capacity=4, alpha_p=SimpleNamespace(from_numpy=lambda a: got.append(a.copy()))),
+    )
     cfg = preset("quick").with_settings({"deposit_local_damping": "0.7"})
     fake = SimpleNamespace(cfg=cfg, sim=sim, _stuck_since=None, geometry=SprayGeometry.of(cfg, 1e-4))
     assert fake.cfg.deposit_damping_delay_s == 0.002
-    seq = [(0.000, [1, 1, 0]), (0.001, [1, 0, 0]), (0.002, [1, 1, 0]), (0.003, [1, 1, 1]),
-           (0.0045, [1, 1, 1])]
+    seq = [
+        (0.000, [1, 1, 0]),
+        (0.001, [1, 0, 0]),
+        (0.002, [1, 1, 0]),
+        (0.003, [1, 1, 1]),
+        (0.0045, [1, 1, 1]),
+    ]
     for t, st in seq:
         sim.time = t
         SprayScene._damp_deposit(fake, np.array(st, bool))
     damped = [(a[:3] > 0).tolist() for a in got]
-    assert damped == [[False] * 3, [False] * 3, [True, False, False], [True, False, False],
-                      [True, True, False]]
+    assert damped == [
+        [False] * 3,
+        [False] * 3,
+        [True, False, False],
+        [True, False, False],
+        [True, True, False],
+    ]
     assert got[-1][3] == -1.0 and got[-1][0] == pytest.approx(0.7)  # beyond the particles: the material's
     # ... and only within deposit_layer_m (0.1 m) of the wall: a rope reaching out stays free
     assert fake.geometry.wall_normal == pytest.approx([-1.0, 0.0, 0.0], abs=1e-12)

@@ -30,13 +30,16 @@ def test_aggregate_size_as_radius():
     assert SprayConfig(aggregate_mm="5-11", aggregate_size_is="radius").aggregate_range_mm == (10.0, 22.0)
 
 
-@pytest.mark.parametrize("key, value, match", [
-    ("spray_distance_m", "5", "spray_distance_m"),
-    ("contraction_angle_deg", "0", "contraction_angle_deg"),
-    ("aggregate_mm", "abc", "aggregate_mm"),
-    ("spray_distanse_m", "1", "did you mean 'spray_distance_m'"),
-    ("stiffness_unit", "psi", "stiffness_unit"),
-])
+@pytest.mark.parametrize(
+    "key, value, match",
+    [
+        ("spray_distance_m", "5", "spray_distance_m"),
+        ("contraction_angle_deg", "0", "contraction_angle_deg"),
+        ("aggregate_mm", "abc", "aggregate_mm"),
+        ("spray_distanse_m", "1", "did you mean 'spray_distance_m'"),
+        ("stiffness_unit", "psi", "stiffness_unit"),
+    ],
+)
 def test_bad_scene_settings(key, value, match):
     with pytest.raises(SettingError, match=match):
         preset("quick").with_settings({key: value})

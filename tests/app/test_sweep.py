@@ -11,12 +11,22 @@ import time
 import numpy as np
 import pytest
 
+from taichi_shotcrete.batch.sweep import _bootstrap_best, _curvature, _paired_trend, run_sweep
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete.settings import preset
-from taichi_shotcrete.batch.sweep import _bootstrap_best, _curvature, _paired_trend, run_sweep
 
-TINY = ["--set", "batch_length_m=0.01", "--set", "relax_cycles=300", "--set", "settle_s=0.005",
-        "--set", "max_time_s=0.06", "--set", "bond_strength_scale=30"]
+TINY = [
+    "--set",
+    "batch_length_m=0.01",
+    "--set",
+    "relax_cycles=300",
+    "--set",
+    "settle_s=0.005",
+    "--set",
+    "max_time_s=0.06",
+    "--set",
+    "bond_strength_scale=30",
+]
 
 
 def test_sweep_bad_input(tmp_path):
@@ -24,8 +34,22 @@ def test_sweep_bad_input(tmp_path):
         run_sweep("height", preset("quick"), tmp_path)
     with pytest.raises(SettingError, match="--seeds"):
         run_sweep("angle", preset("quick"), tmp_path, seeds=1)
-    p = subprocess.run([sys.executable, "-m", "taichi_shotcrete.cli", "sweep", "angle", "--classes", "5-99",
-                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_shotcrete.cli",
+            "sweep",
+            "angle",
+            "--classes",
+            "5-99",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2 and "aggregate_mm" in p.stderr
 
 
@@ -51,8 +75,24 @@ def test_best_setting_statistics():
 
 @pytest.mark.slow  # 1.5 min; the executor's own kill-and-restart test runs by default
 def test_sweep_killed_and_restarted(tmp_path):
-    cmd = [sys.executable, "-m", "taichi_shotcrete.cli", "sweep", "angle", "--quick", "--classes", "5-11",
-           "--values", "5,7", "--seeds", "2", "--workers", "1", "--out", str(tmp_path)] + TINY
+    cmd = [
+        sys.executable,
+        "-m",
+        "taichi_shotcrete.cli",
+        "sweep",
+        "angle",
+        "--quick",
+        "--classes",
+        "5-11",
+        "--values",
+        "5,7",
+        "--seeds",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        str(tmp_path),
+    ] + TINY
     p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     store = tmp_path / "runs"
     t0 = time.time()
@@ -88,18 +128,29 @@ def test_sweep_reads_a_shared_store(tmp_path):
     for (v, s), rb in rebound.items():
         cfg = base.with_settings({"aggregate_mm": "5-11", spec["setting"]: v} | spec["fixed"])
         key = Job(cfg.as_dict(), s, "cpu").key
-        (store / f"{key}.json").write_text(json.dumps({"rebound_pct": rb, "spray_range_mm": 100.0 + v,
-                                                       "particles": 10, "key": key}))
+        (store / f"{key}.json").write_text(
+            json.dumps({"rebound_pct": rb, "spray_range_mm": 100.0 + v, "particles": 10, "key": key})
+        )
     lines = []
-    summ = run_sweep("angle", base, tmp_path / "out", seeds=2, classes=["5-11"], values=[5.0, 7.0],
-                     workers=1, log=lines.append, store=store)
+    summ = run_sweep(
+        "angle",
+        base,
+        tmp_path / "out",
+        seeds=2,
+        classes=["5-11"],
+        values=[5.0, 7.0],
+        workers=1,
+        log=lines.append,
+        store=store,
+    )
     assert not any("to run" in ln for ln in lines), lines  # every run came from the store
     assert not (tmp_path / "out" / "runs").exists()
     assert [r["rebound_pct"] for r in summ["rows"]] == [5.0, 1.5]
     assert summ["best"]["5-11"]["best"] == 7.0
     md = (tmp_path / "out" / "sweep_angle.md").read_text().splitlines()
     assert md[0].startswith("# Table 8") and "2 seeds" in md[0]
-    # mean +- 95 % CI half-width of seeds (1, 2) at 7 deg: 1.5 +- t(0.975, 1) x sd / sqrt(2) = 12.71 x 0.5 = 6.35
+    # mean +- 95 % CI half-width of seeds (1, 2) at 7 deg: 1.5 +- t(0.975, 1) x sd / sqrt(2) = 12.71 x 0.5 =
+    # 6.35
     assert "| 5-11 | 7 | 1.50 ± 6.35 | 107 ± 0 | 2 |" in md
     # 5 and 7 deg are not distinguishable with 2 seeds: agreeing with the paper says nothing
     assert not summ["best"]["5-11"]["decided"]

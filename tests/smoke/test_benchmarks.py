@@ -1,24 +1,13 @@
 """The benchmarks run for a few steps; the pack benchmark reproduces the peers'
 end state (kinetic energy) code to code."""
 
-
 import json
-
-
 import os
-
-
 import subprocess
-
-
 import sys
 
-
 import numpy as np
-
-
 import pytest
-
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -32,7 +21,14 @@ def test_pack_smoke(capsys, tmp_path):
     dump = tmp_path / "final.txt"
     out = pack.main(["--n", "5", "--steps", "20", "--threads", "1", "--json", "--dump", str(dump)])
     printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    for key in ("n_particles", "steps", "seconds", "particle_steps_per_s", "contacts_per_particle", "peak_rss_mb"):
+    for key in (
+        "n_particles",
+        "steps",
+        "seconds",
+        "particle_steps_per_s",
+        "contacts_per_particle",
+        "peak_rss_mb",
+    ):
         assert key in printed
     assert printed["n_particles"] == 125 and out["removed"] == 0
     table = np.loadtxt(dump)
@@ -43,7 +39,9 @@ def test_pack_over_two_ranks_equals_one_process(capsys, tmp_path):
     import pack
 
     one, two = tmp_path / "one.txt", tmp_path / "two.txt"
-    a = pack.main(["--n", "6", "--steps", "150", "--threads", "1", "--serial", "on", "--json", "--dump", str(one)])
+    a = pack.main(
+        ["--n", "6", "--steps", "150", "--threads", "1", "--serial", "on", "--json", "--dump", str(one)]
+    )
     b = pack.main(["--n", "6", "--steps", "150", "--ranks", "2", "--json", "--dump", str(two)])
     capsys.readouterr()
     assert b["ranks"] == 2 and b["n_particles"] == 216
@@ -82,9 +80,11 @@ def test_jet_rsa_equals_peers_generator(tmp_path):
     import jet
 
     code = (
-        "import sys; sys.path.insert(0, %r); import common as C; C.JET_N = 400; "
-        "import gen_init as G; import numpy as np; p, _ = G.jet_positions(); np.save(%r, p)"
-    ) % (os.path.dirname(PEERS_INIT), str(tmp_path / "p.npy"))
+        f"import sys; sys.path.insert(0, {os.path.dirname(PEERS_INIT)!r}); import common as C; C.JET_N = "
+        "400; "
+        "import gen_init as G; import numpy as np; p, _ = G.jet_positions(); "
+        f"np.save({str(tmp_path / 'p.npy')!r}, p)"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
     np.testing.assert_array_equal(np.load(tmp_path / "p.npy"), jet.rsa_cylinder(400))
 

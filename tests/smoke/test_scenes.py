@@ -26,6 +26,7 @@ def test_nozzle_demo_scene(tmp_path):
 def test_nozzle_demo_rejects_bad_angle():
     sys.path.insert(0, os.path.join(ROOT, "scenes"))
     import nozzle_jet
+
     from taichi_shotcrete.errors import SettingError
 
     with pytest.raises(SettingError, match="angle"):
@@ -33,27 +34,58 @@ def test_nozzle_demo_rejects_bad_angle():
 
 
 def test_spray_scene_script(tmp_path):
-    p = subprocess.run([sys.executable, os.path.join(ROOT, "scenes", "spray.py"), "--seeds", "1",
-                        "--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.01",
-                        "--out", str(tmp_path / "s")], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    p = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(ROOT, "scenes", "spray.py"),
+            "--seeds",
+            "1",
+            "--set",
+            "spray_distance_m=0.2",
+            "--set",
+            "batch_length_m=0.01",
+            "--out",
+            str(tmp_path / "s"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     assert (tmp_path / "s" / "summary.json").exists()
     assert (tmp_path / "s" / "frames" / "final.png").exists()
 
 
-TINY = ["--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.008", "--set", "relax_cycles=200",
-        "--set", "max_time_s=0.05"]
+TINY = [
+    "--set",
+    "spray_distance_m=0.2",
+    "--set",
+    "batch_length_m=0.008",
+    "--set",
+    "relax_cycles=200",
+    "--set",
+    "max_time_s=0.05",
+]
 
 
 def _script(name, *args, tmp_path):
-    return subprocess.run([sys.executable, os.path.join(ROOT, "scenes", name), *args], capture_output=True, text=True,
-                          timeout=900, cwd=tmp_path, env=os.environ | {"PYTHONPATH": ROOT})
+    return subprocess.run(
+        [sys.executable, os.path.join(ROOT, "scenes", name), *args],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        cwd=tmp_path,
+        env=os.environ | {"PYTHONPATH": ROOT},
+    )
 
 
 def test_field_test_script(tmp_path):
     data = tmp_path / "two.csv"
-    data.write_text("group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"
-                    "1,15,0.6,6,225,12.52\n5,5,0.6,6,256,15.26\n")
+    data.write_text(
+        "group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"
+        "1,15,0.6,6,225,12.52\n5,5,0.6,6,256,15.26\n"
+    )
     p = _script("field_test.py", "--seeds", "1", "--data", str(data), *TINY, tmp_path=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     rows = (tmp_path / "outputs" / "field_test" / "field_test.csv").read_text().splitlines()

@@ -57,8 +57,13 @@ def test_table_validation(section, match):
 def _pair_sim(max_bonds=4, ten=1e6):
     t = ts.MaterialTable(MATS)
     c = ts.LinearContact(kn=1e5, ks=3e4, mu=0.3, beta=0.3)
-    for a, b in (("mortar", "mortar"), ("mortar", "wall"), ("aggregate", "mortar"),
-                 ("aggregate", "aggregate"), ("aggregate", "wall")):
+    for a, b in (
+        ("mortar", "mortar"),
+        ("mortar", "wall"),
+        ("aggregate", "mortar"),
+        ("aggregate", "aggregate"),
+        ("aggregate", "wall"),
+    ):
         t.set_pair(a, b, c)
     t.set_bond("mortar", "mortar", ts.ParallelBond(kn=1e10, ks=1e10, ten=ten, coh=ten))
     return t, Simulation(t, ((-0.1,) * 3, (0.1,) * 3), capacity=8, dt=2e-6, max_bonds=max_bonds)

@@ -14,8 +14,13 @@ def _collide(rebuild_every: int | None):
     r = 2.5e-3
     sim.add_wall(ts.Plane((0, 0, -r), (0, 0, 1), "wall"))
     dx = 0.5 * np.sqrt(3.0) * r - 1e-6  # touching at an angle: |x_b - x_a| just below 2 r
-    sim.add_particles([[-dx, -0.5 * r, 0], [dx, 0.5 * r, 0]], r, "ball",
-                      v=[[0.5, 0.3, -0.4], [-0.5, 0.0, -0.4]], w=[[0, 0, 80.0], [30.0, 0, 0]])
+    sim.add_particles(
+        [[-dx, -0.5 * r, 0], [dx, 0.5 * r, 0]],
+        r,
+        "ball",
+        v=[[0.5, 0.3, -0.4], [-0.5, 0.0, -0.4]],
+        w=[[0, 0, 80.0], [30.0, 0, 0]],
+    )
     touched = 0
     for k in range(1500):
         sim.step(1)

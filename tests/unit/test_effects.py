@@ -7,31 +7,15 @@ plane decelerating at (5/7) mu_r g.  Cushion and angle coupling: the settings re
 contact table and the launch velocities as documented.  Bad settings name the setting.
 """
 
-
 import math
 
-
-
-
 import numpy as np
-
-
 import pytest
 
-
 import taichi_shotcrete as ts
-
-
-
-
 from taichi_shotcrete.effects import AirJet, Gravity
-
-
 from taichi_shotcrete.errors import SettingError
-
-
 from taichi_shotcrete.simulation import Simulation
-
 
 RHO_AIR, MU_AIR = 1.2, 1.8e-5
 
@@ -98,8 +82,13 @@ def test_schiller_naumann_drag_both_branches():
     jet = AirJet(u0=0.0, still_air=True)
     sim.add_force(jet)
     # in still air, a sphere with velocity v feels the drag of w = -v
-    cases = [(0.5e-3, (0.1, 0.0, 0.0)), (0.5e-3, (1.0, -2.0, 0.5)), (2e-3, (3.0, 0.0, 0.0)),
-             (5e-3, (20.0, 0.0, 0.0)), (12.5e-3, (-5.0, 8.0, 1.0))]
+    cases = [
+        (0.5e-3, (0.1, 0.0, 0.0)),
+        (0.5e-3, (1.0, -2.0, 0.5)),
+        (2e-3, (3.0, 0.0, 0.0)),
+        (5e-3, (20.0, 0.0, 0.0)),
+        (12.5e-3, (-5.0, 8.0, 1.0)),
+    ]
     for k, (r, v) in enumerate(cases):
         sim.add_particles([[0.05 * k, 0.0, 0.0]], r, "ball", v=[v])
     got = jet.forces()
@@ -130,8 +119,14 @@ class FreeRig:
         t = ts.MaterialTable([ts.Material("ball", self.RHO_P), ts.Material("wall", self.RHO_P)])
         t.set_pair("ball", "ball", ts.LinearContact(kn=0.0, ks=0.0))  # never touches: no dt limit
         t.set_pair("ball", "wall", ts.LinearContact(kn=0.0, ks=0.0))
-        self.sim = Simulation(t, ((-1.0, -0.5, -0.5), (10.0, 0.5, 0.5)), capacity=1, dt=1e-5, skin=0.1,
-                              radius_range=(20e-6, 5e-3))
+        self.sim = Simulation(
+            t,
+            ((-1.0, -0.5, -0.5), (10.0, 0.5, 0.5)),
+            capacity=1,
+            dt=1e-5,
+            skin=0.1,
+            radius_range=(20e-6, 5e-3),
+        )
         self.jet = AirJet(u0=0.0, diameter=1.0, core_B=1000.0, origin=(-1.0, 0, 0))
         self.sim.add_force(self.jet)
 
@@ -249,8 +244,9 @@ def test_rolling_torque_of_one_contact(roll_rig):
     slip: the only moment is the CDT couple, |M| = mu_r R_eff kn delta (R_eff = R/2), equal
     and opposite (gravity adds no moment; the pair is far above the plane)."""
     R, delta, kn, mur, w0, dt = roll_rig.R, 1e-5, roll_rig.kn, 0.2, 50.0, roll_rig.dt
-    roll_rig.reset(mur, [[0, 0, 0.05], [2 * R - delta, 0, 0.05]], [[0, 0, 0], [0, 0, 0]],
-                   [[0, 0, w0], [0, 0, -w0]])
+    roll_rig.reset(
+        mur, [[0, 0, 0.05], [2 * R - delta, 0, 0.05]], [[0, 0, 0], [0, 0, 0]], [[0, 0, w0], [0, 0, -w0]]
+    )
     sim = roll_rig.sim
     inertia = sim.state.inertia.to_numpy()[:2]
     sim.step(1)

@@ -47,8 +47,12 @@ def _falling(term, n=20, steps=400, dt=1e-5):
     sim.add_wall(ts.Plane((0, 0, -0.02), (0, 0, 1), "wall"))
     sim.add_force(term)
     rng = np.random.default_rng(4)
-    sim.add_particles(rng.uniform(-0.01, 0.01, (n, 3)) * [1, 1, 0] + [0, 0, 0.01], 2e-3, "ball",
-                      v=rng.normal(0, 0.1, (n, 3)))
+    sim.add_particles(
+        rng.uniform(-0.01, 0.01, (n, 3)) * [1, 1, 0] + [0, 0, 0.01],
+        2e-3,
+        "ball",
+        v=rng.normal(0, 0.1, (n, 3)),
+    )
     sim.step(steps)
     return sim
 

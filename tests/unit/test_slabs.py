@@ -22,10 +22,25 @@ def build_box(capacity: int, serial=None, bonds: int = 0):
     t.set_pair("ball", "ball", c)
     t.set_pair("ball", "wall", c)
     m = 5e-3
-    sim = Simulation(t, ((-m, -m, -m), (BOX + m, BOX + m, BOX + m)), capacity=capacity, dt=2e-6,
-                     skin=0.5 * R, max_neighbors=16, max_walls=6, serial=serial, max_bonds=bonds)
-    for point, normal in (((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)), ((BOX, 0, 0), (-1, 0, 0)),
-                          ((0, 0, 0), (0, 1, 0)), ((0, BOX, 0), (0, -1, 0)), ((0, 0, BOX), (0, 0, -1))):
+    sim = Simulation(
+        t,
+        ((-m, -m, -m), (BOX + m, BOX + m, BOX + m)),
+        capacity=capacity,
+        dt=2e-6,
+        skin=0.5 * R,
+        max_neighbors=16,
+        max_walls=6,
+        serial=serial,
+        max_bonds=bonds,
+    )
+    for point, normal in (
+        ((0, 0, 0), (0, 0, 1)),
+        ((0, 0, 0), (1, 0, 0)),
+        ((BOX, 0, 0), (-1, 0, 0)),
+        ((0, 0, 0), (0, 1, 0)),
+        ((0, BOX, 0), (0, -1, 0)),
+        ((0, 0, BOX), (0, 0, -1)),
+    ):
         sim.add_wall(ts.Plane(point, normal, "wall"))
     sim.add_force(Gravity((0.0, 0.0, -9.81)))
     return sim
@@ -72,8 +87,14 @@ def test_deal_and_ghost_sets():
 def test_slabs_match_one_process(ranks):
     x, v = _start()
     steps = 300
-    res = run_slabs(functools.partial(build_box, len(x)), [{"x": x, "r": R, "material": "ball", "v": v}],
-                    steps, ranks=ranks, warmup=0, timeout=600)
+    res = run_slabs(
+        functools.partial(build_box, len(x)),
+        [{"x": x, "r": R, "material": "ball", "v": v}],
+        steps,
+        ranks=ranks,
+        warmup=0,
+        timeout=600,
+    )
     assert res["regroups"] > 1  # ghost sets were recomputed while the spheres moved
     sim = build_box(len(x), serial=True)
     sim.add_particles(x, R, "ball", v=v)
@@ -83,7 +104,7 @@ def test_slabs_match_one_process(ranks):
     owner = res["owner"]
     assert set(np.unique(owner)) == set(range(ranks))
     # some spheres changed slab: their force came across the face from the other rank
-    crossed = (np.sign(s["x"][:n, 0] - np.median(x[:, 0])) != np.sign(x[:, 0] - np.median(x[:, 0])))
+    crossed = np.sign(s["x"][:n, 0] - np.median(x[:, 0])) != np.sign(x[:, 0] - np.median(x[:, 0]))
     assert crossed.sum() > 10
     np.testing.assert_array_equal(res["active"], s["active"][:n])
     # the same pairs in the same order in each rank as in one process: bitwise equal states
