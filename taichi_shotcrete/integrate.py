@@ -4,7 +4,7 @@ Central-difference (leapfrog) scheme as in PFC: velocities live at half steps,
     v(t + dt/2) = v(t - dt/2) + F_d(t) / m dt,     x(t + dt) = x(t) + v(t + dt/2) dt,
 and the same for spheres' rotation, omega += M_d / I dt (I = 2/5 m R^2).
 
-Local damping (PFC ``damp``, PHYSICS.md §3), per degree of freedom on the unbalanced force:
+Local damping (PFC ``damp``, docs/physics.md §3), per degree of freedom on the unbalanced force:
     F_d,i = F_i - alpha |F_i| sign(v_i)
 with alpha the material's ``local_damping`` (Table 4: 0.7).  It is a quasi-static device: in
 free flight under gravity it changes the effective acceleration to (1 - alpha) g falling and

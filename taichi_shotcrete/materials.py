@@ -21,7 +21,7 @@ class Material:
     Attributes:
         name: unique name.
         density: [kg/m^3] particle density (ignored for walls).
-        local_damping: PFC local damping coefficient alpha [-], 0 <= alpha < 1 (PHYSICS.md §3).
+        local_damping: PFC local damping coefficient alpha [-], 0 <= alpha < 1 (docs/physics.md §3).
     """
 
     name: str
@@ -43,7 +43,7 @@ class LinearContact:
 
     Stiffness is given directly (``kn``, ``ks`` [N/m]) or, when ``emod`` is set, from the
     deformability method: kn = pi r^2 E*/L with r = min(R_A, R_B), L = R_A + R_B (ball-wall:
-    r = L = R) and ks = kn / kratio (PHYSICS.md §1).
+    r = L = R) and ks = kn / kratio (docs/physics.md §1).
 
     Attributes:
         kn: normal stiffness [N/m].

@@ -1,4 +1,4 @@
-"""The candidate effects of issue 7 (PHYSICS.md §5): which scene settings switch each on.
+"""The candidate effects of issue 7 (docs/physics.md §5): which scene settings switch each on.
 
 ``CANDIDATES`` maps a name to a :class:`Candidate`: the :class:`SprayConfig` settings it
 controls, the value of each that switches the effect off (the setting's default), and a

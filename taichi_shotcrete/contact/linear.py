@@ -1,7 +1,7 @@
 """PFC ``linear`` contact model: linear springs, Coulomb slider and dashpots.
 
 Source: Itasca PFC3D 5 "Linear Model" (the model of Table 6's aggregate-aggregate and
-aggregate-wall contacts); written out in ``PHYSICS.md`` §1.
+aggregate-wall contacts); written out in ``docs/physics.md`` §1.
 
 Conventions (one contact between piece A and piece B):
 

@@ -1,4 +1,4 @@
-"""Linear parallel bond (Potyondy & Cundall 2004; PFC ``linearpbond``), PHYSICS.md §2.
+"""Linear parallel bond (Potyondy & Cundall 2004; PFC ``linearpbond``), docs/physics.md §2.
 
 A bond acts in parallel with the linear model while intact.  Conventions (piece A, piece B,
 unit normal n from A to B; B may be a wall):

@@ -19,7 +19,7 @@ the nozzle outlet of diameter D with exit speed u0 along the unit axis a):
   S ≈ 0.094 the spreading rate (Pope eq. 5.9 and Fig. 5.6; the self-similar profile is close
   to this Gaussian out to about 2 r_1/2).  The half-velocity radius grows at atan(0.094) =
   5.4 deg; the visible edge (about 2.5 r_1/2, u ≈ 1 % of u_c) at about 13 deg, the "spreads at
-  about 14 deg" of PHYSICS.md §5.  Near the outlet the half-width is held at D/2 (the nozzle
+  about 14 deg" of docs/physics.md §5.  Near the outlet the half-width is held at D/2 (the nozzle
   radius) until S s exceeds it, at s = D/(2 S) ≈ 5.3 D, close to the end of the core.
   Upstream of the outlet (s < 0, inside the nozzle) the outlet profile is used.
   The air velocity is along a everywhere (the jet's radial velocity, a few per cent of u_c,
@@ -32,7 +32,7 @@ Drag on a sphere of diameter d = 2R, velocity v, in air of velocity u (w = u - v
       Re = rho_air |w| d / mu_air,
 
 Schiller & Naumann (1933), VDI Zeitschrift 77, 318; as written in Clift, Grace & Weber,
-*Bubbles, Drops and Particles* (1978), Table 5.2, and PHYSICS.md §5.  The low-Re branch is
+*Bubbles, Drops and Particles* (1978), Table 5.2, and docs/physics.md §5.  The low-Re branch is
 evaluated as C_d |w| = 24 mu/(rho d) (1 + 0.15 Re^0.687), which has no 0/0 at w = 0.
 Defaults rho_air = 1.2 kg/m^3, mu_air = 1.8e-5 Pa s (air near 20 °C).
 

@@ -1,4 +1,4 @@
-"""Candidate effects of issue 7 against closed forms (PHYSICS.md §5).
+"""Candidate effects of issue 7 against closed forms (docs/physics.md §5).
 
 Air jet: the centreline law and Gaussian profile, Schiller-Naumann drag on a sphere (both
 branches), and the relaxation of a free sphere towards the air speed (Newton and Stokes
@@ -293,7 +293,7 @@ def test_bad_air_jet_and_rolling_parameters():
 
 
 def test_per_particle_local_damping_in_free_fall():
-    """PFC local damping on a falling ball leaves (1 - alpha) g (PHYSICS.md §3).  A particle's
+    """PFC local damping on a falling ball leaves (1 - alpha) g (docs/physics.md §3).  A particle's
     own value (``state.alpha_p`` >= 0, the scene's deposit damping) overrides its material's;
     -1 (the default) keeps the material's (here 0)."""
     g, alpha, steps, dt = 9.81, 0.7, 2000, 1e-5
