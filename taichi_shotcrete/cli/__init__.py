@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
         "check) to OUT/trace/seed_K.csv and draw OUT/trace.png",
     )
     add_run_options(r)
-    add_options(r, *RUNTIME)
+    add_options(r, "publish", *RUNTIME)
     r.set_defaults(func=cmd_run)
 
     add_render_parser(sub)
@@ -77,6 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         "set",
         "data",
         "params",
+        "publish",
         *BATCH,
         *RUNTIME,
         seeds="replicates per group (default 3)",
@@ -127,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_options(
         ca,
         "store",
+        "publish",
         *BATCH,
         *RUNTIME,
         store="folder of stored runs (default OUT/runs; share it with loop, "
@@ -147,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
         sw,
         "set",
         "store",
+        "publish",
         *BATCH,
         *RUNTIME,
         store="folder of stored runs (default OUT/runs; share it with calibrate and loop)",
@@ -218,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PP,MM",
         help="assumed sd of a measured rebound [pp] and range [mm] (default 0.3,3)",
     )
-    add_options(lp, *BATCH, *RUNTIME)
+    add_options(lp, "publish", *BATCH, *RUNTIME)
     lp.set_defaults(func=cmd_loop)
 
     sy = sub.add_parser(
@@ -273,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument(
         "--noise-draws", type=int, default=3, help="noise draws per synthetic data set (default 3)"
     )
-    add_options(pr, *BATCH, *RUNTIME)
+    add_options(pr, "publish", *BATCH, *RUNTIME)
     pr.set_defaults(func=cmd_proof)
     return p
 
@@ -299,6 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     from ..errors import SettingError
 
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     machine = getattr(args, "json", False)
     if machine:
         # keep stdout a clean JSON document: Taichi's banner would go there

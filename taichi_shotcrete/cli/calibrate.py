@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from .common import base_config, dask_client, fit_params, log
+from .common import base_config, dask_client, fit_params, log, preset_name, publish
 
 
 def cmd_calibrate(args) -> int:
@@ -89,6 +90,12 @@ def cmd_calibrate(args) -> int:
         f"written: {os.path.join(out, 'report.json')}, report.md, fitted.toml, trials.csv, calibration.png",
         file=o,
     )
+    publish(
+        args,
+        f"calibrate-{preset_name(args)}",
+        Path(out, "report.md").read_text(),
+        [Path(out, "calibration.png")],
+    )
     return 0
 
 
@@ -140,4 +147,11 @@ def cmd_sweep(args) -> int:
             file=o,
         )
     print(f"written: {os.path.join(out, 'sweep_' + args.study + '.csv')}, .json, .md, .png", file=o)
+    stem = Path(out, f"sweep_{args.study}")
+    publish(
+        args,
+        f"sweep-{args.study}-{preset_name(args)}",
+        stem.with_suffix(".md").read_text(),
+        [stem.with_suffix(".png")],
+    )
     return 0

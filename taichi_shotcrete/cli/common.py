@@ -66,6 +66,15 @@ OPTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
         ("--precision",),
         {"default": "f64", "choices": ["f32", "f64"], "help": "real type (default f64)"},
     ),
+    "publish": (
+        ("--publish",),
+        {
+            "default": None,
+            "metavar": "DIR",
+            "help": "also write the results as a dated report "
+            "DIR/YYYY-MM-DD-<topic>.md with its pictures (the project keeps its own in docs/results)",
+        },
+    ),
 }
 
 #: the option groups: a batch of runs, the Taichi runtime, a base calibration (loop, proof)
@@ -163,3 +172,68 @@ def dask_client(args):
 
 def log(m: str) -> None:
     print(m, file=sys.stderr, flush=True)
+
+
+def preset_name(args) -> str:
+    return "quick" if getattr(args, "quick", False) else "default"
+
+
+def plus_minus(value: float, half: float, fmt: str = ".2f") -> str:
+    """``value +- half``, or ``value +- n/a`` when the interval is not known (one seed)."""
+    import math
+
+    return f"{value:{fmt}} +- " + (f"{half:{fmt}}" if math.isfinite(half) else "n/a")
+
+
+def publish(args, topic: str, body: str, images=()) -> str | None:
+    """``--publish DIR``: the command's results as a dated report ``DIR/YYYY-MM-DD-<topic>.md``
+    (with the command line, the preset, the model revision and the commit it ran on, then
+    ``body``), its pictures copied beside it; an existing report of the same day and topic is
+    kept and the new one numbered.  Returns the report's path (None without ``--publish``)."""
+    import datetime
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from ..shotcrete.store_keys import MODEL_REVISION
+
+    folder = getattr(args, "publish", None)
+    if not folder:
+        return None
+    d = Path(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    day = datetime.date.today().isoformat()
+    stem, k = f"{day}-{topic}", 1
+    while (d / f"{stem}.md").exists():
+        k += 1
+        stem = f"{day}-{topic}-{k}"
+    try:
+        commit = (
+            subprocess.run(
+                ["git", "-C", str(Path(__file__).resolve().parent), "rev-parse", "--short", "HEAD"],
+                capture_output=True,
+                text=True,
+                timeout=10,
+            ).stdout.strip()
+            or "unknown"
+        )
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    lines = [
+        f"# {topic} ({day})",
+        "",
+        f"Command: `shotcrete {' '.join(getattr(args, 'argv', None) or sys.argv[1:])}`; preset "
+        f"{'quick' if getattr(args, 'quick', False) else 'default'}; model revision {MODEL_REVISION}; "
+        f"commit {commit}. Written by the command (`--publish`).",
+        "",
+        body.strip(),
+        "",
+    ]
+    for i, img in enumerate(p for p in map(Path, images) if p.exists()):
+        name = f"{stem}-{img.stem}{img.suffix}" if len(images) > 1 or i else f"{stem}{img.suffix}"
+        shutil.copyfile(img, d / name)
+        lines += [f"![{img.stem}]({name})", ""]
+    path = d / f"{stem}.md"
+    path.write_text("\n".join(lines))
+    print(f"report: {path}", file=sys.stderr, flush=True)
+    return str(path)

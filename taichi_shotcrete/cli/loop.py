@@ -3,7 +3,19 @@
 
 from __future__ import annotations
 
-from .common import base_config, base_points, dask_client, fit_params, log, parse_sets, preset_with_params
+from pathlib import Path
+
+from .common import (
+    base_config,
+    base_points,
+    dask_client,
+    fit_params,
+    log,
+    parse_sets,
+    preset_name,
+    preset_with_params,
+    publish,
+)
 
 
 def _candidates(text: str | None) -> dict | None:
@@ -100,6 +112,12 @@ def cmd_loop(args) -> int:
             file=o,
         )
     print(f"written: {os.path.join(out, 'report.json')}, report.md, residuals.png, before_after.png", file=o)
+    publish(
+        args,
+        f"loop-{preset_name(args)}",
+        Path(out, "report.md").read_text(),
+        [Path(out, "residuals.png"), Path(out, "before_after.png")],
+    )
     return 0
 
 
@@ -185,5 +203,11 @@ def cmd_proof(args) -> int:
     print(
         f"written: {os.path.join(out, 'confusion.csv')}, confusion.md, confusion.png, proof.json",
         file=args.out_stream,
+    )
+    publish(
+        args,
+        f"proof-{preset_name(args)}",
+        Path(out, "confusion.md").read_text(),
+        [Path(out, "confusion.png")],
     )
     return 0

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from .common import base_config, dask_client
+from .common import base_config, dask_client, plus_minus, preset_name, publish
 
 
 def cmd_run(args) -> int:
@@ -75,10 +75,16 @@ def cmd_run(args) -> int:
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summ, f, indent=1)
     print(
-        f"rebound {summ['rebound_pct']:.2f} % +- {summ['rebound_pct_ci95']:.2f}  "
-        f"spray range {summ['spray_range_mm']:.0f} mm +- {summ['spray_range_mm_ci95']:.0f}  "
+        f"rebound {plus_minus(summ['rebound_pct'], summ['rebound_pct_ci95'])} %  "
+        f"spray range {plus_minus(summ['spray_range_mm'], summ['spray_range_mm_ci95'], '.0f')} mm  "
         f"({summ['seeds']} seeds, 95 % CI)  -> {os.path.join(out, 'summary.json')}",
         file=args.out_stream,
+    )
+    publish(
+        args,
+        f"run-{preset_name(args)}",
+        _run_markdown(cfg, summ),
+        [Path(out, "frames", "final.png"), Path(out, "trace.png")],
     )
     if summ["in_nozzle_kg"] > 0 or summ["late_kg"] > 0:
         print(
@@ -129,8 +135,10 @@ def cmd_field_test(args) -> int:
         print(
             f"{r['group']:5d} {r['aggregate_mm']:6g} {r['spray_distance_m']:6g} "
             f"{r['contraction_angle_deg']:5g} | "
-            f"{r['rebound_pct']:7.2f} +- {r['rebound_pct_ci95']:5.2f} {r['measured_rebound_pct']:6.2f} "
-            f"{r['paper_rebound_pct']:6.2f} | {r['spray_range_mm']:6.0f} +- {r['spray_range_mm_ci95']:4.0f} "
+            f"{plus_minus(r['rebound_pct'], r['rebound_pct_ci95'], '7.2f'):>16} "
+            f"{r['measured_rebound_pct']:6.2f} "
+            f"{r['paper_rebound_pct']:6.2f} | "
+            f"{plus_minus(r['spray_range_mm'], r['spray_range_mm_ci95'], '6.0f'):>14} "
             f"{r['measured_spray_range_mm']:6.0f} {r['paper_spray_range_mm']:6.0f}",
             file=args.out_stream,
         )
@@ -138,4 +146,67 @@ def cmd_field_test(args) -> int:
         f"written: {os.path.join(out, 'field_test.csv')}, {os.path.join(out, 'field_test.png')}",
         file=args.out_stream,
     )
+    publish(
+        args,
+        f"field-test-{preset_name(args)}",
+        _field_markdown(rows, args.seeds),
+        [Path(out, "field_test.png")],
+    )
     return 0
+
+
+def _run_markdown(cfg, summ: dict) -> str:
+    """A run's figures as the dated report's body."""
+    from ..shotcrete.settings import SprayConfig
+
+    changed = {k: v for k, v in cfg.as_dict().items() if SprayConfig().as_dict().get(k) != v}
+    lines = [
+        "Settings changed from the defaults: "
+        f"{', '.join(f'`{k}={v}`' for k, v in changed.items()) or 'none'}.",
+        "",
+        "| figure | mean +- 95 % CI |",
+        "|---|---|",
+    ]
+    for key, fmt in (
+        ("rebound_pct", ".2f"),
+        ("spray_range_mm", ".0f"),
+        ("rebound_mortar_pct", ".2f"),
+        ("rebound_aggregate_pct", ".2f"),
+        ("mass_sprayed_kg", ".4f"),
+    ):
+        lines.append(f"| `{key}` | {plus_minus(summ[key], summ[key + '_ci95'], fmt)} |")
+    lines += [
+        "",
+        f"{summ['seeds']} seeds, {summ['particles']} particles a run, "
+        f"{summ['wall_time_per_run_s']:.0f} s a run on one core.",
+        "",
+        "| seed | rebound % | range mm | steps | simulated s | stop | wall s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in summ["per_seed"]:
+        lines.append(
+            f"| {r['seed']} | {r['rebound_pct']:.2f} | {r['spray_range_mm']:.0f} | {r['steps']} | "
+            f"{r['simulated_s']:.4f} | {r['stop_reason']} | {r['wall_time_s']:.0f} |"
+        )
+    return "\n".join(lines)
+
+
+def _field_markdown(rows: list[dict], seeds: int) -> str:
+    """The field test's table as the dated report's body."""
+    lines = [
+        f"{seeds} seed(s) a group; mean +- 95 % CI half-width over seeds.",
+        "",
+        "| group | aggregate mm | distance m | angle deg | rebound % | field | paper | range mm | field | "
+        "paper |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['group']} | {r['aggregate_mm']:g} | {r['spray_distance_m']:g} | "
+            f"{r['contraction_angle_deg']:g} | "
+            f"{plus_minus(r['rebound_pct'], r['rebound_pct_ci95'])} | {r['measured_rebound_pct']:.2f} | "
+            f"{r['paper_rebound_pct']:.2f} | "
+            f"{plus_minus(r['spray_range_mm'], r['spray_range_mm_ci95'], '.0f')} | "
+            f"{r['measured_spray_range_mm']:.0f} | {r['paper_spray_range_mm']:.0f} |"
+        )
+    return "\n".join(lines)

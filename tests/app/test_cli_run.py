@@ -24,6 +24,8 @@ def test_cli_run_quick(tmp_path):
             str(tmp_path),
             "--workers",
             "2",
+            "--publish",
+            str(tmp_path / "results"),
         ],
         capture_output=True,
         text=True,
@@ -31,6 +33,11 @@ def test_cli_run_quick(tmp_path):
     )
     assert p.returncode == 0, p.stderr[-3000:]
     s = json.loads((tmp_path / "summary.json").read_text())
+    # --publish: the dated report holds the command, the revision and the run's figures
+    (report,) = (tmp_path / "results").glob("20??-??-??-run-quick.md")
+    text = report.read_text()
+    assert "--set spray_distance_m=0.2" in text and "model revision" in text
+    assert f"{s['rebound_pct']:.2f}" in text
     for k in (
         "rebound_pct",
         "rebound_pct_ci95",
