@@ -29,7 +29,7 @@ def test_field_groups_read_and_validated(tmp_path):
 
 
 def test_quick_field_test_cli(tmp_path):
-    """The quick field test: 8 groups x 2 seeds (a few minutes on 2 cores)."""
+    """The quick field test, 8 groups x 2 seeds, with a smaller batch (a minute or two on 2 cores)."""
     import csv
 
     from taichi_shotcrete.batch.field import COLUMNS
@@ -43,6 +43,8 @@ def test_quick_field_test_cli(tmp_path):
             "--quick",
             "--seeds",
             "2",
+            "--set",
+            "batch_length_m=0.01",
             "--out",
             str(tmp_path),
         ],
