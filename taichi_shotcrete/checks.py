@@ -53,12 +53,13 @@ def critical_dt(materials, state) -> tuple[float, int]:
                 ks_b = np.full(len(sel), p.ks)
             bond = materials.bond(a, b)
             if bond is not None:
+                bkn, bks = bond.kn, bond.ks
                 area = math.pi * (bond.lam * rr[sel]) ** 2
-                kn_b = kn_b + bond.kn * area
-                ks_b = ks_b + bond.ks * area
+                kn_b = kn_b + bkn * area
+                ks_b = ks_b + bks * area
                 # rotation against bending: I / (k̄n Ī) expressed as an equivalent ks R^2
                 ib = 0.25 * math.pi * (bond.lam * rr[sel]) ** 4
-                ks_b = np.maximum(ks_b, bond.kn * ib / rr[sel] ** 2)
+                ks_b = np.maximum(ks_b, bkn * ib / rr[sel] ** 2)
             kn = np.maximum(kn, kn_b)
             ks = np.maximum(ks, ks_b)
             beta = max(beta, p.beta, p.beta_s)

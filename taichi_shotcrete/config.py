@@ -17,7 +17,10 @@ The table has one section per material pair, in the shape of the paper's Table 6
 Optional keys: ``beta_s`` (shear damping ratio, default 0), ``dp_no_tension`` (bool),
 ``emod``/``kratio`` (stiffness from a modulus), ``rolling_friction`` (rolling resistance
 mu_r, default 0: off), ``pb_fa`` (bond friction angle [deg], default 0), ``mcf`` (moment
-contribution factor, default 1), ``form_on_contact`` (default true).
+contribution factor, default 1), ``form_on_contact`` (default true), ``pb_max_gap`` (g_max /
+R_min, default 0: none), ``pb_arm_at_contact`` (default false), ``pb_form_min_overlap``
+(overlap / R_min a contact needs to bond, default 0), ``pb_form_to_anchored`` (bond only to a
+wall or an anchored particle, default false); ``materials.ParallelBond`` says what each does.
 A pair with any ``pb_*`` key has a parallel bond and needs all four of pb_kn, pb_ks, pb_ten,
 pb_coh; ``lambda`` defaults to 1 (Table 6 prints none for mortar-wall).
 
@@ -47,7 +50,30 @@ STIFFNESS_UNITS = {"N/m": 1.0, "kN/m": 1e3, "MN/m": 1e6}
 STRENGTH_UNITS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6}
 
 LINEAR_KEYS = {"kn", "ks", "mu", "beta", "beta_s", "dp_no_tension", "emod", "kratio", "rolling_friction"}
-BOND_KEYS = {"pb_kn", "pb_ks", "pb_ten", "pb_coh", "pb_fa", "lambda", "mcf", "form_on_contact"}
+BOND_KEYS = {
+    "pb_kn",
+    "pb_ks",
+    "pb_ten",
+    "pb_coh",
+    "pb_fa",
+    "lambda",
+    "mcf",
+    "form_on_contact",
+    "pb_max_gap",
+    "pb_arm_at_contact",
+    "pb_form_min_overlap",
+    "pb_form_to_anchored",
+}
+#: bond keys that say how a bond forms, not that the pair has one
+BOND_FORM_KEYS = (
+    "lambda",
+    "mcf",
+    "form_on_contact",
+    "pb_max_gap",
+    "pb_arm_at_contact",
+    "pb_form_min_overlap",
+    "pb_form_to_anchored",
+)
 REQUIRED_LINEAR = ("kn", "ks", "mu", "beta")
 REQUIRED_BOND = ("pb_kn", "pb_ks", "pb_ten", "pb_coh")
 
@@ -146,7 +172,7 @@ def contact_table(
             rolling_friction=_number(section, "rolling_friction", sec.get("rolling_friction", 0.0)),
         )
         table.set_pair(a, b, LinearContact(**lin))
-        if any(k in sec for k in BOND_KEYS if k not in ("lambda", "mcf", "form_on_contact")):
+        if any(k in sec for k in BOND_KEYS if k not in BOND_FORM_KEYS):
             for k in REQUIRED_BOND:
                 if k not in sec:
                     raise SettingError(
@@ -166,6 +192,12 @@ def contact_table(
                     lam=_number(section, "lambda", sec.get("lambda", 1.0)),
                     mcf=_number(section, "mcf", sec.get("mcf", 1.0)),
                     form_on_contact=bool(sec.get("form_on_contact", True)),
+                    max_gap=_number(section, "pb_max_gap", sec.get("pb_max_gap", 0.0)),
+                    arm_at_contact=bool(sec.get("pb_arm_at_contact", False)),
+                    form_min_overlap=_number(
+                        section, "pb_form_min_overlap", sec.get("pb_form_min_overlap", 0.0)
+                    ),
+                    form_to_anchored=bool(sec.get("pb_form_to_anchored", False)),
                 ),
             )
     return table

@@ -99,6 +99,17 @@ class ParallelBond:
         lam: radius multiplier λ̄ [-] (Table 6 "contact radius"): R̄ = λ̄ min(R_A, R_B).
         mcf: moment contribution factor β̄ [-] in the peak stresses.
         form_on_contact: form a bond (forces from zero) whenever this pair comes into contact.
+        max_gap: g_max / R_min [-]: the bond breaks when its surfaces are farther apart than
+            g_max R_min (R_min = min(R_A, R_B), ball-wall R_ball), whatever its force; 0 (the
+            default): no limit.
+        arm_at_contact: the bond's moment arm ends at the contact point (R_A n) while the
+            pieces are apart, instead of half-way across the gap ((R_A + gap/2) n, the
+            default, which at large gaps puts the shear force on an arm it does not have).
+        form_min_overlap: a bond forms on contact only once the overlap reaches this share of
+            R_min [-] (a pressed contact, not a touch); 0 (the default): on any contact.
+        form_to_anchored: a bond forms on contact only with a wall or with a particle already
+            anchored (bonded through intact bonds to a wall, ``ParticleState.anchored``); a
+            particle that bonds so is anchored.  False (the default): between any two.
     """
 
     kn: float = 1e9
@@ -109,9 +120,22 @@ class ParallelBond:
     lam: float = 1.0
     mcf: float = 1.0
     form_on_contact: bool = True
+    max_gap: float = 0.0
+    arm_at_contact: bool = False
+    form_min_overlap: float = 0.0
+    form_to_anchored: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("kn", "ks", "ten", "coh", "lam", "mcf"):
+        for name in (
+            "kn",
+            "ks",
+            "ten",
+            "coh",
+            "lam",
+            "mcf",
+            "max_gap",
+            "form_min_overlap",
+        ):
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):
                 raise SettingError(f"pb_{name}", v, "a finite value >= 0")
@@ -119,6 +143,16 @@ class ParallelBond:
             raise SettingError("lambda", self.lam, "a radius multiplier > 0")
         if not (0 <= self.fa_deg < 90):
             raise SettingError("pb_fa", self.fa_deg, "0 <= friction angle < 90 [deg]")
+
+    def rupture_stretch(self) -> float:
+        """δ_b = σ̄_c / k̄n [m]: the normal stretch at which the bond breaks in pure tension."""
+        return self.ten / self.kn if self.kn > 0 else math.inf
+
+    def with_rupture_stretch(self, stretch: float) -> ParallelBond:
+        """The same bond with k̄n = σ̄_c / stretch (``stretch`` δ_b [m]) and k̄s = k̄n ks / kn: it
+        breaks in tension after ``stretch`` whatever its strength."""
+        kn = self.ten / stretch
+        return replace(self, kn=kn, ks=kn * self.ks / self.kn if self.kn > 0 else kn)
 
     @classmethod
     def keys(cls) -> tuple[str, ...]:

@@ -140,8 +140,19 @@ class Simulation:
         self.n_builds = ti.field(ti.i32, ())
         self.removed_n = ti.field(ti.i32, ())
         self.removed_m = ti.field(r, ())
+        bounded, form_rules = BondStore.needs(materials)  # compiled in only when the table has them
         self.bond_store = (
-            BondStore(self.state, self.walls, self.wall_acc, capacity, max_bonds, materials.max_materials, r)
+            BondStore(
+                self.state,
+                self.walls,
+                self.wall_acc,
+                capacity,
+                max_bonds,
+                materials.max_materials,
+                r,
+                bounded=bounded,
+                form_rules=form_rules,
+            )
             if max_bonds > 0
             else None
         )

@@ -47,6 +47,7 @@ class ParticleState:
         self.fixed = ti.field(ti.i32, n)  # 1: velocity prescribed (forces ignored)
         self.bondable = ti.field(ti.i32, n)  # 0: forms no new bonds (e.g. still in the nozzle)
         self.alpha_p = ti.field(real, n)  # local damping of this particle; < 0: its material's
+        self.anchored = ti.field(ti.i32, n)  # 1: bonded to a wall through intact bonds (contact/bonds.py)
         self.count = 0  # particles ever added (slots 0..count-1 used)
         self.n_used = ti.field(ti.i32, ())  # the same count, for kernels
 
@@ -89,6 +90,7 @@ class ParticleState:
         self._write(self.active, sl, np.ones(k, dtype=np.int32))
         self._write(self.bondable, sl, np.ones(k, dtype=np.int32))
         self._write(self.alpha_p, sl, -np.ones(k))
+        self._write(self.anchored, sl, np.zeros(k, dtype=np.int32))
         idx = np.arange(self.count, self.count + k)
         self.count += k
         self.n_used[None] = self.count
@@ -109,6 +111,7 @@ class ParticleState:
         self.fixed.fill(0)
         self.bondable.fill(0)
         self.alpha_p.fill(-1.0)
+        self.anchored.fill(0)
         self.count = 0
         self.n_used[None] = 0
 

@@ -18,7 +18,19 @@ Formation.  A bond forms (forces from zero) when a pair whose ``form_on_contact`
 in contact and both particles are ``bondable`` (``ParticleState.bondable``; a wall always
 is), unless the owner already has a slot with that partner (intact, or broken and still
 touching), or by :meth:`BondStore.install` (PFC ``bond gap``).  A broken bond is forgotten
-once its pieces separate.
+once its pieces separate.  With ``form_min_overlap`` > 0 the contact must be pressed to that
+overlap (a share of R_min) first; with ``form_to_anchored`` the partner must be a wall or an
+anchored particle (``ParticleState.anchored``: bonded to a wall through intact bonds), and
+both pieces are anchored once bonded.  The host refreshes the anchored set from the intact
+bonds (:meth:`BondStore.refresh_anchored`), so a piece whose bonds broke is no longer one.
+
+Bounds.  A bond with ``max_gap`` g > 0 breaks (``BROKEN_GAP``) when its surfaces are more than
+g R_min apart, whatever its force.  A bond with ``arm_at_contact`` has its moment arm end at the
+contact point, R_A n, while the pieces are apart (otherwise the arm grows with the gap,
+(R_A + gap/2) n).  (A rupture stretch is a choice of k̄n, made where the table is built:
+``ParallelBond.with_rupture_stretch``.)  Bounds and formation rules are compiled in only when the
+material table has them (``bounded``, ``form_rules``), so a table without them runs the same
+kernels as before they existed.
 """
 
 import math
@@ -29,6 +41,7 @@ import taichi as ti
 from ..errors import SimulationError
 from ..materials import MaterialTable
 from .parallel_bond import (
+    BROKEN_GAP,
     BROKEN_SHEAR,
     BROKEN_TENSION,
     INTACT,
@@ -39,7 +52,7 @@ from .parallel_bond import (
 )
 
 #: the table's fields that come straight from ``ParallelBond`` attributes of the same name
-TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf")
+TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap")
 
 
 @ti.data_oriented
@@ -55,7 +68,20 @@ class BondStore:
         n_mat: materials of the pair table.
     """
 
-    def __init__(self, state, walls, wall_acc, capacity: int, max_bonds: int, n_mat: int, real) -> None:
+    def __init__(
+        self,
+        state,
+        walls,
+        wall_acc,
+        capacity: int,
+        max_bonds: int,
+        n_mat: int,
+        real,
+        bounded: bool = False,
+        form_rules: bool = False,
+    ) -> None:
+        self.bounded = bool(bounded)  # rupture stretch and maximum gap compiled in
+        self.form_rules = bool(form_rules)  # minimum overlap and anchoring compiled in
         self.state = state
         self.walls = walls
         self.wall_acc = wall_acc
@@ -65,6 +91,8 @@ class BondStore:
             setattr(self, k, ti.field(real, (n_mat, n_mat)))
         self.on = ti.field(ti.i32, (n_mat, n_mat))
         self.form_on_contact = ti.field(ti.i32, (n_mat, n_mat))
+        self.form_to_anchored = ti.field(ti.i32, (n_mat, n_mat))
+        self.arm_at_contact = ti.field(ti.i32, (n_mat, n_mat))
         nb = max(max_bonds, 1)
         self.n_used = ti.field(ti.i32, capacity)
         self.partner = ti.field(ti.i32, (capacity, nb))
@@ -76,16 +104,42 @@ class BondStore:
         self.need = ti.field(ti.i32, ())
         self.worst = ti.field(ti.i32, ())
         self.formed = ti.field(ti.i32, ())
-        self.broken = ti.field(ti.i32, (4,))
+        self.broken = ti.field(ti.i32, (5,))
         self.intact = ti.field(ti.i32, ())
 
     # ------------------------------------------------------------------ table
+    @staticmethod
+    def needs(materials: MaterialTable) -> tuple[bool, bool]:
+        """(bounds, formation rules): what a table's bonds need compiled in."""
+        bonds = [
+            materials.bond(i, j)
+            for i in range(len(materials.materials))
+            for j in range(i, len(materials.materials))
+        ]
+        bonds = [b for b in bonds if b is not None]
+        return (
+            any(b.max_gap > 0 or b.arm_at_contact for b in bonds),
+            any(b.form_min_overlap > 0 or b.form_to_anchored for b in bonds),
+        )
+
     def push(self, materials: MaterialTable, np_real) -> None:
         """Copy the material table's bond parameters in (no recompilation)."""
+        from ..errors import SettingError
+
+        bounded, rules = self.needs(materials)
+        if (bounded and not self.bounded) or (rules and not self.form_rules):
+            raise SettingError(
+                "bonds",
+                "rupture_stretch / max_gap / form_min_overlap / form_to_anchored",
+                "0 here: this simulation was built without bond bounds or formation rules (they "
+                "are compiled in only when the table has them before the Simulation is built)",
+            )
         M = self.n_mat
         pb = {k: np.zeros((M, M), dtype=np_real) for k in (*TABLE_KEYS, "tan_fa")}
         on = np.zeros((M, M), dtype=np.int32)
         form = np.zeros((M, M), dtype=np.int32)
+        anchored = np.zeros((M, M), dtype=np.int32)
+        arm = np.zeros((M, M), dtype=np.int32)
         nm = len(materials.materials)
         for i in range(nm):
             for j in range(nm):
@@ -94,6 +148,8 @@ class BondStore:
                     continue
                 on[i, j] = 1
                 form[i, j] = int(b.form_on_contact)
+                anchored[i, j] = int(b.form_to_anchored)
+                arm[i, j] = int(b.arm_at_contact)
                 for k in TABLE_KEYS:
                     pb[k][i, j] = getattr(b, k)
                 pb["tan_fa"][i, j] = math.tan(math.radians(b.fa_deg))
@@ -101,14 +157,30 @@ class BondStore:
             getattr(self, k).from_numpy(arr)
         self.on.from_numpy(on)
         self.form_on_contact.from_numpy(form)
+        self.form_to_anchored.from_numpy(anchored)
+        self.arm_at_contact.from_numpy(arm)
 
     # ------------------------------------------------------------------ formation
     @ti.func
-    def on_contact(self, i, j, ai, aj):
+    def on_contact(self, i, j, ai, aj, gap, rmin):
         """A contact of owner i with partner j (particle, or -(w+1) for wall w) of materials
-        ai, aj: bond them if the pair forms bonds on contact."""
+        ai, aj, at surface gap ``gap`` <= 0 [m], R_min ``rmin`` [m]: bond them if the pair forms
+        bonds on contact (and, with formation rules, the contact is pressed enough and the
+        partner is a wall or anchored)."""
         if self.form_on_contact[ai, aj] != 0:
-            self.form(i, j)
+            if ti.static(self.form_rules):
+                ok = -gap >= self.form_min_overlap[ai, aj] * rmin
+                if ok and self.form_to_anchored[ai, aj] != 0:
+                    ok = j < 0 or self.state.anchored[i] != 0 or self.state.anchored[j] != 0
+                if ok:
+                    before = self.formed[None]
+                    self.form(i, j)
+                    if self.form_to_anchored[ai, aj] != 0 and self.formed[None] != before:
+                        self.state.anchored[i] = 1
+                        if j >= 0:
+                            self.state.anchored[j] = 1
+            else:
+                self.form(i, j)
 
     @ti.func
     def form(self, i, j):
@@ -163,7 +235,10 @@ class BondStore:
                 if d > 0.0:
                     n = dx / d
                 gap = d - ri - st.r[j]
-                arm_i = (ri + 0.5 * gap) * n
+                garm = gap
+                if ti.static(self.bounded):
+                    garm = self._arm_gap(gap, ai, st.mat[j])
+                arm_i = (ri + 0.5 * garm) * n
                 arm_j = arm_i - dx
                 vrel = (st.v[j] + st.w[j].cross(arm_j)) - (st.v[i] + st.w[i].cross(arm_i))
                 wrel = st.w[j] - st.w[i]
@@ -174,7 +249,10 @@ class BondStore:
                 sd, nw, q = self.walls.surface(w, xi)
                 n = nw
                 gap = sd - ri
-                arm_i = (ri + 0.5 * gap) * n
+                garm = gap
+                if ti.static(self.bounded):
+                    garm = self._arm_gap(gap, ai, self.walls.mat[w])
+                arm_i = (ri + 0.5 * garm) * n
                 vrel = self.walls.vel[w] - (st.v[i] + st.w[i].cross(arm_i))
                 aj = self.walls.mat[w]
             remove = not alive
@@ -200,6 +278,10 @@ class BondStore:
                 mode = bond_failure(
                     sigma, tau, fn, area, self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj]
                 )
+                if ti.static(self.bounded):
+                    mg = self.max_gap[ai, aj]
+                    if mode == 0 and mg > 0.0 and gap > mg * rmin:
+                        mode = BROKEN_GAP
                 if mode != 0:
                     self.status[i, s] = mode
                     self.broken[mode] += 1
@@ -234,6 +316,14 @@ class BondStore:
             else:
                 s += 1
         return fi, mi
+
+    @ti.func
+    def _arm_gap(self, gap, ai, aj):
+        """The gap the moment arm spans: a bounded bond's ends at the contact point."""
+        out = gap
+        if self.arm_at_contact[ai, aj] != 0:
+            out = ti.min(gap, 0.0)
+        return out
 
     @ti.func
     def add_stiffness(self, i, ksum: ti.template()):
@@ -302,13 +392,38 @@ class BondStore:
         return self.intact[None]
 
     def counts(self) -> dict[str, int]:
-        """Bonds formed so far, intact now, and broken in tension / shear so far."""
-        return {
+        """Bonds formed so far, intact now, and broken in tension / shear / beyond the maximum
+        gap so far (``broken_gap`` only where bounds are compiled in)."""
+        out = {
             "formed": int(self.formed[None]),
             "intact": int(self._count_intact()),
             "broken_tension": int(self.broken[BROKEN_TENSION]),
             "broken_shear": int(self.broken[BROKEN_SHEAR]),
         }
+        if self.bounded:
+            out["broken_gap"] = int(self.broken[BROKEN_GAP])
+        return out
+
+    def refresh_anchored(self, n: int) -> int:
+        """Anchored = joined to a wall through intact bonds (a breadth-first walk over the
+        first ``n`` particles' bonds); writes ``ParticleState.anchored`` and returns how many."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        b = self.export(n)
+        intact = b["state"] == INTACT
+        own, par = b["owner"][intact], b["partner"][intact]
+        pp = par >= 0
+        wall = n  # one node for all walls
+        rows = np.concatenate([own[pp], own[~pp]])
+        cols = np.concatenate([par[pp], np.full(int((~pp).sum()), wall)])
+        g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n + 1, n + 1))
+        _, label = connected_components(g, directed=False)
+        anchored = (label[:n] == label[wall]).astype(np.int32)
+        full = self.state.anchored.to_numpy()
+        full[:n] = anchored
+        self.state.anchored.from_numpy(full)
+        return int(anchored.sum())
 
     def export(self, n: int) -> dict[str, np.ndarray]:
         """Every slot in use among the first ``n`` particles (``Simulation.bonds``)."""

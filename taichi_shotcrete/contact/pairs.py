@@ -93,7 +93,7 @@ class ContactLoops:
                 )
                 nbr.hist[i, k] = fs
                 if ti.static(self.has_bonds):
-                    self.bonds.on_contact(i, j, ai, aj)
+                    self.bonds.on_contact(i, j, ai, aj, gap, ti.min(ri, st.r[j]))
                 fi += F
                 st.f[j] -= F
                 ft = F - F.dot(n) * n
@@ -147,7 +147,7 @@ class ContactLoops:
                 )
                 self.hist_w[i, w] = fs
                 if ti.static(self.has_bonds):
-                    self.bonds.on_contact(i, -(w + 1), ai, aw)
+                    self.bonds.on_contact(i, -(w + 1), ai, aw, gap, st.r[i])
                 fi += F
                 ti_ += arm.cross(F)
                 self.wall_acc[w] -= F

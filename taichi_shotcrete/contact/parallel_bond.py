@@ -30,6 +30,7 @@ from .linear import rotate_into_plane
 INTACT = 1
 BROKEN_TENSION = 2
 BROKEN_SHEAR = 3
+BROKEN_GAP = 4  # a bounded bond whose surfaces parted beyond its maximum gap (contact/bonds.py)
 
 
 @ti.func

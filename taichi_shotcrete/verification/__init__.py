@@ -14,8 +14,11 @@ from .bonds import (
     case_bond_bend,
     case_bond_contact,
     case_bond_freq,
+    case_bond_impact_rule,
+    case_bond_max_gap,
     case_bond_shear,
     case_bond_shear_compressed,
+    case_bond_stretch,
     case_bond_tension,
     case_bond_twist,
     case_bond_wall,
@@ -57,6 +60,9 @@ CASES: dict[str, Callable[[], CaseResult]] = {
     "bond_freq": case_bond_freq,
     "bond_wall": case_bond_wall,
     "bond_contact": case_bond_contact,
+    "bond_stretch": case_bond_stretch,
+    "bond_max_gap": case_bond_max_gap,
+    "bond_impact_rule": case_bond_impact_rule,
 }
 
 

@@ -310,3 +310,127 @@ def case_bond_contact() -> CaseResult:
     )
     res.passed = res.passed and c["formed"] == 1 and vz > 0
     return res
+
+
+def _bounded_table(
+    stretch: float = 0.0,
+    max_gap: float = 0.0,
+    min_overlap: float = 0.0,
+    anchored: bool = False,
+    ten: float = TEN,
+):
+    """The bond cases' table with a bounded bond and formation rules (``ParallelBond``)."""
+    from dataclasses import replace
+
+    t = _bond_table(ten=ten, coh=ten)
+    for a, b in (("mortar", "mortar"), ("mortar", "wall")):
+        bp = t.bond(t.index(a), t.index(b))
+        if stretch > 0:
+            bp = bp.with_rupture_stretch(stretch * R)  # R_min = R: both pieces are R
+        t.set_bond(
+            a,
+            b,
+            replace(
+                bp,
+                max_gap=max_gap,
+                arm_at_contact=stretch > 0 or max_gap > 0,
+                form_min_overlap=min_overlap,
+                form_to_anchored=anchored,
+            ),
+        )
+    return t
+
+
+def case_bond_stretch() -> CaseResult:
+    """A bond given the rupture stretch s R (``ParallelBond.with_rupture_stretch``: k̄n = σ̄c /
+    (s R)) breaks in tension when its gap reaches s R, whatever its strength, at the force σ̄c Ā
+    (as in ``bond_tension``).  Measured with two strengths 100x apart."""
+    s = 0.2
+    out = []
+    for ten in (1e4, 1e6):
+        sim = _sim(_bounded_table(stretch=s, ten=ten), capacity=4, dt=2e-6, max_bonds=4)
+        sim.add_particles([[-R, 0, 0], [R, 0, 0]], R, "mortar")
+        assert sim.install_bonds(-1e-9, 1e-9) == 1
+        udot = 0.05
+        sim.fix([0, 1])
+        sim.state.v[1] = (udot, 0.0, 0.0)
+        last, k = _load_until_break(sim, 200000)
+        x = sim.state.x.to_numpy()[:2, 0]
+        # the step that breaks it adds its increment, sees the stretch beyond s R and moves to it
+        gap_at_break = x[1] - x[0] - 2 * R
+        out.append((gap_at_break, -float(last["fn"]), ten, sim.bond_counts()))
+    step_gap = udot * 2e-6
+    gap = out[0][0]
+    res = _result(
+        "bond_stretch",
+        gap,
+        s * R,
+        step_gap / (s * R),
+        "bond with rupture stretch 0.2 pulled apart: gap at break vs s R_min [m], for strengths 1e4 and "
+        "1e6 Pa (tolerance: one step's travel)",
+        gaps=[o[0] for o in out],
+        forces=[o[1] for o in out],
+    )
+    area = math.pi * R**2
+    forces_ok = all(abs(f - ten * area) <= ten * area * 2 * step_gap / (s * R) for _, f, ten, _ in out)
+    gaps_ok = abs(out[1][0] - s * R) <= step_gap
+    res.passed = res.passed and forces_ok and gaps_ok and all(c["broken_tension"] == 1 for *_, c in out)
+    return res
+
+
+def case_bond_max_gap() -> CaseResult:
+    """A bond with a maximum gap g breaks when its surfaces are more than g R_min apart, even when
+    it is far from its strength (a stiff, strong bond opened slowly by a fixed partner)."""
+    g = 0.1
+    sim = _sim(_bounded_table(max_gap=g, ten=1e12), capacity=4, dt=2e-6, max_bonds=4)
+    sim.add_particles([[-R, 0, 0], [R, 0, 0]], R, "mortar")
+    assert sim.install_bonds(-1e-9, 1e-9) == 1
+    udot = 0.05
+    sim.fix([0, 1])
+    sim.state.v[1] = (udot, 0.0, 0.0)
+    _, k = _load_until_break(sim, 200000)
+    x = sim.state.x.to_numpy()[:2, 0]
+    gap = x[1] - x[0] - 2 * R - udot * 2e-6
+    c = sim.bond_counts()
+    res = _result(
+        "bond_max_gap",
+        gap,
+        g * R,
+        udot * 2e-6 / (g * R),
+        "bond with maximum gap 0.1 R opened: gap at break vs g R_min [m] (tolerance: one step's travel)",
+        counts=c,
+    )
+    res.passed = res.passed and c.get("broken_gap") == 1 and c["broken_tension"] == 0
+    return res
+
+
+def case_bond_impact_rule() -> CaseResult:
+    """Bonds formed only by a pressed contact with the wall or with an anchored particle: a ball
+    laid on the wall with an overlap below the threshold does not bond, one pressed beyond it
+    does and is anchored; two free balls in contact never bond; a free ball pressed onto the
+    anchored one bonds and is anchored too.  Measured: bonds formed (expect 2)."""
+    sim = _sim(_bounded_table(min_overlap=0.02, anchored=True), capacity=8, dt=2e-6, max_bonds=4)
+    sim.add_wall(Plane((0, 0, 0), (0, 0, 1), "wall"))
+    light, pressed = 0.005 * R, 0.05 * R  # overlaps with the wall
+    sim.add_particles([[0.0, 0.0, R - light], [0.02, 0.0, R - pressed]], R, "mortar")  # 0: light, 1: pressed
+    sim.add_particles(
+        [[-0.02, 0.0, 0.02], [-0.02 + 2 * R - pressed, 0.0, 0.02]], R, "mortar"
+    )  # 2, 3: free pair
+    sim.add_particles([[0.02, 0.0, 3 * R - 2 * pressed]], R, "mortar")  # 4: pressed onto 1
+    sim.fix(range(5))  # held where they are: only the formation rule acts
+    sim.step(2)
+    anchored = sim.state.anchored.to_numpy()[:5].tolist()
+    c = sim.bond_counts()
+    res = _result(
+        "bond_impact_rule",
+        c["formed"],
+        2,
+        0,
+        "bonds only in pressed contacts with the wall or an anchored particle: bonds formed "
+        "(light touch on the wall 0, pressed 1, free pair 0, pressed onto the anchored ball 1)",
+        relative=False,
+        anchored=anchored,
+        counts=c,
+    )
+    res.passed = res.passed and anchored == [0, 1, 0, 0, 1]
+    return res

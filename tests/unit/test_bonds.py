@@ -143,3 +143,66 @@ def test_bonds_form_only_between_bondable_particles():
     assert sim.bond_counts()["formed"] == 1
     bd = sim.bonds()
     assert {int(bd["owner"][0]), int(bd["partner"][0])} == {0, 1}
+
+
+def test_rupture_stretch_sets_the_stiffness_from_the_strength():
+    bp = ts.ParallelBond(kn=2e7, ks=1e7, ten=6e4, coh=3e4, lam=0.5)
+    assert bp.rupture_stretch() == pytest.approx(6e4 / 2e7)
+    b2 = bp.with_rupture_stretch(5e-4)
+    assert b2.kn == pytest.approx(6e4 / 5e-4) and b2.ks == pytest.approx(0.5 * b2.kn)
+    assert b2.rupture_stretch() == pytest.approx(5e-4) and (b2.ten, b2.coh, b2.lam) == (6e4, 3e4, 0.5)
+
+
+def test_bounds_and_formation_rules_compile_in_only_when_the_table_has_them():
+    from dataclasses import replace
+
+    from taichi_shotcrete.contact.bonds import BondStore
+
+    t, plain = _pair_sim()
+    assert not plain.bond_store.bounded and not plain.bond_store.form_rules
+    assert BondStore.needs(t) == (False, False)
+    bp = t.bond(t.index("mortar"), t.index("mortar"))
+    t.set_bond("mortar", "mortar", replace(bp, max_gap=0.1, form_min_overlap=0.02))
+    assert BondStore.needs(t) == (True, True)
+    with pytest.raises(SettingError, match="bonds"):
+        plain.set_materials(t)  # built without them: refused, not silently ignored
+    bounded = Simulation(t, ((-0.1,) * 3, (0.1,) * 3), capacity=8, dt=2e-6, max_bonds=4)
+    assert bounded.bond_store.bounded and bounded.bond_store.form_rules
+
+
+def test_toml_keys_of_the_bond_bounds_and_rules(tmp_path):
+    p = tmp_path / "t.toml"
+    p.write_text(
+        "[contacts.mortar_mortar]\nkn = 1e5\nks = 1e4\nmu = 0.3\nbeta = 0.2\npb_kn = 1e9\npb_ks = 1e9\n"
+        "pb_ten = 1e5\npb_coh = 1e5\npb_max_gap = 0.2\npb_arm_at_contact = true\npb_form_min_overlap = 0.03\n"
+        "pb_form_to_anchored = true\n"
+    )
+    t = config.contact_table(p, MATS)
+    b = t.bond(t.index("mortar"), t.index("mortar"))
+    assert (b.max_gap, b.arm_at_contact, b.form_min_overlap, b.form_to_anchored) == (0.2, True, 0.03, True)
+
+
+def test_anchored_set_follows_the_intact_bonds():
+    """refresh_anchored: a particle is anchored when intact bonds join it to a wall; the flag
+    goes when the bond breaks (here: its strength set to zero at run time)."""
+    from dataclasses import replace
+
+    t = ts.MaterialTable([ts.Material("mortar", 1500.0), ts.Material("wall", 1500.0)])
+    c = ts.LinearContact(kn=1e5, ks=3e4, mu=0.3, beta=0.3)
+    t.set_pair("mortar", "mortar", c)
+    t.set_pair("mortar", "wall", c)
+    pb = ts.ParallelBond(kn=1e10, ks=1e10, ten=1e6, coh=1e6, form_to_anchored=True)
+    t.set_bond("mortar", "mortar", pb)
+    t.set_bond("mortar", "wall", pb)
+    sim = Simulation(t, ((-0.1,) * 3, (0.1,) * 3), capacity=4, dt=1e-6, max_bonds=4)
+    r = 2.5e-3
+    sim.add_wall(ts.Plane((0, 0, 0), (0, 0, 1), "wall"))
+    sim.add_particles([[0, 0, r], [0, 0, 3 * r], [0.05, 0, 0.05]], r, "mortar")
+    assert sim.install_bonds(-1e-9, 1e-9) == 2  # wall-0 and 0-1; 2 is free
+    assert sim.bond_store.refresh_anchored(3) == 2
+    assert sim.state.anchored.to_numpy()[:3].tolist() == [1, 1, 0]
+    t.set_bond("mortar", "mortar", replace(pb, ten=0.0, coh=0.0))
+    sim.set_materials(t)
+    sim.step(1)
+    assert sim.bond_store.refresh_anchored(3) == 1
+    assert sim.state.anchored.to_numpy()[:3].tolist() == [1, 0, 0]
