@@ -130,6 +130,9 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
     out["in_nozzle_kg"] = float(np.mean([r["in_nozzle_kg"] for r in runs]))
     out["late_kg"] = float(np.mean([r.get("late_kg", 0.0) for r in runs]))
     out["aggregate_size_is"] = cfg.aggregate_size_is
+    out["rebound_curve"] = {  # continuous spraying: each seed's rebound and layer against the sprayed mass
+        str(r["seed"]): r["continuous"]["rebound_curve"] for r in runs if r.get("continuous")
+    } or None
     out["per_seed"] = [
         {
             k: r[k]

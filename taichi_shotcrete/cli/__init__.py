@@ -5,6 +5,8 @@ Subcommands (their modules in brackets; shared options in :mod:`.common`):
     run [spray] --set k=v --seeds N --out DIR          spray one setting over N seeds [run]
     field-test --seeds N --out DIR [--quick]           the paper's 8 field groups [run]
     render RUN_DIR --movie                             frames and a movie of a VTU series [output]
+    bonds [--set k=v] [--params FILE] [--json]         the bonds in closed form, capture margins [bonds]
+    impact --aggregate-mm D --speed V --bed-mm H       P(rebound) of single stones on a fresh bed [impact]
     calibrate --data CSV --out DIR [--quick]           fit to measured data [calibrate]
     sweep distance|angle --out DIR [--params FILE]     the paper's Tables 7 and 8 [calibrate]
     loop --data CSV --out DIR [--quick]                residual -> missing effect -> before/after [loop]
@@ -18,8 +20,10 @@ import argparse
 import sys
 
 from ..calibration.candidates import CANDIDATES
+from .bonds import cmd_bonds
 from .calibrate import cmd_calibrate, cmd_sweep
 from .common import BASE_FIT, BATCH, RUNTIME, add_options
+from .impact import cmd_impact
 from .loop import cmd_loop, cmd_proof, cmd_synth
 from .output import add_render_parser, add_run_options
 from .run import cmd_field_test, cmd_run
@@ -67,6 +71,43 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     add_render_parser(sub)
+
+    bo = sub.add_parser(
+        "bonds", help="the bonds of a parameter set in closed form: stretch, capacity, capture margins"
+    )
+    add_options(
+        bo,
+        "set",
+        "params",
+        "quick",
+        params="TOML [settings] applied before --set (a calibration's "
+        "fitted.toml, calibrated-quick, pfc-faithful)",
+    )
+    bo.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
+    bo.set_defaults(func=cmd_bonds)
+
+    im = sub.add_parser(
+        "impact", help="single-impact bed experiment: P(rebound) of one stone shot onto a fresh bed"
+    )
+    im.add_argument("--aggregate-mm", default="15", help="stone diameters, comma separated; 0: a mortar ball")
+    im.add_argument("--speed", default="20", help="impact speeds [m/s], comma separated (default 20)")
+    im.add_argument(
+        "--bed-mm", default="0,10,20,40", help="bed thicknesses [mm], comma separated; 0: the bare wall"
+    )
+    im.add_argument("--trials", type=int, default=30, help="shots per stone, speed and bed (default 30)")
+    im.add_argument("--seed", type=int, default=1, help="seed of the beds and the impact points (default 1)")
+    add_options(
+        im,
+        "out",
+        "set",
+        "params",
+        "quick",
+        "publish",
+        out="output folder (default outputs/impact)",
+        params="TOML [settings] applied before --set (a calibration's fitted.toml, calibrated-quick, "
+        "pfc-faithful)",
+    )
+    im.set_defaults(func=cmd_impact)
 
     ft = sub.add_parser("field-test", help="run the paper's 8 field-test groups (Table 3)")
     add_options(

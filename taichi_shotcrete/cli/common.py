@@ -137,8 +137,14 @@ def base_points(args, params) -> int:
     return args.points or (len(params) + 6 if args.quick else 4 * len(params) + 4)
 
 
+#: ``--params NAME``: parameter sets shipped in taichi_shotcrete/data
+PACKAGED_PARAMS = {"calibrated-quick": "calibrated_quick.toml", "pfc-faithful": "pfc_faithful.toml"}
+
+
 def preset_with_params(args):
-    """The preset, then ``--params FILE`` ('calibrated-quick': the package's first fit)."""
+    """The preset, then ``--params FILE``; a name of the package's own (:data:`PACKAGED_PARAMS`:
+    ``calibrated-quick``, the first fit; ``pfc-faithful``, the paper's PFC protocol) reads
+    its file in ``taichi_shotcrete/data``."""
     from ..shotcrete.settings import preset
 
     cfg = preset("quick" if args.quick else "default")
@@ -146,10 +152,10 @@ def preset_with_params(args):
         from ..calibration.fit_report import read_params_file
 
         path = args.params
-        if path == "calibrated-quick":
+        if path in PACKAGED_PARAMS:
             from ..config import package_data
 
-            path = package_data("calibrated_quick.toml")
+            path = package_data(PACKAGED_PARAMS[path])
         cfg = cfg.with_settings(read_params_file(path))
     return cfg
 

@@ -72,6 +72,12 @@ def cmd_run(args) -> int:
                 flush=True,
             )
     summ = summarize(runs, cfg)
+    curves = {r["seed"]: r["continuous"]["rebound_curve"] for r in runs if r.get("continuous")}
+    if curves:  # continuous spraying: rebound and layer against the sprayed mass
+        from ..output.trace import plot_rebound_curves
+
+        png = plot_rebound_curves(curves, Path(out, "rebound_curve.png"))
+        print(f"rebound against sprayed mass: {png}", file=sys.stderr, flush=True)
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summ, f, indent=1)
     print(
@@ -84,7 +90,7 @@ def cmd_run(args) -> int:
         args,
         f"run-{preset_name(args)}",
         _run_markdown(cfg, summ),
-        [Path(out, "frames", "final.png"), Path(out, "trace.png")],
+        [Path(out, "frames", "final.png"), Path(out, "trace.png"), Path(out, "rebound_curve.png")],
     )
     if summ["in_nozzle_kg"] > 0 or summ["late_kg"] > 0:
         print(

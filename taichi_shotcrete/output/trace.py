@@ -83,3 +83,34 @@ def plot_traces(paths, png) -> str:
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return str(png)
+
+
+def plot_rebound_curves(curves: dict, png) -> str:
+    """Continuous spraying: the cumulative rebound (%) against the sprayed mass, and the layer's
+    thickness against it, one line per seed (``curves``: seed -> the run's ``rebound_curve``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for seed, curve in sorted(curves.items()):
+        top = max((p["sprayed_kg"] for p in curve), default=0.0)
+        pts = [p for p in curve if p["sprayed_kg"] > 0.01 * top]  # a share of a few grams is no figure
+        if not pts:
+            continue
+        m = [p["sprayed_kg"] for p in pts]
+        ax[0].plot(m, [p["rebound_pct"] for p in pts], marker=".", label=f"seed {seed}")
+        ax[1].plot(m, [p["layer_mm"] for p in pts], marker=".", label=f"seed {seed}")
+    ax[0].set_xlabel("sprayed mass [kg]")
+    ax[0].set_ylabel("rebound so far [%]")
+    ax[1].set_xlabel("sprayed mass [kg]")
+    ax[1].set_ylabel("layer thickness at the centre [mm]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=8)
+    fig.suptitle("continuous spraying: rebound and layer against the sprayed mass", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return str(png)

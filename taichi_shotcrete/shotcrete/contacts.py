@@ -13,8 +13,13 @@ simulation runs with, in this order:
    contact as scaled, and no bonds;
 4. the candidate effects' contact settings (rolling resistance, the cushion's wall ratios, the
    ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
-5. the stage: ``relax`` (bonds do not form; local damping ``local_damping``), ``spray``
-   (bonds form on contact for the pairs of Table 6 that bond; ``spray_local_damping``), or
+5. the bonds' bounds (``bond_rupture_stretch`` s: k̄n = σ̄_c / (s R̄_m), R̄_m the mean mortar
+   radius, k̄s in Table 6's ratio; ``bond_max_gap``; either makes the moment arm end at the
+   contact point) and formation rule
+   (``bond_formation``: ``contact``, ``impact`` with ``bond_impact_overlap``, or ``generation``:
+   the batch's bonds are installed at launch by the scene, only wall contacts bond as they form);
+6. the stage: ``relax`` (bonds do not form; local damping ``local_damping``), ``spray``
+   (bonds form as the rule says for the pairs of Table 6 that bond; ``spray_local_damping``), or
    ``rest`` (as spray, with ``rest_local_damping``).
 
 The simulation is built with one of them and switched between them with
@@ -34,6 +39,12 @@ STAGES = ("relax", "spray", "rest")
 #: the pairs of Table 6 that bond (pb_* parameters)
 BONDING_PAIRS = (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall"))
 NOZZLE_DENSITY = 7800.0  # steel [kg/m^3] (a wall's density is not used)
+
+
+def mortar_radius_m(c: SprayConfig) -> float:
+    """The mean mortar radius [m]: the R_min of the rupture stretch (every pair that bonds has a
+    mortar ball as its smaller piece, or one as small)."""
+    return 0.5 * (c.mortar_radius_mm[0] + c.mortar_radius_mm[1]) / 1e3
 
 
 def stage_local_damping(c: SprayConfig, stage: str) -> float:
@@ -56,8 +67,18 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
         table.set_pair(other, "nozzle", table.pair(table.index(other), table.index("wall")))
     apply_candidate_contacts(table, c)
     for a, b in BONDING_PAIRS:
-        if table.bond(table.index(a), table.index(b)) is not None:
-            table.set_bond(a, b, form_on_contact=stage != "relax")
+        if table.bond(table.index(a), table.index(b)) is None:
+            continue
+        forms = stage != "relax" and (c.bond_formation != "generation" or "wall" in (a, b))
+        table.set_bond(a, b, form_on_contact=forms)
+        if c.bond_rupture_stretch > 0:
+            # k_n = sigma_c / (s R_min), R_min the mean mortar radius: every bonding pair's smaller piece
+            bp = table.bond(table.index(a), table.index(b))
+            table.set_bond(a, b, bp.with_rupture_stretch(c.bond_rupture_stretch * mortar_radius_m(c)))
+        if c.bond_rupture_stretch > 0 or c.bond_max_gap > 0:
+            table.set_bond(a, b, max_gap=c.bond_max_gap, arm_at_contact=True)
+        if c.bond_formation == "impact":
+            table.set_bond(a, b, form_min_overlap=c.bond_impact_overlap, form_to_anchored=True)
     return table
 
 

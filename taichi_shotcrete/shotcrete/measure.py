@@ -91,6 +91,9 @@ def split(scene, snap: dict, stuck: np.ndarray) -> dict[str, np.ndarray]:
     left = getattr(scene, "left_nozzle", None)
     never_left = (snap["x"][:, 0] < 0.0) if left is None else ~left
     in_nozzle = act & ~stuck & never_left
+    inserted = getattr(scene, "inserted", None)  # continuous spraying: copies not fed yet are still to come
+    if inserted is not None:
+        in_nozzle |= ~inserted
     return {"stuck": stuck, "rebound": ~stuck & ~in_nozzle, "in_nozzle": in_nozzle}
 
 

@@ -39,12 +39,18 @@ from ..walls import Cone, Plane
 from . import measure
 from .contacts import scene_contact_table
 from .effect_settings import air_jet_on, launch_velocities, make_air_jet
+from .feed import Feed
 from .geometry import SprayGeometry
 from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, solid_fractions
+from .progress import progress_bar, show_progress
+from .scene_outputs import SceneOutputs
 from .settings import SprayConfig
-from .stop_rules import arrived, deposit_at_rest, deposit_speeds
+from .stop_rules import Bracket, arrived, deposit_at_rest
 
 SIDE_M = 0.6  # domain half width across the jet [m]; particles beyond are removed (rebound)
+GENERATION_GAP = (
+    0.05  # bond_formation = generation: pairs closer than this x the smallest radius bond at launch
+)
 CHUNK = 250  # steps between the run loop's looks at the state
 STUCK_EVERY = 8  # chunks between stuck checks before the rest rule is checked
 
@@ -63,7 +69,7 @@ TRACE_COLUMNS = (
 )
 
 
-class SprayScene:
+class SprayScene(SceneOutputs):
     """Builds and runs one spraying simulation for a :class:`SprayConfig` and a seed."""
 
     def __init__(self, cfg: SprayConfig, seed: int = 0) -> None:
@@ -88,10 +94,19 @@ class SprayScene:
         hi = (math.ceil((g.spray_distance + 0.05) * 10) / 10, SIDE_M, SIDE_M)
         rmin = min(c.mortar_radius_mm[0], c.aggregate_range_mm[0] / 2) / 1e3
         rmax = max(c.mortar_radius_mm[1], c.aggregate_range_mm[1] / 2) / 1e3
+        self.mass = (
+            np.where(self.phase == MORTAR, c.mortar_density, c.aggregate_density)
+            * 4
+            / 3
+            * math.pi
+            * self.r**3
+        )
+        self.feed = Feed(self, len(self.r)) if c.spray_mode == "continuous" else None
+        n_all = self.feed.capacity if self.feed is not None else len(self.r)
         self.sim = Simulation(
             scene_contact_table(c, "relax"),
             (lo, hi),
-            capacity=-(-len(self.r) // 64) * 64,
+            capacity=-(-n_all // 64) * 64,
             radius_range=(rmin, rmax),
             max_neighbors=48,
             max_walls=4,
@@ -113,11 +128,13 @@ class SprayScene:
             self.sim.add_particles(x[sel], self.r[sel], name)
         self.mass = self.sim.state.m.to_numpy()[: len(self.r)].astype(float)
         self.left_nozzle = np.zeros(len(self.r), dtype=bool)
+        self.inserted: np.ndarray | None = None  # continuous spraying: which particles have been fed
         self.mass_removed_before_launch = 0.0  # ever beyond the outlet (x > 0)
         self.relax_report: dict = {}
         self.timings: dict = {}
         self._stuck_since: np.ndarray | None = None  # the deposit damping's clock
         self.deposit_damped: np.ndarray | None = None
+        self.bracket: Bracket | None = None  # stop_rule = bracket
 
     @property
     def wall_normal(self) -> np.ndarray:
@@ -179,20 +196,40 @@ class SprayScene:
         self.timings["relax_s"] = time.perf_counter() - t0
         return self.relax_report
 
+    def _add_feed(self) -> None:
+        """Continuous spraying: the relaxed batch's copies, added inactive (``feed.py``)."""
+        if self.feed is not None and self.inserted is None:
+            n = self.feed.n_batch
+            snap = self.sim.state.snapshot()
+            self.feed.add_copies(self, snap["x"][:n], snap["active"][:n] != 0)
+
     def launch(self) -> None:
         """Start the jet: uniform speed along the axis, gravity on, bonds forming; the
         candidate effects (air jet, angle-coupled exit speed and divergence) switch on here
         when set (``effect_settings.py``).  PFC local damping is not Galilean invariant: in
         flight it brakes every particle whose unbalanced force fluctuates (bonded clusters), so
         the jet has its own value (``spray_local_damping``)."""
-        n = len(self.r)
+        n = self.feed.n_batch if self.feed is not None else len(self.r)
         v = launch_velocities(self.cfg, n, self.seed)  # speed_m_s along +x unless angle-coupled
         self.sim.state.v.from_numpy(np.vstack([v, np.zeros((self.sim.state.capacity - n, 3))]))
         self.gravity.set((0, 0, -9.8))
         air_jet_on(self.air_jet, self.cfg)
+        self._add_feed()
         self.sim.set_materials(scene_contact_table(self.cfg, "spray"))
+        if self.cfg.bond_formation == "generation":
+            self._bond_the_batch()
         self._update_bondable()
         self.launched = True
+
+    def _bond_the_batch(self) -> None:
+        """``bond_formation = generation``: every pair of the relaxed batch that bonds (Table 6)
+        and is closer than ``GENERATION_GAP`` x the smallest radius is bonded once, before the
+        jet leaves (PFC's ``contact method bond gap``); the nozzle does not bond."""
+        n = len(self.r)
+        flag = np.zeros(self.sim.state.capacity, dtype=np.int32)
+        flag[:n] = 1
+        self.sim.state.bondable.from_numpy(flag)
+        self.generation_bonds = self.sim.install_bonds(-math.inf, GENERATION_GAP * float(self.r.min()))
 
     def relaunch_from_checkpoint(self) -> None:
         """Prepare and launch a scene whose state a checkpoint is about to overwrite (the
@@ -255,7 +292,8 @@ class SprayScene:
         """Remember which particles have left the nozzle (called every chunk of steps)."""
         n = len(self.r)
         snap = snap if snap is not None else self.sim.state.snapshot()
-        self.left_nozzle |= (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
+        left = (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
+        self.left_nozzle |= left if self.inserted is None else left & self.inserted
 
     # ------------------------------------------------------------------ the run loop
     def run(
@@ -283,7 +321,9 @@ class SprayScene:
         c = self.cfg
         sim = self.sim
         t_arrive_min = (c.spray_distance_m - self.geometry.x_pipe) / c.speed_m_s
-        bar = _progress_bar(c.max_time_s) if progress else None
+        if self.feed is not None:
+            t_arrive_min += self.feed.last_time
+        bar = progress_bar(c.max_time_s) if progress else None
         t0 = time.perf_counter()
         loop = {"arrived_at": None, "next_frame": 0.0, "n_frames": 0, "last_stuck": None}
         if resumed is not None:  # the loop state saved with the checkpoint
@@ -297,9 +337,13 @@ class SprayScene:
         while sim.time < c.max_time_s:
             if output is not None:  # a chunk boundary: checkpoints are taken here
                 output.chunk(self, dict(loop))
+            if self.feed is not None and self.feed.feed_due(self):
+                self._update_bondable()
             sim.step(CHUNK)
             snap = sim.state.snapshot()
             self._update_bondable(snap)
+            if c.bond_formation == "impact":  # a piece whose bonds broke is no longer part of the deposit
+                sim.bond_store.refresh_anchored(len(self.r))
             if frames_dir and sim.time >= loop["next_frame"]:
                 self._draw(os.path.join(frames_dir, f"frame_{loop['n_frames']:04d}.png"))
                 loop["n_frames"] += 1
@@ -308,8 +352,10 @@ class SprayScene:
             xs, vs = snap["x"], snap["v"]
             incoming = measure.towards_wall(self, xs, vs, act)
             if bar is not None:
-                _show_progress(bar, self, xs, vs, act, incoming)
-            if sim.time < t_arrive_min:
+                show_progress(bar, self, xs, vs, act, incoming)
+            if self.feed is not None and sim.steps % (STUCK_EVERY * CHUNK) == 0:
+                self.feed.record(self, snap, measure.classify(self, snap)["stuck"])
+            if sim.time < t_arrive_min or (self.feed is not None and not self.feed.done):
                 continue
             # arrived: nothing left the nozzle and still flies towards the wall (particles
             # jammed in the nozzle, stuck on the wall, or flying back do not count)
@@ -331,6 +377,12 @@ class SprayScene:
                 self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle
             ):
                 loop["arrived_at"] = sim.time
+            if c.stop_rule == "bracket":
+                reason = self._bracket(snap, stuck_now, loop["arrived_at"])
+                if reason:
+                    stop_reason = reason
+                    break
+                continue
             resting = loop["arrived_at"] is not None and sim.time >= loop["arrived_at"] + c.settle_s
             if tracer is not None and stuck_now is not None and not resting:
                 tracer.row(
@@ -387,111 +439,36 @@ class SprayScene:
                 "relax": self.relax_report,
                 "mix": self.fractions,
                 "bonds": sim.bond_counts(),
+                "continuous": self.feed.summary() if self.feed is not None else None,
+                "rebound_bracket_pct": [self.bracket.last["lo_pct"], self.bracket.last["hi_pct"]]
+                if self.bracket is not None and self.bracket.last
+                else None,
                 "wall_time_s": self.timings["total_s"],
                 "timings": self.timings,
             }
         )
         return out
 
+    def _bracket(self, snap: dict, stuck: np.ndarray | None, arrived_at: float | None) -> str | None:
+        """``stop_rule = bracket``: from the arrival on, every other chunk, the bracket of the
+        rebound (``stop_rules.Bracket``); the reason to stop, or None."""
+        if arrived_at is None or (self.sim.steps // CHUNK) % 2:
+            return None
+        if stuck is None:
+            stuck = measure.classify(self, snap)["stuck"]
+            self._damp_deposit(stuck, snap["x"])
+        if self.bracket is None:
+            self.bracket = Bracket(len(self.r))
+        if self.bracket.check(self, snap, stuck):
+            return "answers decided"
+        if self.sim.time >= arrived_at + self.cfg.stop_cap_s:
+            return "bracket cap"
+        return None
+
     def _draw(self, path: str, title: str = "") -> str:
         from .frames import draw_state
 
         return draw_state(self, path, title)
-
-    # ------------------------------------------------------------------ what writers read
-    def trace_row(self, snap: dict, stuck: np.ndarray, arrived_at, t0: float) -> tuple:
-        """The figures the run would report if it stopped now (``TRACE_COLUMNS``): the rebound
-        rate and spray range by ``measure``'s rules (what left the nozzle and is neither stuck
-        nor still flying towards the wall is rebound), the deposit's mass and its speeds as
-        the rest rule sees them, and the mass carrying ``deposit_local_damping``.  Before the
-        arrival the rebound counts the jet still in the air, so only rows with ``arrived`` = 1
-        are figures of the finished spray."""
-        m = self.mass
-        cls = measure.outcome(self, snap, measure.split(self, snap, stuck))
-        rng_mm, _ = measure.spray_range(self, stuck, m, snap["x"])
-        med, com = (
-            deposit_speeds(m[stuck], snap["v"][: len(m)][stuck]) if stuck.any() else (float("nan"),) * 2
-        )
-        damped = self.deposit_damped
-        sprayed_kg = m[cls["sprayed"]].sum()
-        return (
-            self.sim.time,
-            self.sim.steps,
-            time.perf_counter() - t0,
-            int(arrived_at is not None),
-            measure.pct(m[cls["rebound"]].sum(), sprayed_kg),
-            rng_mm,
-            m[stuck].sum(),
-            sprayed_kg,
-            med,
-            com,
-            m[damped].sum() if damped is not None else 0.0,
-        )
-
-    def output_info(self) -> dict:
-        """What the writers need to know of the scene (``scene.json``: geometry and the ranges
-        of the colour scales)."""
-        return self.geometry.info() | {
-            "speed_m_s": float(self.cfg.speed_m_s),
-            "r_max_m": float(np.max(self.r)),
-            "seed": int(self.seed),
-        }
-
-    def particle_states(self, snap: dict) -> np.ndarray:
-        """State code of every particle (``output/vtk.py`` ``STATE_NAMES``; ``measure.py``)."""
-        return measure.particle_states(self, snap)
-
-    def checkpoint_state(self) -> tuple[dict, dict]:
-        """The scene's part of a checkpoint: (numpy arrays, JSON-able values)."""
-        arrays = {"left_nozzle": np.asarray(self.left_nozzle)}
-        if self._stuck_since is not None:  # the deposit damping's clock
-            arrays["stuck_since"] = np.asarray(self._stuck_since, dtype=np.float64)
-        values = {
-            "cfg": self.cfg.as_dict(),
-            "seed": self.seed,
-            "mass_removed_before_launch": self.mass_removed_before_launch,
-            "relax_report": self.relax_report,
-            "timings": self.timings,
-        }
-        return arrays, values
-
-    def restore_checkpoint_state(self, arrays: dict, values: dict) -> None:
-        """Take back what :meth:`checkpoint_state` saved."""
-        self.left_nozzle = np.array(arrays["left_nozzle"], dtype=bool)
-        self._stuck_since = np.array(arrays["stuck_since"]) if "stuck_since" in arrays else None
-        self.mass_removed_before_launch = float(values["mass_removed_before_launch"])
-        self.relax_report = values["relax_report"]
-        self.timings = dict(values["timings"])
-
-
-def _progress_bar(max_time_s: float):
-    from tqdm import tqdm
-
-    return tqdm(
-        total=round(max_time_s, 4),
-        unit="s(sim)",
-        dynamic_ncols=True,
-        mininterval=1.0,
-        bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} s simulated [{elapsed}<{remaining}{postfix}]",
-    )
-
-
-def _show_progress(
-    bar, scene: SprayScene, xs: np.ndarray, vs: np.ndarray, act: np.ndarray, incoming: np.ndarray
-) -> None:
-    sim = scene.sim
-    near = act & (xs[:, 0] > scene.cfg.spray_distance_m - 0.3) & (np.linalg.norm(vs, axis=1) < 1.0)
-    bar.set_postfix(
-        {
-            "steps": sim.steps,
-            "on wall": int(near.sum()),
-            "left domain": sim.removed_count,
-            "incoming": int(incoming.sum()),
-        },
-        refresh=False,
-    )
-    bar.n = round(sim.time, 4)
-    bar.refresh()
 
 
 def run_one(cfg: SprayConfig, seed: int, progress: bool = False) -> dict:

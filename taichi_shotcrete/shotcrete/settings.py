@@ -34,6 +34,9 @@ G_MIX = "mix (paper section 3.2, Table 4)"
 G_DAMP = "local damping and relaxation"
 G_NOZZLE = "nozzle and batch"
 G_TABLE = "contact table (paper Table 6)"
+G_BOND = "bonds: how paste holds"
+#: the choices of ``bond_formation`` (``contacts.py`` applies them)
+BOND_FORMATIONS = ("contact", "impact", "generation")
 G_RUN = "run control and measurement"
 G_SCALE = "calibration scales (x Table 6)"
 G_EFFECT = "candidate effects (all off by default)"
@@ -170,6 +173,29 @@ class SprayConfig:
         2.0,
         group=G_NOZZLE,
     )
+    spray_mode: str = setting(
+        "batch",
+        "batch (one batch of batch_length_m sprayed) or continuous (the relaxed batch fed again and again at "
+        "feed_rate_kg_s until spray_mass_kg is sprayed, so that a layer grows; feed.py)",
+        allowed="batch or continuous",
+        group=G_NOZZLE,
+    )
+    feed_rate_kg_s: float = setting(
+        3.0,
+        "continuous: the mass flow fed at the inlet (a wet-mix pump gives about 3 kg/s)",
+        "kg/s",
+        0.01,
+        1000.0,
+        group=G_NOZZLE,
+    )
+    spray_mass_kg: float = setting(
+        2.5,
+        "continuous: the mass sprayed (whole batches; 2-3 kg build a layer of 2-3 stones over the spot)",
+        "kg",
+        0.001,
+        100.0,
+        group=G_NOZZLE,
+    )
     place_solid_fraction: float = setting(
         0.5,
         "solids' share of the pipe length the balls are placed in (random balls cannot pack at 80 %)",
@@ -192,6 +218,45 @@ class SprayConfig:
     )
     strength_unit: str = setting(
         "Pa", "how Table 6's unit-less bond strengths are read", allowed="Pa, kPa or MPa", group=G_TABLE
+    )
+    bond_rupture_stretch: float = setting(
+        0.0,
+        "rupture stretch delta_b / R_min of every bond of Table 6: the bond's stiffness follows from its "
+        "strength, k_n = sigma_c / delta_b (plausible 0.05 .. 1; paste or liquid bridges part at 0.1-0.5 R), "
+        "and its moment arm ends at the contact point; 0: Table 6's bond stiffness as read",
+        "",
+        0.0,
+        10.0,
+        allowed="0 (Table 6's stiffness) .. 10 (delta_b / R_min)",
+        group=G_BOND,
+    )
+    bond_max_gap: float = setting(
+        0.0,
+        "a bond breaks when its surfaces are farther apart than this share of R_min, whatever its "
+        "force; 0: no limit",
+        "",
+        0.0,
+        10.0,
+        allowed="0 (no limit) .. 10 (gap / R_min)",
+        group=G_BOND,
+    )
+    bond_formation: str = setting(
+        "contact",
+        "when bonds form: contact (on every contact past the outlet, in flight too: the paper's model "
+        "as first built), impact (only in a contact pressed to bond_impact_overlap against the wall or a "
+        "particle already bonded to it, never between two particles in flight), generation (the relaxed "
+        "batch's touching pairs bonded once at launch, as PFC's bond gap; wall contacts bond as they form)",
+        allowed="contact, impact or generation",
+        group=G_BOND,
+    )
+    bond_impact_overlap: float = setting(
+        0.02,
+        "impact: the overlap, as a share of R_min, a contact needs before it bonds (a pressed contact, not a "
+        "touch)",
+        "",
+        0.0,
+        0.5,
+        group=G_BOND,
     )
     settle_s: float = setting(
         0.05, "simulated time after the arrival before the rest rule is checked", "s", 0.0, 5.0, group=G_RUN
@@ -223,6 +288,25 @@ class SprayConfig:
         0.0,
         1.0,
         allowed="0.0 .. 1.0 (of the batch mass; 0: wait for every particle in flight)",
+        group=G_RUN,
+    )
+    stop_rule: str = setting(
+        "rest",
+        "when a run stops: rest (the deposit at rest: arrival, settle_s, deposit_at_rest), or bracket (the "
+        "answers cannot move: the rebound's bracket at most stop_bracket_pp wide, the range settled, nothing "
+        "sliding; stop_rules.Bracket), either capped by max_time_s",
+        allowed="rest or bracket",
+        group=G_RUN,
+    )
+    stop_bracket_pp: float = setting(
+        0.2, "bracket: the widest the rebound's bracket may be at the stop", "pp", 0.0, 100.0, group=G_RUN
+    )
+    stop_cap_s: float = setting(
+        0.15,
+        "bracket: the run stops this long after the arrival whatever the bracket",
+        "s",
+        0.0,
+        10.0,
         group=G_RUN,
     )
     max_time_s: float = setting(1.0, "simulated time at most", "s", 0.01, 100.0, group=G_RUN)
@@ -439,6 +523,17 @@ class SprayConfig:
             )
         from ..config import STIFFNESS_UNITS, STRENGTH_UNITS
 
+        if self.spray_mode not in ("batch", "continuous"):
+            raise SettingError("spray_mode", self.spray_mode, "batch or continuous")
+        if self.stop_rule not in ("rest", "bracket"):
+            raise SettingError("stop_rule", self.stop_rule, "rest or bracket")
+        if self.bond_formation not in BOND_FORMATIONS:
+            raise SettingError(
+                "bond_formation",
+                self.bond_formation,
+                " or ".join(BOND_FORMATIONS),
+                did_you_mean(str(self.bond_formation), BOND_FORMATIONS),
+            )
         if self.stiffness_unit not in STIFFNESS_UNITS:
             raise SettingError("stiffness_unit", self.stiffness_unit, " or ".join(STIFFNESS_UNITS))
         if self.strength_unit not in STRENGTH_UNITS:

@@ -17,11 +17,23 @@ MODEL_REVISION = 1
 #: Settings added after runs were first stored, with the value that leaves a run as it was
 #: (an effect switched off).  At that value they are left out of the key, so adding a
 #: setting does not orphan the stored runs that do not use it.
-ADDED_SETTINGS_OFF = {"itz_bond_scale": 1.0}
+ADDED_SETTINGS_OFF = {
+    "itz_bond_scale": 1.0,
+    "bond_rupture_stretch": 0.0,
+    "bond_max_gap": 0.0,
+    "bond_formation": "contact",
+    "bond_impact_overlap": 0.02,
+    "stop_rule": "rest",
+    "spray_mode": "batch",
+}
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
 #: then they are left out of the key, so changing them does not orphan the stored runs.
 INERT_WHILE = {
+    "stop_bracket_pp": ("stop_rule", "rest"),
+    "feed_rate_kg_s": ("spray_mode", "batch"),
+    "spray_mass_kg": ("spray_mode", "batch"),
+    "stop_cap_s": ("stop_rule", "rest"),
     "deposit_damping_delay_s": ("deposit_local_damping", 0.0),
     "deposit_layer_m": ("deposit_local_damping", 0.0),
 }

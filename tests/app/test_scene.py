@@ -1,5 +1,7 @@
 """The spraying scene: mix grading, single-particle impacts, mass bookkeeping, the CLI."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -259,3 +261,61 @@ def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():
         assert sc.sim.state.bondable.to_numpy()[:4].tolist() == want, f
     with pytest.raises(SettingError, match="bond_zone_fraction"):
         preset("quick").with_settings({"bond_zone_fraction": "0"})
+
+
+def test_bracket_stop_rule_holds_the_reported_rebound():
+    """stop_rule = bracket: the run stops on the answers (or at the cap after the arrival), and
+    the rebound it reports (measure's rule) lies in the bracket [R_lo, R_hi]: surely rebounded
+    mass below it, surely rebounded plus undecided above it."""
+    from taichi_shotcrete.shotcrete.scene import CHUNK, SprayScene
+
+    cfg = preset("quick").with_settings(
+        {
+            "stop_rule": "bracket",
+            "spray_distance_m": "0.2",
+            "batch_length_m": "0.01",
+            "relax_cycles": "300",
+            "bond_strength_scale": "20",
+            "stop_cap_s": "0.03",
+        }
+    )
+    sc = SprayScene(cfg, seed=2)
+    out = sc.run()
+    lo, hi = out["rebound_bracket_pct"]
+    assert out["stop_reason"] in ("answers decided", "bracket cap")
+    assert lo - 1e-9 <= out["rebound_pct"] <= hi + 1e-9
+    assert out["simulated_s"] <= out["arrived_s"] + cfg.stop_cap_s + 2 * CHUNK * out["dt_s"] + 1e-9
+
+
+def test_continuous_spraying_feeds_copies_and_keeps_the_books():
+    """spray_mode = continuous: the relaxed batch fed again at feed_rate_kg_s until spray_mass_kg,
+    each copy at its time; every particle ends stuck, rebounded, late or in the nozzle (mass
+    conserved); the rebound curve's sprayed mass grows to the whole spray."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings(
+        {
+            "spray_mode": "continuous",
+            "spray_distance_m": "0.2",
+            "batch_length_m": "0.008",
+            "relax_cycles": "300",
+            "max_time_s": "0.12",
+            "spray_mass_kg": "0.1",
+            "feed_rate_kg_s": "4",
+            "bond_strength_scale": "20",
+        }
+    )
+    sc = SprayScene(cfg, seed=3)
+    out = sc.run()
+    f = out["continuous"]
+    n = sc.feed.n_batch
+    assert f["copies"] == math.ceil(0.1 / f["batch_kg"] - 1e-9) and len(sc.r) == f["copies"] * n
+    assert f["fed_at_s"][0] == 0.0 and all(
+        b - a >= f["feed_period_s"] - 1e-9 for a, b in zip(f["fed_at_s"], f["fed_at_s"][1:])
+    )
+    assert sc.inserted.all() and len(f["fed_at_s"]) == f["copies"]
+    total = sc.mass.sum()
+    parts = out["mass_stuck_kg"] + out["mass_rebound_kg"] + out["late_kg"] + out["in_nozzle_kg"]
+    assert parts == pytest.approx(total, rel=1e-9)
+    curve = f["rebound_curve"]
+    assert curve and max(p["sprayed_kg"] for p in curve) <= total * (1 + 1e-9)

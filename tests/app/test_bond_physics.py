@@ -1,0 +1,122 @@
+"""The scene's bonds: the rupture stretch, the maximum gap and the formation rule reach the
+contact table; ``shotcrete bonds`` gives their closed forms and the capture margins; the
+PFC-faithful parameter set; short sprays with each formation rule."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from taichi_shotcrete.errors import SettingError
+from taichi_shotcrete.shotcrete import preset
+from taichi_shotcrete.shotcrete.bond_report import bond_report, restitution
+from taichi_shotcrete.shotcrete.contacts import BONDING_PAIRS, mortar_radius_m, scene_contact_table
+
+
+def _bond(table, a, b):
+    return table.bond(table.index(a), table.index(b))
+
+
+def test_rupture_stretch_and_gap_reach_every_bonding_pair():
+    c = preset("quick").with_settings(
+        {"bond_rupture_stretch": "0.2", "bond_max_gap": "0.3", "bond_strength_scale": "5"}
+    )
+    t, t0 = scene_contact_table(c, "spray"), scene_contact_table(preset("quick"), "spray")
+    for a, b in BONDING_PAIRS:
+        bp, b0 = _bond(t, a, b), _bond(t0, a, b)
+        assert bp.rupture_stretch() == pytest.approx(0.2 * mortar_radius_m(c), rel=1e-12)
+        assert bp.ten == pytest.approx(5 * b0.ten) and bp.ks / bp.kn == pytest.approx(b0.ks / b0.kn)
+        assert bp.max_gap == 0.3 and bp.arm_at_contact and bp.form_on_contact
+    # the defaults leave Table 6's bonds as read
+    for a, b in BONDING_PAIRS:
+        b0 = _bond(t0, a, b)
+        assert (b0.max_gap, b0.arm_at_contact, b0.form_min_overlap, b0.form_to_anchored) == (
+            0.0,
+            False,
+            0.0,
+            False,
+        )
+
+
+def test_formation_rules_in_the_table():
+    imp = scene_contact_table(preset("quick").with_settings({"bond_formation": "impact"}), "spray")
+    gen = scene_contact_table(preset("quick").with_settings({"bond_formation": "generation"}), "spray")
+    relax = scene_contact_table(preset("quick").with_settings({"bond_formation": "impact"}), "relax")
+    for a, b in BONDING_PAIRS:
+        bi, bg, br = _bond(imp, a, b), _bond(gen, a, b), _bond(relax, a, b)
+        assert bi.form_on_contact and bi.form_to_anchored and bi.form_min_overlap == 0.02
+        assert bg.form_on_contact == ("wall" in (a, b))  # generation: only wall contacts bond as they form
+        assert not br.form_on_contact  # nothing bonds while the batch relaxes
+    with pytest.raises(SettingError, match="bond_formation"):
+        preset("quick").with_settings({"bond_formation": "impakt"})
+
+
+def test_bond_report_closed_forms():
+    """At the old default fit (bond x 37.66, kN/m and Pa) the report gives the audit's figures:
+    mortar-mortar 113 mm of stretch, aggregate-mortar 226 mm; E_c = F_c delta_b / 2; the
+    margin = E_c / (m (e v)^2 / 2)."""
+    c = preset("default").with_settings({"bond_strength_scale": "37.66"})
+    rep = bond_report(c)
+    mm, am = rep["bonds"]["mortar-mortar"], rep["bonds"]["aggregate-mortar"]
+    assert mm["rupture_stretch_mm"] == pytest.approx(112.98, rel=1e-3)
+    assert am["rupture_stretch_mm"] == pytest.approx(225.96, rel=1e-3)
+    for b in rep["bonds"].values():
+        assert b["energy_capacity_j"] == pytest.approx(
+            0.5 * b["force_capacity_n"] * b["rupture_stretch_mm"] / 1e3
+        )
+    stone = next(x for x in rep["captures"] if x["particle"] == "15 mm stone" and x["surface"] == "deposit")
+    m = 2500.0 * math.pi * 0.015**3 / 6
+    e = restitution(scene_contact_table(c).pair(1, 0).beta)  # aggregate-mortar
+    assert stone["capture_margin"] == pytest.approx(
+        am["energy_capacity_j"] / (0.5 * m * (e * 20.0) ** 2), rel=1e-9
+    )
+    bare = next(x for x in rep["captures"] if x["particle"] == "15 mm stone" and x["surface"] == "bare wall")
+    assert bare["bond"] is None and bare["capture_margin"] == 0.0
+    # a physical stretch: the capacity falls with it (E_c = sigma A s R / 2)
+    phys = bond_report(c.with_settings({"bond_rupture_stretch": "0.2"}))["bonds"]["mortar-mortar"]
+    assert phys["rupture_stretch_over_rmin"] == pytest.approx(0.2)
+    assert phys["energy_capacity_j"] == pytest.approx(mm["energy_capacity_j"] * 0.2 * 2.5 / 112.98, rel=1e-3)
+
+
+def test_bonds_command_json_and_the_pfc_faithful_set():
+    p = subprocess.run(
+        [sys.executable, "-m", "taichi_shotcrete.cli", "bonds", "--params", "pfc-faithful", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    rep = json.loads(p.stdout)
+    assert rep["settings"]["bond_formation"] == "generation" and rep["settings"]["stiffness_unit"] == "N/m"
+    # Table 6 read literally: a mortar-mortar bond stretches about 3 m before it breaks
+    assert rep["bonds"]["mortar-mortar"]["rupture_stretch_mm"] == pytest.approx(3000.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("formation", ["impact", "generation"])
+def test_a_short_spray_with_each_formation_rule(formation):
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings(
+        {
+            "bond_formation": formation,
+            "bond_rupture_stretch": "0.2",
+            "bond_max_gap": "0.5",
+            "bond_strength_scale": "200",
+            "spray_distance_m": "0.2",
+            "batch_length_m": "0.01",
+            "relax_cycles": "300",
+            "max_time_s": "0.06",
+        }
+    )
+    sc = SprayScene(cfg, seed=1)
+    out = sc.run()
+    b = out["bonds"]
+    assert set(b) >= {"formed", "intact", "broken_tension", "broken_shear", "broken_gap"}
+    assert 0 <= out["rebound_pct"] <= 100
+    if formation == "generation":
+        assert sc.generation_bonds > 0 and b["formed"] >= sc.generation_bonds
+    else:
+        anchored = sc.sim.state.anchored.to_numpy()[: len(sc.r)]
+        assert b["formed"] == 0 or anchored.any()  # impact: what bonds is anchored to the wall

@@ -1,0 +1,35 @@
+"""The single-impact bed experiment: Wilson's interval, a stone on the bare wall (no
+aggregate-wall bond, restitution 0.37: it always rebounds), a bed that is a bed, the files."""
+
+import csv
+import math
+
+import pytest
+
+from taichi_shotcrete.errors import SettingError
+from taichi_shotcrete.shotcrete import preset
+from taichi_shotcrete.shotcrete.impact import run_impacts, wilson
+
+
+def test_wilson_interval():
+    lo, hi = wilson(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(3.8416 / 23.8416, rel=1e-9)  # z^2 / (n + z^2) at k = 0
+    lo, hi = wilson(10, 20)
+    assert lo < 0.5 < hi and hi - 0.5 == pytest.approx(0.5 - lo, rel=1e-12)
+    for k in range(0, 21, 5):
+        lo, hi = wilson(k, 20)
+        assert 0 <= lo <= k / 20 <= hi <= 1
+
+
+def test_impacts_on_the_bare_wall_and_a_bed(tmp_path):
+    cfg = preset("quick").with_settings({"relax_cycles": "200"})
+    rows = run_impacts(cfg, [5.0], [20.0], [0.0, 10.0], 3, tmp_path, log=lambda *a: None)
+    bare, bed = rows
+    assert bare["bed_particles"] == 0 and bare["rebounds"] == 3  # nothing on the bare wall holds a stone
+    assert bed["bed_particles"] > 50 and 5 <= bed["bed_measured_mm"] <= 20
+    assert 0 <= bed["rebounds"] <= 3 and math.isclose(bed["p_rebound"], bed["rebounds"] / 3)
+    with open(tmp_path / "impact.csv") as f:
+        assert len(list(csv.DictReader(f))) == 2
+    assert (tmp_path / "impact.png").stat().st_size > 5000
+    with pytest.raises(SettingError, match="--bed-mm"):
+        run_impacts(cfg, [5.0], [20.0], [-1.0], 1, tmp_path)
