@@ -11,14 +11,17 @@ simulation runs with, in this order:
    damping ratio, capped at 0.99);
 3. the nozzle: its own material ("nozzle", steel, no local damping) with the wall's linear
    contact as scaled, and no bonds;
-4. the candidate effects' contact settings (rolling resistance, the cushion's wall ratios, the
+4. the paste's damping (``paste_damping_ratio`` on the normal dashpot of every pair with mortar,
+   ``aggregate_wall_damping_ratio`` on aggregate-wall, each -1 for Table 6's; ``dashpot_no_tension``
+   on every pair), the nozzle left as it is;
+5. the candidate effects' contact settings (rolling resistance, the cushion's wall ratios, the
    ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
-5. the bonds' bounds (``bond_rupture_stretch`` s: k̄n = σ̄_c / (s R̄_m), R̄_m the mean mortar
+6. the bonds' bounds (``bond_rupture_stretch`` s: k̄n = σ̄_c / (s R̄_m), R̄_m the mean mortar
    radius, k̄s in Table 6's ratio; ``bond_max_gap``; either makes the moment arm end at the
    contact point) and formation rule
    (``bond_formation``: ``contact``, ``impact`` with ``bond_impact_overlap``, or ``generation``:
    the batch's bonds are installed at launch by the scene, only wall contacts bond as they form);
-6. the stage: ``relax`` (bonds do not form; local damping ``local_damping``), ``spray``
+7. the stage: ``relax`` (bonds do not form; local damping ``local_damping``), ``spray``
    (bonds form as the rule says for the pairs of Table 6 that bond; ``spray_local_damping``), or
    ``rest`` (as spray, with ``rest_local_damping``).
 
@@ -65,6 +68,7 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
     table.materials.append(Material("nozzle", NOZZLE_DENSITY, 0.0))
     for other in ("mortar", "aggregate"):
         table.set_pair(other, "nozzle", table.pair(table.index(other), table.index("wall")))
+    apply_paste_damping(table, c)
     apply_candidate_contacts(table, c)
     for a, b in BONDING_PAIRS:
         if table.bond(table.index(a), table.index(b)) is None:
@@ -112,3 +116,25 @@ def scale_contact_table(table: MaterialTable, c: SprayConfig) -> None:
                         bp, ten=bp.ten * c.bond_strength_scale, coh=bp.coh * c.bond_strength_scale
                     ),
                 )
+
+
+#: the pairs whose normal dashpot ``paste_damping_ratio`` sets (every contact with paste)
+PASTE_PAIRS = (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall"))
+
+
+def apply_paste_damping(table: MaterialTable, c: SprayConfig) -> None:
+    """``paste_damping_ratio``, ``aggregate_wall_damping_ratio`` and ``dashpot_no_tension`` on
+    the particle and wall pairs, in place (the nozzle's pairs keep the wall's as scaled)."""
+    ratio = {pair: c.paste_damping_ratio for pair in PASTE_PAIRS}
+    ratio[("aggregate", "wall")] = c.aggregate_wall_damping_ratio
+    for (a, b), beta in ratio.items():
+        ia, ib = table.index(a), table.index(b)
+        if beta >= 0 and table.has_pair(ia, ib):
+            table.set_pair(a, b, dataclasses.replace(table.pair(ia, ib), beta=beta))
+    if c.dashpot_no_tension:
+        names = [n for n in table.names if n != "nozzle"]
+        for i, a in enumerate(names):
+            for b in names[i:]:
+                ia, ib = table.index(a), table.index(b)
+                if table.has_pair(ia, ib):
+                    table.set_pair(a, b, dataclasses.replace(table.pair(ia, ib), dp_no_tension=True))

@@ -56,7 +56,7 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+    return (0.0 if k == 0 else max(0.0, c - h)), (1.0 if k == n else min(1.0, c + h))
 
 
 class Bed:
@@ -274,10 +274,16 @@ def run_impacts(
                     "p_hi": hi,
                 }
                 rows.append(row)
+                _write_rows(rows, cfg, out)  # after every row: a run stopped half way keeps its rows
                 log(
                     f"  impact: {row['projectile']} at {v:g} m/s on {h:g} mm: P(rebound) {k}/{trials} = "
                     f"{k / trials:.2f} [{lo:.2f}, {hi:.2f}]"
                 )
+    plot_impacts(rows, out / "impact.png")
+    return rows
+
+
+def _write_rows(rows: list, cfg: SprayConfig, out: Path) -> None:
     with open(out / "impact.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -285,8 +291,6 @@ def run_impacts(
     (out / "impact.json").write_text(
         json.dumps({"rows": rows, "settings": cfg.as_dict()}, indent=1, default=float)
     )
-    plot_impacts(rows, out / "impact.png")
-    return rows
 
 
 def plot_impacts(rows: list, path) -> None:
@@ -300,6 +304,7 @@ def plot_impacts(rows: list, path) -> None:
         h = [r["bed_mm"] for r in grp]
         p = np.array([r["p_rebound"] for r in grp])
         err = np.array([[r["p_rebound"] - r["p_lo"] for r in grp], [r["p_hi"] - r["p_rebound"] for r in grp]])
+        err = np.maximum(err, 0.0)  # rounding
         ax.errorbar(h, p, yerr=err, marker="o", capsize=3, label=f"{proj}, {v:g} m/s")
     ax.set_xlabel("bed thickness [mm]")
     ax.set_ylabel("P(rebound), 95 % interval")

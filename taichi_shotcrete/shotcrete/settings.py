@@ -258,6 +258,34 @@ class SprayConfig:
         0.5,
         group=G_BOND,
     )
+    paste_damping_ratio: float = setting(
+        -1.0,
+        "normal critical damping ratio of every contact with paste (mortar-mortar, aggregate-mortar, "
+        "mortar-wall): fresh mortar lumps barely bounce (0.8: restitution 0.014; Table 6's 0.5: 0.16); "
+        "-1: Table 6's ratios (x damping_scale)",
+        "",
+        -1.0,
+        0.99,
+        allowed="-1 (Table 6) or 0 .. 0.99",
+        group=G_BOND,
+    )
+    aggregate_wall_damping_ratio: float = setting(
+        -1.0,
+        "normal critical damping ratio of a stone on the bare wall (the first layer's bounce; Table 6's 0.3: "
+        "restitution 0.37); -1: Table 6's ratio (x damping_scale)",
+        "",
+        -1.0,
+        0.99,
+        allowed="-1 (Table 6) or 0 .. 0.99",
+        group=G_BOND,
+    )
+    dashpot_no_tension: bool = setting(
+        False,
+        "the contacts' normal dashpots never pull (PFC dashpot mode 1): the total normal force is clipped "
+        "at zero, so a strongly damped contact does not glue on separation",
+        allowed="true or false",
+        group=G_BOND,
+    )
     settle_s: float = setting(
         0.05, "simulated time after the arrival before the rest rule is checked", "s", 0.0, 5.0, group=G_RUN
     )
@@ -523,6 +551,10 @@ class SprayConfig:
             )
         from ..config import STIFFNESS_UNITS, STRENGTH_UNITS
 
+        for name in ("paste_damping_ratio", "aggregate_wall_damping_ratio"):
+            v = getattr(self, name)
+            if not (v == -1.0 or 0.0 <= v <= 0.99):
+                raise SettingError(name, v, "-1 (Table 6) or 0 .. 0.99")
         if self.spray_mode not in ("batch", "continuous"):
             raise SettingError("spray_mode", self.spray_mode, "batch or continuous")
         if self.stop_rule not in ("rest", "bracket"):

@@ -25,6 +25,9 @@ ADDED_SETTINGS_OFF = {
     "bond_impact_overlap": 0.02,
     "stop_rule": "rest",
     "spray_mode": "batch",
+    "paste_damping_ratio": -1.0,
+    "aggregate_wall_damping_ratio": -1.0,
+    "dashpot_no_tension": False,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):

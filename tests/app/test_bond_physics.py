@@ -120,3 +120,59 @@ def test_a_short_spray_with_each_formation_rule(formation):
     else:
         anchored = sc.sim.state.anchored.to_numpy()[: len(sc.r)]
         assert b["formed"] == 0 or anchored.any()  # impact: what bonds is anchored to the wall
+
+
+def test_paste_damping_reaches_the_paste_pairs_and_not_the_nozzle():
+    base = preset("quick")
+    c = base.with_settings(
+        {"paste_damping_ratio": "0.8", "aggregate_wall_damping_ratio": "0.2", "dashpot_no_tension": "true"}
+    )
+    t, t0 = scene_contact_table(c, "spray"), scene_contact_table(base, "spray")
+
+    def pair(table, a, b):
+        return table.pair(table.index(a), table.index(b))
+
+    for a, b in (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall")):
+        assert pair(t, a, b).beta == 0.8 and pair(t, a, b).dp_no_tension
+    assert pair(t, "aggregate", "wall").beta == 0.2
+    assert pair(t, "aggregate", "aggregate").beta == pair(t0, "aggregate", "aggregate").beta
+    for a in ("mortar", "aggregate"):  # the nozzle keeps the wall's contact as Table 6 gives it
+        assert pair(t, a, "nozzle") == pair(t0, a, "nozzle")
+    assert scene_contact_table(base.with_settings({"paste_damping_ratio": "-1"}), "spray").pair(0, 1) == t0.pair(
+        0, 1
+    )
+    for bad in ("-0.5", "1.0"):
+        with pytest.raises(SettingError, match="paste_damping_ratio"):
+            base.with_settings({"paste_damping_ratio": bad})
+
+
+@pytest.mark.parametrize("beta", [0.5, 0.8])
+def test_a_mortar_ball_on_the_wall_bounces_as_the_paste_damping_says(beta):
+    """A mortar ball dropped normal to the wall in the scene's relax table (no bonds): the
+    measured restitution is the linear spring-dashpot's e = exp(-pi beta / sqrt(1 - beta^2))."""
+    import numpy as np
+
+    from taichi_shotcrete.simulation import Simulation
+    from taichi_shotcrete.walls import Plane
+
+    c = preset("quick").with_settings({"paste_damping_ratio": str(beta)})
+    r = 2.5e-3
+    sim = Simulation(
+        scene_contact_table(c, "relax"),
+        ((-0.05, -0.02, -0.02), (0.01, 0.02, 0.02)),
+        capacity=1,
+        radius_range=(r, r),
+        max_walls=1,
+        max_bonds=1,
+    )
+    sim.add_wall(Plane((0.0, 0.0, 0.0), (-1.0, 0.0, 0.0), "wall"))
+    sim.add_particles([[-r - 1e-5, 0.0, 0.0]], r, "mortar")
+    sim.prepare()
+    # the dashpot's restitution converges at first order in dt (at the scene's half critical
+    # step it is 0.13 for beta 0.5 and 0.002 for 0.8): a fine step for the closed form
+    sim.set_dt(0.01 * sim.critical_dt()[0])
+    sim.state.alpha_p.fill(0.0)  # no local damping: the dashpot alone
+    sim.state.v.from_numpy(np.array([[1.0, 0.0, 0.0]]))
+    sim.run(until=sim.time + 2e-3)
+    e = -float(sim.state.v.to_numpy()[0, 0])
+    assert e == pytest.approx(restitution(beta), rel=0.04)
