@@ -138,9 +138,8 @@ def test_paste_damping_reaches_the_paste_pairs_and_not_the_nozzle():
     assert pair(t, "aggregate", "aggregate").beta == pair(t0, "aggregate", "aggregate").beta
     for a in ("mortar", "aggregate"):  # the nozzle keeps the wall's contact as Table 6 gives it
         assert pair(t, a, "nozzle") == pair(t0, a, "nozzle")
-    assert scene_contact_table(base.with_settings({"paste_damping_ratio": "-1"}), "spray").pair(0, 1) == t0.pair(
-        0, 1
-    )
+    off = scene_contact_table(base.with_settings({"paste_damping_ratio": "-1"}), "spray")
+    assert off.pair(0, 1) == t0.pair(0, 1)
     for bad in ("-0.5", "1.0"):
         with pytest.raises(SettingError, match="paste_damping_ratio"):
             base.with_settings({"paste_damping_ratio": bad})
