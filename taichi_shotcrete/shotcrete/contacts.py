@@ -12,7 +12,8 @@ simulation runs with, in this order:
 3. the nozzle: its own material ("nozzle", steel, no local damping) with the wall's linear
    contact as scaled, and no bonds;
 4. the paste's damping (``paste_damping_ratio`` on the normal dashpot of every pair with mortar,
-   ``aggregate_wall_damping_ratio`` on aggregate-wall, each -1 for Table 6's; ``dashpot_no_tension``
+   ``aggregate_wall_damping_ratio`` on aggregate-wall, ``aggregate_damping_ratio`` on
+   aggregate-aggregate, each -1 for Table 6's; ``dashpot_no_tension``
    on every pair), the nozzle left as it is;
 5. the candidate effects' contact settings (rolling resistance, the cushion's wall ratios, the
    ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
@@ -123,10 +124,12 @@ PASTE_PAIRS = (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall")
 
 
 def apply_paste_damping(table: MaterialTable, c: SprayConfig) -> None:
-    """``paste_damping_ratio``, ``aggregate_wall_damping_ratio`` and ``dashpot_no_tension`` on
+    """``paste_damping_ratio``, ``aggregate_wall_damping_ratio``, ``aggregate_damping_ratio`` and
+    ``dashpot_no_tension`` on
     the particle and wall pairs, in place (the nozzle's pairs keep the wall's as scaled)."""
     ratio = {pair: c.paste_damping_ratio for pair in PASTE_PAIRS}
     ratio[("aggregate", "wall")] = c.aggregate_wall_damping_ratio
+    ratio[("aggregate", "aggregate")] = c.aggregate_damping_ratio
     for (a, b), beta in ratio.items():
         ia, ib = table.index(a), table.index(b)
         if beta >= 0 and table.has_pair(ia, ib):

@@ -279,6 +279,16 @@ class SprayConfig:
         allowed="-1 (Table 6) or 0 .. 0.99",
         group=G_BOND,
     )
+    aggregate_damping_ratio: float = setting(
+        -1.0,
+        "normal critical damping ratio of stone on stone (aggregate-aggregate; Table 6's 0.3: restitution "
+        "0.37; stones in fresh shotcrete meet through a paste film); -1: Table 6's ratio (x damping_scale)",
+        "",
+        -1.0,
+        0.99,
+        allowed="-1 (Table 6) or 0 .. 0.99",
+        group=G_BOND,
+    )
     dashpot_no_tension: bool = setting(
         False,
         "the contacts' normal dashpots never pull (PFC dashpot mode 1): the total normal force is clipped "
@@ -551,7 +561,7 @@ class SprayConfig:
             )
         from ..config import STIFFNESS_UNITS, STRENGTH_UNITS
 
-        for name in ("paste_damping_ratio", "aggregate_wall_damping_ratio"):
+        for name in ("paste_damping_ratio", "aggregate_wall_damping_ratio", "aggregate_damping_ratio"):
             v = getattr(self, name)
             if not (v == -1.0 or 0.0 <= v <= 0.99):
                 raise SettingError(name, v, "-1 (Table 6) or 0 .. 0.99")

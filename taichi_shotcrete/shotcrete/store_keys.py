@@ -27,6 +27,7 @@ ADDED_SETTINGS_OFF = {
     "spray_mode": "batch",
     "paste_damping_ratio": -1.0,
     "aggregate_wall_damping_ratio": -1.0,
+    "aggregate_damping_ratio": -1.0,
     "dashpot_no_tension": False,
 }
 

@@ -125,7 +125,12 @@ def test_a_short_spray_with_each_formation_rule(formation):
 def test_paste_damping_reaches_the_paste_pairs_and_not_the_nozzle():
     base = preset("quick")
     c = base.with_settings(
-        {"paste_damping_ratio": "0.8", "aggregate_wall_damping_ratio": "0.2", "dashpot_no_tension": "true"}
+        {
+            "paste_damping_ratio": "0.8",
+            "aggregate_wall_damping_ratio": "0.2",
+            "aggregate_damping_ratio": "0.6",
+            "dashpot_no_tension": "true",
+        }
     )
     t, t0 = scene_contact_table(c, "spray"), scene_contact_table(base, "spray")
 
@@ -135,7 +140,8 @@ def test_paste_damping_reaches_the_paste_pairs_and_not_the_nozzle():
     for a, b in (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall")):
         assert pair(t, a, b).beta == 0.8 and pair(t, a, b).dp_no_tension
     assert pair(t, "aggregate", "wall").beta == 0.2
-    assert pair(t, "aggregate", "aggregate").beta == pair(t0, "aggregate", "aggregate").beta
+    assert pair(t, "aggregate", "aggregate").beta == 0.6
+    assert pair(t0, "aggregate", "aggregate").beta == 0.3  # Table 6
     for a in ("mortar", "aggregate"):  # the nozzle keeps the wall's contact as Table 6 gives it
         assert pair(t, a, "nozzle") == pair(t0, a, "nozzle")
     off = scene_contact_table(base.with_settings({"paste_damping_ratio": "-1"}), "spray")
