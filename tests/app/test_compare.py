@@ -84,3 +84,137 @@ def test_finding_4_the_choice_of_the_effect_is_not_nested():
     se = np.std(best, ddof=1) / np.sqrt(len(best))
     assert np.mean(best) > 3 * se
     assert all(np.mean(g) < 0 for g in each.values())
+
+
+# --------------------------------------------------------------------------- the nested comparison
+FACTORS = np.array(
+    [[g[k] for k in ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")] for g in DESIGN]
+)
+
+
+def closed_form_signatures():
+    """Every candidate's signature on the field design from the tests' closed-form stand-in
+    (``test_loop.fake_run``) at its base truth, run as the loop runs them (``signature_values``),
+    and the plausible range of each amplitude (``amplitude_bounds``)."""
+    from test_loop import BASE_TRUTH, fake_run
+
+    from taichi_shotcrete.batch.field import group_config
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.calibration.compare import amplitude_bounds
+    from taichi_shotcrete.calibration.ranking import signature_values
+    from taichi_shotcrete.shotcrete.settings import preset
+
+    base = preset("quick").with_settings(BASE_TRUTH)
+
+    def val(cfg):
+        r = fake_run(cfg.as_dict(), 1, "cpu")
+        return np.array([r["rebound_pct"], r["spray_range_mm"]])
+
+    sigs, bounds = {}, {}
+    for name, c in CANDIDATES.items():
+        ends = signature_values(c)
+        sigs[name] = {}
+        for s in c.ranges:
+            per = {
+                v: np.array(
+                    [
+                        val(group_config(base, g).with_settings({s: v})) - val(group_config(base, g))
+                        for g in DESIGN
+                    ]
+                )
+                for v in ends[s]
+            }
+            sigs[name][s] = next(iter(per.values())) if len(per) == 1 else per[max(per)] - per[min(per)]
+        bounds[name] = amplitude_bounds(c, {s: ends[s] for s in c.ranges})
+    return sigs, bounds
+
+
+def test_bounded_least_squares_is_exact():
+    """``_solve`` against scipy's lsq_linear on random problems with two bounded columns, one of
+    them one-sided: the same least squared error (to 1e-9) for every row at once."""
+    from scipy.optimize import lsq_linear
+
+    from taichi_shotcrete.calibration.compare import _solve
+
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(14, 5))
+    lo = np.array([-np.inf, -np.inf, -np.inf, 0.0, -0.3])
+    hi = np.array([np.inf, np.inf, np.inf, np.inf, 0.4])
+    R = rng.normal(size=(40, 16)) * 3
+    train, test = np.arange(14), np.array([14, 15])
+    Af = np.vstack([A, rng.normal(size=(2, 5))])
+    pred, obj, x = _solve(Af, lo, hi, R, train, test, coef=True)
+    active = 0
+    for i in range(len(R)):
+        ref = lsq_linear(A, R[i, :14], bounds=(lo, hi), method="bvls", tol=1e-12)
+        assert obj[i] == pytest.approx(2 * ref.cost, rel=1e-9, abs=1e-9)
+        assert np.all(x[i] >= lo - 1e-9) and np.all(x[i] <= hi + 1e-9)
+        assert pred[i] == pytest.approx(Af[14:] @ x[i])
+        active += bool(np.any(np.isclose(x[i], lo) | np.isclose(x[i], hi)))
+    assert 10 < active < 40  # the bounds bind in some rows, not in all
+
+
+def test_an_offset_is_credited_to_the_discrepancy_and_a_planted_effect_to_its_candidate():
+    """Offset residual (+5 pp, +50 mm, noise 1 pp / 10 mm): the offset model's leave-one-group-out
+    score is far below the base model's, no candidate is accepted.  The same plus the ITZ at its
+    strongest plausible amplitude: the ITZ is accepted, chosen in every fold, its amplitude inside
+    its range, its nested gain several standard errors above the offset's."""
+    from taichi_shotcrete.calibration.compare import compare_models
+
+    sigs, bounds = closed_form_signatures()
+    rng = np.random.default_rng(11)
+    off = np.tile([5.0, 50.0], (N, 1))
+    r = off + rng.normal(size=(N, 2)) * SIGMA
+    rep = compare_models(r, SIGMA, FACTORS, signatures=sigs, bounds=bounds, permutations=199)
+    m = rep["models"]
+    assert m["offset"]["loo_score"] < 0.3 * m["base"]["loo_score"]
+    assert rep["accepted"] is None and rep["null_model"] == "offset"
+    assert rep["nested"]["gain"] <= rep["nested"]["gain_se"]
+    r2 = r + sigs["itz"]["itz_bond_scale"] * bounds["itz"]["itz_bond_scale"][1]
+    rep2 = compare_models(r2, SIGMA, FACTORS, signatures=sigs, bounds=bounds, permutations=199)
+    assert rep2["accepted"] == "itz" and rep2["nested"]["choice_stability"] == 1.0
+    assert rep2["nested"]["gain"] > 3 * rep2["nested"]["gain_se"] > 0
+    assert rep2["familywise"]["adjusted_p"]["itz"] < 0.01
+    lo, hi = bounds["itz"]["itz_bond_scale"]
+    assert lo <= rep2["choice_amplitudes"]["itz_bond_scale"] <= hi
+
+
+def test_the_nested_score_of_the_choice_is_not_optimistic():
+    """Finding 4 mended: on the pure-noise data sets of the finding-4 test (four noise candidates,
+    no base parameters), the winner's plain leave-one-group-out gain over the null is above 0 on
+    average (optimistic), the nested gain of the same choice is not."""
+    from taichi_shotcrete.calibration.compare import Comparison
+
+    rng = np.random.default_rng(2)
+    sigs = {k: {"s": rng.normal(size=(N, 2)) * SIGMA} for k in "abcd"}
+    cmp = Comparison(FACTORS, SIGMA, signatures=sigs, null="none")
+    R = cmp.units(rng.normal(size=(300, N, 2)) * SIGMA)
+    plain = cmp.gains(R).max(axis=0)
+    err_null = cmp.loo(cmp.null, R).mean(axis=1)
+    nested = err_null - cmp.nested(R)[0].mean(axis=1)
+    se = lambda x: np.std(x, ddof=1) / np.sqrt(len(x))
+    assert plain.mean() > 3 * se(plain)
+    assert nested.mean() < 0 and nested.mean() < plain.mean() - 3 * se(plain - nested)
+
+
+def test_synthetic_proof_false_effects_at_most_5_percent_and_strong_effects_traced():
+    """The proof on the field design without the simulator (noise 1 pp / 10 mm, 200 data sets a
+    case, 199 permutations): pure noise and an offset-only discrepancy add an effect in at most
+    5 % of the data sets; a discrepancy no candidate can make adds none in 95 %; each candidate
+    planted at its strongest plausible amplitude (plus the offset) is traced right in most data
+    sets (all but the cushion, whose signature beyond an offset is near the noise: reported)."""
+    from taichi_shotcrete.calibration.nested_proof import nested_proof, proof_table, wilson
+
+    sigs, bounds = closed_form_signatures()
+    strong = {k: v for k, v in sigs.items() if k != "cushion"}
+    rep = nested_proof(FACTORS, SIGMA, strong, {k: bounds[k] for k in strong}, datasets=200, permutations=199)
+    rows = {r["true"]: r for r in rep["rows"]}
+    for case in ("noise", "offset"):
+        assert rows[case]["datasets"] == 200 and rows[case]["false_effect_share"] <= 0.05, rows[case]
+    assert rows["discrepancy"]["share_right"] >= 0.95
+    for name in strong:
+        assert rows[name]["share_right"] > 0.8, rows[name]
+    lo, hi = rows["noise"]["false_effect_ci95"]
+    assert lo <= rows["noise"]["false_effect_share"] <= hi
+    assert wilson(5, 100) == pytest.approx((0.02154, 0.11175), abs=1e-4)  # the textbook value
+    assert "| noise |" in proof_table(rep)

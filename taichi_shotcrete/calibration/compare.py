@@ -1,0 +1,347 @@
+"""Model comparison by honest out-of-sample prediction (issue 28; ``../shared/LOOP-AUDIT.md``).
+
+The residual of the base fit, r (per group: rebound pp, range mm), is explained by competing
+linear models, every value in units of its noise sd sigma:
+
+* ``base``: r ~ J dp (re-tuning the base parameters; J their sensitivities, none if not given);
+* a **generic discrepancy** of low order: ``offset`` (one free constant per output) and
+  ``offset+linear`` (that plus a slope per output on each design factor: size, distance, angle);
+* ``<candidate>``: base plus the candidate's signatures (its response per group at unit
+  amplitude), each amplitude bounded to the setting's plausible range;
+* ``<candidate>+<discrepancy>``: base, the null model's discrepancy and the candidate.
+
+Each model is scored by leave-one-group-out (both outputs of a group left out together, every
+coefficient refitted on the other groups): the mean over groups of the mean absolute error of
+the held-out group's two values, in sigma.  The **null model** is base + the discrepancy
+(``null``, default the offset): an effect must beat "a discrepancy of this shape", not nothing.
+
+The **choice** of an effect is scored nested: for each held-out group k, the model of the family
+{null, null + each candidate} with the lowest leave-one-group-out score on the other groups is
+chosen without k, refitted without k and used to predict k; the mean of these errors is the
+selection's out-of-sample score, and its gain over the null's, paired per group, has standard
+error sd(d_k) / sqrt(n).  The **family-wise** test across candidates permutes the null model's
+residuals over the groups (Freedman-Lane: both outputs of a group move together), adds them to
+the null model's fitted values, and takes the maximum over candidates of each one's gain over
+the null (single-step max-T; Westfall & Young 1993): p of a candidate = share of permutations
+whose maximum gain is at least its own.
+
+An effect is **accepted** when it is the full data's choice, the nested gain exceeds its standard
+error, and its family-wise p < ``alpha``.  Every fit is exact bounded least squares, vectorised
+over many residuals at once, so that a proof can run hundreds of data sets in seconds
+(:mod:`.nested_proof`).  Pure numpy; no simulator run.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+DISCREPANCIES = ("none", "offset", "linear")
+_DISC_NAME = {"none": "base", "offset": "offset", "linear": "offset+linear"}
+METHOD = "nested leave-one-group-out against a generic discrepancy, Freedman-Lane max-T permutations"
+
+
+def _solve(A, lo, hi, R, train, test, coef=False):
+    """Bounded least squares of R[:, train] on A[train] with lo <= x <= hi, for every row of R at
+    once.  Exact: every combination of the bounded columns being free, at their lower or at their
+    upper bound is solved with the others free (pseudo-inverse), and the feasible one of least
+    squared error taken (the optimum is one of them).  The unconstrained solution comes first:
+    where it is feasible it is the optimum, and only the other rows try the combinations.
+    Returns (predictions R_hat[:, test], the squared errors on train, and with ``coef`` the
+    coefficients: rows of R, columns of A; else None)."""
+    Nr, p = R.shape[0], A.shape[1]
+    At, Aq = A[train], A[test]
+    Rt = R[:, train]
+    bounded = [j for j in range(p) if np.isfinite(lo[j]) or np.isfinite(hi[j])]
+    states = [
+        ["free"] + (["lo"] if np.isfinite(lo[j]) else []) + (["hi"] if np.isfinite(hi[j]) else [])
+        for j in bounded
+    ]
+    best = np.full(Nr, np.inf)
+    pred = np.zeros((Nr, len(test)))
+    out = np.zeros((Nr, p)) if coef else None
+    eye = np.eye(len(train))
+    rows = np.arange(Nr)
+    for ci, combo in enumerate(itertools.product(*states)):
+        fixed = {j: (lo[j] if s == "lo" else hi[j]) for j, s in zip(bounded, combo) if s != "free"}
+        free = [j for j in range(p) if j not in fixed]
+        fj = list(fixed)
+        fv = np.array([fixed[j] for j in fj])
+        Af = At[:, free]
+        P = np.linalg.pinv(Af, rcond=1e-10) if free else np.zeros((0, len(train)))
+        Rr = Rt[rows] - (At[:, fj] @ fv if fj else 0.0)
+        ok = np.ones(len(rows), dtype=bool)
+        for col, j in enumerate(free):
+            if j in bounded:
+                xb = Rr @ P[col]
+                tol = 1e-9 * (1.0 + max(abs(v) for v in (lo[j], hi[j]) if np.isfinite(v)))
+                ok &= (xb >= lo[j] - tol) & (xb <= hi[j] + tol)
+        res = Rr @ (eye - Af @ P).T
+        obj = np.einsum("ij,ij->i", res, res)
+        thr = best[rows].copy()
+        fin = np.isfinite(thr)
+        thr[fin] -= 1e-12 * (1.0 + np.abs(thr[fin]))
+        take = ok & (obj < thr)
+        if take.any():
+            tr = rows[take]
+            best[tr] = obj[take]
+            pred[tr] = Rr[take] @ (Aq[:, free] @ P).T + (Aq[:, fj] @ fv if fj else 0.0)
+            if coef:
+                out[np.ix_(tr, fj)] = fv
+                out[np.ix_(tr, free)] = Rr[take] @ P.T
+        if ci == 0:  # the unconstrained optimum, where feasible, is the constrained one
+            rows = rows[~ok]
+            if not len(rows):
+                break
+    return pred, best, out
+
+
+class Comparison:
+    """The models of the module docstring on one design, to score many residuals.
+
+    ``factors``: (groups, k) design factors (a constant factor is dropped); ``sigma``: the noise
+    sd, (rebound pp, range mm) or one pair per group (groups, 2); ``J``: (2 groups, d) the base
+    parameters' sensitivities in pp (rows 0..n-1) and mm (rows n..2n-1) per unit of each, or None;
+    ``signatures``: name -> {setting: (groups, 2) response at unit amplitude, pp and mm};
+    ``bounds``: name -> {setting: (lo, hi)} the amplitude's plausible range (None: unbounded);
+    ``null``: the discrepancy of the null model, one of ``DISCREPANCIES``."""
+
+    def __init__(self, factors, sigma, J=None, signatures=None, bounds=None, null="offset"):
+        if null not in DISCREPANCIES:
+            raise ValueError(f"null must be one of {DISCREPANCIES}, not {null!r}")
+        F = np.asarray(factors, dtype=float)
+        n = F.shape[0]
+        self.n = n
+        s = np.broadcast_to(np.asarray(sigma, dtype=float), (n, 2))
+        self.sigma = np.array(s)
+        self.w = np.concatenate([1.0 / s[:, 0], 1.0 / s[:, 1]])
+        base = np.zeros((2 * n, 0)) if J is None else np.asarray(J, dtype=float)
+        ones = np.kron(np.eye(2), np.ones((n, 1)))
+        Fc = F[:, np.ptp(F, axis=0) > 0]
+        Fc = (Fc - Fc.mean(axis=0)) / (np.ptp(Fc, axis=0) / 2)
+        disc = {
+            "none": np.zeros((2 * n, 0)),
+            "offset": ones,
+            "linear": np.column_stack([ones, np.kron(np.eye(2), Fc)]),
+        }
+        self.null = _DISC_NAME[null]
+        self.models: dict[str, tuple] = {}
+        for d, D in disc.items():
+            self._add(_DISC_NAME[d], None, np.column_stack([base, D]), [])
+        self.candidates = list(signatures or {})
+        self.settings = {}
+        for name, sig in (signatures or {}).items():
+            S = np.column_stack(
+                [np.concatenate([np.asarray(v)[:, 0], np.asarray(v)[:, 1]]) for v in sig.values()]
+            )
+            b = [((bounds or {}).get(name, {}).get(st)) or (-np.inf, np.inf) for st in sig]
+            self.settings[name] = list(sig)
+            self._add(name, name, np.column_stack([base, S]), b)
+            if null != "none":
+                self._add(f"{name}+{self.null}", name, np.column_stack([base, disc[null], S]), b)
+        self.family = [self.null] + [f"{c}+{self.null}" if null != "none" else c for c in self.candidates]
+
+    def _add(self, name, effect, A, b):
+        p = A.shape[1]
+        lo, hi = np.full(p, -np.inf), np.full(p, np.inf)
+        for i, (l, h) in enumerate(b):
+            lo[p - len(b) + i], hi[p - len(b) + i] = l, h
+        self.models[name] = (A * self.w[:, None], lo, hi, effect)
+
+    def units(self, r) -> np.ndarray:
+        """Residuals (groups, 2) or (data sets, groups, 2), pp and mm -> (data sets, 2 groups) in sigma."""
+        r = np.asarray(r, dtype=float)
+        r = r[None] if r.ndim == 2 else r
+        return np.concatenate([r[..., 0], r[..., 1]], axis=1) * self.w
+
+    def _rows(self, groups):
+        g = np.asarray(groups)
+        return np.concatenate([g, g + self.n])
+
+    def loo(self, name, R, groups=None) -> np.ndarray:
+        """(data sets, held-out groups): the mean absolute error in sigma of each group held out of
+        the fit of model ``name`` on ``groups`` (default all)."""
+        A, lo, hi, _ = self.models[name]
+        groups = list(range(self.n)) if groups is None else list(groups)
+        err = np.zeros((R.shape[0], len(groups)))
+        for i, k in enumerate(groups):
+            rest = [g for g in groups if g != k]
+            pred, _, _ = _solve(A, lo, hi, R, self._rows(rest), self._rows([k]))
+            err[:, i] = np.abs(R[:, self._rows([k])] - pred).mean(axis=1)
+        return err
+
+    def fit(self, name, R) -> np.ndarray:
+        """Coefficients of model ``name`` fitted on every group (data sets, columns)."""
+        A, lo, hi, _ = self.models[name]
+        rows = self._rows(range(self.n))
+        return _solve(A, lo, hi, R, rows, rows[:1], coef=True)[2]
+
+    def nested(self, R) -> tuple[np.ndarray, np.ndarray]:
+        """The selection's errors (data sets, groups) and choices (index into ``family``): for each
+        held-out group, the family's model of least leave-one-group-out score on the others (ties
+        to the null), refitted on the others, predicts it."""
+        M, n = len(self.family), self.n
+        err = np.zeros((R.shape[0], n))
+        choice = np.zeros((R.shape[0], n), dtype=int)
+        for k in range(n):
+            rest = [g for g in range(n) if g != k]
+            inner = np.stack([self.loo(m, R, rest).mean(axis=1) for m in self.family])
+            ch = np.argmin(inner - 1e-12 * (np.arange(M) == 0)[:, None], axis=0)
+            preds = np.stack(
+                [_solve(*self.models[m][:3], R, self._rows(rest), self._rows([k]))[0] for m in self.family]
+            )
+            pick = preds[ch, np.arange(R.shape[0])]
+            err[:, k] = np.abs(R[:, self._rows([k])] - pick).mean(axis=1)
+            choice[:, k] = ch
+        return err, choice
+
+    def gains(self, R) -> np.ndarray:
+        """(candidates, data sets): each candidate's leave-one-group-out gain over the null model."""
+        null = self.loo(self.null, R).mean(axis=1)
+        return np.stack([null - self.loo(m, R).mean(axis=1) for m in self.family[1:]]).reshape(-1, R.shape[0])
+
+    def familywise(self, R, permutations=999, seed=0, blocks=None) -> np.ndarray:
+        """(candidates, data sets): single-step max-T adjusted p of each candidate's gain, under
+        Freedman-Lane permutations of the null model's residuals over the groups (within
+        ``blocks``, a label per group, where given: e.g. the aggregate class, whose noise differs)."""
+        if not self.candidates:
+            return np.zeros((0, R.shape[0]))
+        n, Nd = self.n, R.shape[0]
+        A0 = self.models[self.null][0]
+        H = A0 @ np.linalg.pinv(A0, rcond=1e-10) if A0.shape[1] else np.zeros((2 * n, 2 * n))
+        fitted = R @ H.T
+        E = R - fitted
+        rng = np.random.default_rng(seed)
+        labels = (
+            np.zeros(n, dtype=int)
+            if blocks is None
+            else np.unique(np.asarray(blocks), return_inverse=True)[1]
+        )
+        perms = np.empty((permutations, n), dtype=int)
+        for b in range(permutations):
+            p = np.arange(n)
+            for lab in np.unique(labels):
+                idx = np.flatnonzero(labels == lab)
+                p[idx] = idx[rng.permutation(len(idx))]
+            perms[b] = p
+        T = self.gains(R)
+        tmax = np.empty((Nd, permutations))
+        chunk = max(1, 20000 // max(1, Nd))
+        for s in range(0, permutations, chunk):
+            P = perms[s : s + chunk]
+            rows = np.concatenate([P, P + n], axis=1)  # (b, 2n): both outputs of a group move together
+            Rp = (fitted[:, None, :] + E[:, rows]).reshape(-1, 2 * n)
+            tmax[:, s : s + len(P)] = self.gains(Rp).max(axis=0).reshape(Nd, len(P))
+        return (1 + (tmax[None] >= T[:, :, None] - 1e-12).sum(axis=2)) / (permutations + 1)
+
+    def evaluate(self, R, permutations=999, seed=0, alpha=0.05, blocks=None) -> dict:
+        """Everything the verdict needs, for every residual of R at once: arrays per data set."""
+        n = self.n
+        err_null = self.loo(self.null, R)
+        err_sel, choice = self.nested(R)
+        d = err_null - err_sel
+        gain = d.mean(axis=1)
+        se = d.std(axis=1, ddof=1) / np.sqrt(n)
+        scores = np.stack([self.loo(m, R).mean(axis=1) for m in self.family])
+        full = np.argmin(scores - 1e-12 * (np.arange(len(self.family)) == 0)[:, None], axis=0)
+        p_adj = self.familywise(R, permutations, seed, blocks)
+        p_choice = np.array([p_adj[c - 1, i] if c > 0 else 1.0 for i, c in enumerate(full)])
+        accepted = (full > 0) & (gain > se) & (p_choice < alpha)
+        return {
+            "err_null": err_null,
+            "err_selection": err_sel,
+            "fold_choice": choice,
+            "nested_gain": gain,
+            "nested_gain_se": se,
+            "choice": full,
+            "p_adjusted": p_adj,
+            "p_choice": p_choice,
+            "accepted": accepted,
+        }
+
+
+def compare_models(
+    residual,
+    sigma,
+    factors,
+    J=None,
+    signatures=None,
+    bounds=None,
+    null="offset",
+    permutations=999,
+    alpha=0.05,
+    seed=0,
+    blocks=None,
+) -> dict:
+    """The comparison of the module docstring for one residual (groups, 2: pp, mm): a report of
+    plain numbers (JSON-ready).  ``models``: every model's leave-one-group-out score in sigma,
+    its gain over the null and the standard error of that gain (paired per group); ``nested``:
+    the selection's score, the null's, the gain and its standard error, the model chosen in each
+    fold and the share of folds that chose the full data's choice; ``familywise``: the adjusted
+    p of each candidate; ``accepted``: the effect added, or None."""
+    cmp = Comparison(factors, sigma, J, signatures, bounds, null)
+    R = cmp.units(residual)
+    ev = cmp.evaluate(R, permutations, seed, alpha, blocks)
+    n = cmp.n
+    null_err = ev["err_null"][0]
+    models = {}
+    for name in cmp.models:
+        e = cmp.loo(name, R)[0]
+        d = null_err - e
+        models[name] = {
+            "loo_score": float(e.mean()),
+            "gain_over_null": float(d.mean()),
+            "gain_se": float(d.std(ddof=1) / np.sqrt(n)),
+            "per_group": e.tolist(),
+        }
+    ch = int(ev["choice"][0])
+    chosen = cmp.family[ch]
+    effect = cmp.models[chosen][3]
+    amps = {}
+    if effect is not None:
+        x = cmp.fit(chosen, R)[0]
+        amps = dict(zip(cmp.settings[effect], x[-len(cmp.settings[effect]) :].tolist()))
+    folds = [cmp.models[cmp.family[c]][3] or "none" for c in ev["fold_choice"][0]]
+    return {
+        "method": METHOD,
+        "score": "leave-one-group-out mean absolute error per group, in sigma",
+        "sigma": cmp.sigma.tolist(),
+        "null_model": cmp.null,
+        "models": models,
+        "nested": {
+            "selection_score": float(ev["err_selection"][0].mean()),
+            "null_score": float(null_err.mean()),
+            "gain": float(ev["nested_gain"][0]),
+            "gain_se": float(ev["nested_gain_se"][0]),
+            "fold_choices": folds,
+            "choice_stability": folds.count(effect or "none") / n,
+        },
+        "familywise": {
+            "permutations": int(permutations),
+            "scheme": "Freedman-Lane under the null model, max over candidates",
+            "adjusted_p": {c: float(p) for c, p in zip(cmp.candidates, ev["p_adjusted"][:, 0])},
+        },
+        "choice": effect,
+        "choice_amplitudes": amps,
+        "accepted": effect if bool(ev["accepted"][0]) else None,
+        "alpha": alpha,
+    }
+
+
+def amplitude_bounds(candidate, ends: dict) -> dict:
+    """Setting -> (lo, hi): the plausible range of a candidate's amplitude, in units of its
+    signature.  A setting run at one end (``ends`` holds one value v; signature = with - without
+    at v) has a = (value - off) / (v - off) over its range; one run at both ends (signature =
+    hi-end - lo-end) has a = (value - off) / (hi - lo)."""
+    out = {}
+    for s, (lo, hi) in candidate.ranges.items():
+        off = candidate.off[s]
+        vals = sorted(ends[s])
+        span = (vals[0] - off) if len(vals) == 1 else (vals[-1] - vals[0])
+        a, b = (lo - off) / span, (hi - off) / span
+        out[s] = (float(min(a, b)), float(max(a, b)))
+    return out
+
+
+__all__ = ["Comparison", "DISCREPANCIES", "METHOD", "amplitude_bounds", "compare_models"]

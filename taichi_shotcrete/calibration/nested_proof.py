@@ -1,0 +1,136 @@
+"""The synthetic proof of the nested comparison (:mod:`.compare`) without the simulator: residuals
+in closed form on a design (the field's 8 groups by default), r = truth + Gaussian noise at the
+comparison's sigma, for
+
+* ``noise``: no discrepancy at all;
+* ``offset``: a constant per output (the shape of the field's residual);
+* ``discrepancy``: the offset plus a pattern that no candidate and no null-model column can make
+  (a fixed pattern with its projection on all of them taken out);
+* each candidate at one or more strengths (a share of its strongest plausible amplitude), on top
+  of the offset.
+
+Traced right: nothing accepted for the first three, the planted candidate for the others.  Each
+share comes with its 95 % Wilson interval.  Every data set of a case is scored at once
+(``Comparison.evaluate`` is vectorised), so hundreds of data sets take seconds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .compare import Comparison
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a share k / n."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = k / n
+    c = z * z / n
+    mid = (p + c / 2) / (1 + c)
+    half = z * math.sqrt(p * (1 - p) / n + c / (4 * n)) / (1 + c)
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def strongest(bounds: dict) -> dict:
+    """Setting -> the bound of its amplitude farthest from 0 (the strongest plausible effect)."""
+    return {s: (hi if abs(hi) >= abs(lo) else lo) for s, (lo, hi) in bounds.items()}
+
+
+def foreign_pattern(cmp: Comparison, size: float = 3.0, seed: int = 7) -> np.ndarray:
+    """(groups, 2) pp and mm: a pattern outside the span of every model's columns (so no
+    candidate and no discrepancy of the null can make it), scaled so that its largest value is
+    ``size`` sigma."""
+    n = cmp.n
+    A = np.column_stack([m[0] for m in cmp.models.values()])
+    v = np.random.default_rng(seed).normal(size=2 * n)
+    Q, sv, _ = np.linalg.svd(A, full_matrices=False)
+    Q = Q[:, sv > 1e-9 * sv.max()]
+    v = v - Q @ (Q.T @ v)
+    if np.abs(v).max() < 1e-9:
+        raise ValueError("the models' columns span every pattern on this design: no foreign discrepancy")
+    v *= size / np.abs(v).max()
+    return np.column_stack([v[:n], v[n:]]) / cmp.w.reshape(2, n).T
+
+
+def nested_proof(
+    factors,
+    sigma,
+    signatures: dict,
+    bounds: dict,
+    J=None,
+    null: str = "offset",
+    datasets: int = 200,
+    permutations: int = 199,
+    strengths=(1.0,),
+    offset=(5.0, 50.0),
+    alpha: float = 0.05,
+    seed: int = 0,
+) -> dict:
+    """The proof of the module docstring: ``datasets`` residuals per case, each traced by the
+    comparison; ``offset`` (pp, mm) is the discrepancy of every case but pure noise.  Returns
+    {"rows": one per case (true, strength, datasets, counts of each effect accepted, right,
+    share_right, share_right_ci95, false_effect_share where nothing was planted), "sigma", ...}."""
+    cmp = Comparison(factors, sigma, J, signatures, bounds, null)
+    n = cmp.n
+    off = np.tile(np.asarray(offset, dtype=float), (n, 1))
+    cases = [
+        ("noise", None, np.zeros((n, 2))),
+        ("offset", None, off),
+        ("discrepancy", None, off + foreign_pattern(cmp)),
+    ]
+    for name, sig in signatures.items():
+        top = strongest(bounds[name])
+        for f in strengths:
+            truth = off + sum(f * top[s] * np.asarray(v, dtype=float) for s, v in sig.items())
+            cases.append((name, f, truth))
+    rng = np.random.default_rng(seed)
+    rows = []
+    for ci, (name, f, truth) in enumerate(cases):
+        r = truth[None] + rng.normal(size=(datasets, n, 2)) * cmp.sigma[None]
+        ev = cmp.evaluate(cmp.units(r), permutations, seed + ci, alpha)
+        got = [cmp.models[cmp.family[c]][3] if a else None for c, a in zip(ev["choice"], ev["accepted"])]
+        want = name if f is not None else None
+        right = sum(g == want for g in got)
+        row = {
+            "true": name,
+            "strength": f,
+            "datasets": datasets,
+            "accepted": {c: got.count(c) for c in cmp.candidates},
+            "right": right,
+            "share_right": right / datasets,
+            "share_right_ci95": wilson(right, datasets),
+            "nested_gain_mean": float(ev["nested_gain"].mean()),
+        }
+        if f is None:
+            wrong = datasets - right
+            row["false_effect_share"] = wrong / datasets
+            row["false_effect_ci95"] = wilson(wrong, datasets)
+        rows.append(row)
+    return {
+        "rows": rows,
+        "sigma": cmp.sigma[0].tolist(),
+        "null_model": cmp.null,
+        "permutations": permutations,
+        "offset": list(offset),
+    }
+
+
+def proof_table(rep: dict) -> str:
+    """The proof as a markdown table."""
+    lines = [
+        "| true | strength | data sets | traced right | 95 % interval | false effect |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rep["rows"]:
+        lo, hi = r["share_right_ci95"]
+        fe = f"{r['false_effect_share']:.1%}" if "false_effect_share" in r else ""
+        st = "" if r["strength"] is None else f"{r['strength']:g}"
+        lines.append(
+            f"| {r['true']} | {st} | {r['datasets']} | {r['share_right']:.1%} | {lo:.1%}-{hi:.1%} | {fe} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["foreign_pattern", "nested_proof", "proof_table", "strongest", "wilson"]
