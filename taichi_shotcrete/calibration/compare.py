@@ -26,9 +26,13 @@ the null (single-step max-T; Westfall & Young 1993): p of a candidate = share of
 whose maximum gain is at least its own.
 
 An effect is **accepted** when it is the full data's choice, the nested gain exceeds its standard
-error, and its family-wise p < ``alpha``.  Every fit is exact bounded least squares, vectorised
-over many residuals at once, so that a proof can run hundreds of data sets in seconds
-(:mod:`.nested_proof`).  Pure numpy; no simulator run.
+error, its family-wise p < ``alpha``, and the selection's nested score is below the best score of
+every generic discrepancy (base, offset, offset + linear): a candidate whose pattern a linear
+trend in the factors predicts as well is not credited with it (with the offset null alone, an
+offset plus main effects of the factors was traced to a candidate in 23 % of synthetic data sets;
+with this gate in none of 200, ``tests/app/test_compare.py``).  Every fit is exact bounded least
+squares, vectorised over many residuals at once, so that a proof can run hundreds of data sets in
+seconds (:mod:`.nested_proof`).  Pure numpy; no simulator run.
 """
 
 from __future__ import annotations
@@ -61,7 +65,6 @@ def _solve(A, lo, hi, R, train, test, coef=False):
     best = np.full(Nr, np.inf)
     pred = np.zeros((Nr, len(test)))
     out = np.zeros((Nr, p)) if coef else None
-    eye = np.eye(len(train))
     rows = np.arange(Nr)
     for ci, combo in enumerate(itertools.product(*states)):
         fixed = {j: (lo[j] if s == "lo" else hi[j]) for j, s in zip(bounded, combo) if s != "free"}
@@ -69,7 +72,13 @@ def _solve(A, lo, hi, R, train, test, coef=False):
         fj = list(fixed)
         fv = np.array([fixed[j] for j in fj])
         Af = At[:, free]
-        P = np.linalg.pinv(Af, rcond=1e-10) if free else np.zeros((0, len(train)))
+        if free:  # pseudo-inverse by the SVD, whose left vectors also give the error cheaply
+            U, sv, Vt = np.linalg.svd(Af, full_matrices=False)
+            keep = sv > 1e-10 * sv.max() if sv.size and sv.max() > 0 else np.zeros(sv.size, dtype=bool)
+            U, sv, Vt = U[:, keep], sv[keep], Vt[keep]
+            P = (Vt.T / sv) @ U.T
+        else:
+            U, P = np.zeros((len(train), 0)), np.zeros((0, len(train)))
         Rr = Rt[rows] - (At[:, fj] @ fv if fj else 0.0)
         ok = np.ones(len(rows), dtype=bool)
         for col, j in enumerate(free):
@@ -77,8 +86,8 @@ def _solve(A, lo, hi, R, train, test, coef=False):
                 xb = Rr @ P[col]
                 tol = 1e-9 * (1.0 + max(abs(v) for v in (lo[j], hi[j]) if np.isfinite(v)))
                 ok &= (xb >= lo[j] - tol) & (xb <= hi[j] + tol)
-        res = Rr @ (eye - Af @ P).T
-        obj = np.einsum("ij,ij->i", res, res)
+        proj = Rr @ U
+        obj = np.einsum("ij,ij->i", Rr, Rr) - np.einsum("ij,ij->i", proj, proj)
         thr = best[rows].copy()
         fin = np.isfinite(thr)
         thr[fin] -= 1e-12 * (1.0 + np.abs(thr[fin]))
@@ -235,8 +244,10 @@ class Comparison:
             tmax[:, s : s + len(P)] = self.gains(Rp).max(axis=0).reshape(Nd, len(P))
         return (1 + (tmax[None] >= T[:, :, None] - 1e-12).sum(axis=2)) / (permutations + 1)
 
-    def evaluate(self, R, permutations=999, seed=0, alpha=0.05, blocks=None) -> dict:
-        """Everything the verdict needs, for every residual of R at once: arrays per data set."""
+    def evaluate(self, R, permutations=999, seed=0, alpha=0.05, blocks=None, every_p=False) -> dict:
+        """Everything the verdict needs, for every residual of R at once: arrays per data set.  The
+        permutations are run only for the data sets that pass the other tests (the rest cannot be
+        accepted; their p is NaN) unless ``every_p``."""
         n = self.n
         err_null = self.loo(self.null, R)
         err_sel, choice = self.nested(R)
@@ -245,10 +256,17 @@ class Comparison:
         se = d.std(axis=1, ddof=1) / np.sqrt(n)
         scores = np.stack([self.loo(m, R).mean(axis=1) for m in self.family])
         full = np.argmin(scores - 1e-12 * (np.arange(len(self.family)) == 0)[:, None], axis=0)
-        p_adj = self.familywise(R, permutations, seed, blocks)
+        generic = np.stack([self.loo(m, R).mean(axis=1) for m in _DISC_NAME.values()]).min(axis=0)
+        beats = err_sel.mean(axis=1) < generic
+        need = np.ones(len(R), dtype=bool) if every_p else (full > 0) & (gain > se) & beats
+        p_adj = np.full((len(self.candidates), len(R)), np.nan)
+        if need.any():
+            p_adj[:, need] = self.familywise(R[need], permutations, seed, blocks)
         p_choice = np.array([p_adj[c - 1, i] if c > 0 else 1.0 for i, c in enumerate(full)])
-        accepted = (full > 0) & (gain > se) & (p_choice < alpha)
+        accepted = need & (full > 0) & (gain > se) & beats & (p_choice < alpha)
         return {
+            "generic_score": generic,
+            "beats_generic": beats,
             "err_null": err_null,
             "err_selection": err_sel,
             "fold_choice": choice,
@@ -282,7 +300,7 @@ def compare_models(
     p of each candidate; ``accepted``: the effect added, or None."""
     cmp = Comparison(factors, sigma, J, signatures, bounds, null)
     R = cmp.units(residual)
-    ev = cmp.evaluate(R, permutations, seed, alpha, blocks)
+    ev = cmp.evaluate(R, permutations, seed, alpha, blocks, every_p=True)
     n = cmp.n
     null_err = ev["err_null"][0]
     models = {}
@@ -316,6 +334,8 @@ def compare_models(
             "gain_se": float(ev["nested_gain_se"][0]),
             "fold_choices": folds,
             "choice_stability": folds.count(effect or "none") / n,
+            "best_generic_score": float(ev["generic_score"][0]),
+            "beats_every_generic_discrepancy": bool(ev["beats_generic"][0]),
         },
         "familywise": {
             "permutations": int(permutations),

@@ -62,14 +62,19 @@ def nested_proof(
     J=None,
     null: str = "offset",
     datasets: int = 200,
+    planted_datasets: int | None = None,
     permutations: int = 199,
     strengths=(1.0,),
     offset=(5.0, 50.0),
+    trend=None,
     alpha: float = 0.05,
     seed: int = 0,
 ) -> dict:
-    """The proof of the module docstring: ``datasets`` residuals per case, each traced by the
-    comparison; ``offset`` (pp, mm) is the discrepancy of every case but pure noise.  Returns
+    """The proof of the module docstring: ``datasets`` residuals per case (``planted_datasets`` for
+    the cases with a candidate planted, where given), each traced by the
+    comparison; ``offset`` (pp, mm) is the discrepancy of every case but pure noise; ``trend``:
+    (factors, 2) slopes (pp, mm per half-range of each factor) of an extra case "trend", the
+    offset plus main effects of the factors that no candidate was made from.  Returns
     {"rows": one per case (true, strength, datasets, counts of each effect accepted, right,
     share_right, share_right_ci95, false_effect_share where nothing was planted), "sigma", ...}."""
     cmp = Comparison(factors, sigma, J, signatures, bounds, null)
@@ -80,6 +85,10 @@ def nested_proof(
         ("offset", None, off),
         ("discrepancy", None, off + foreign_pattern(cmp)),
     ]
+    if trend is not None:  # the offset plus main effects of the factors: a generic discrepancy
+        F = np.asarray(factors, dtype=float)
+        Fc = (F - F.mean(axis=0)) / np.where(np.ptp(F, axis=0) > 0, np.ptp(F, axis=0) / 2, 1.0)
+        cases.append(("trend", None, off + Fc @ np.asarray(trend, dtype=float)))
     for name, sig in signatures.items():
         top = strongest(bounds[name])
         for f in strengths:
@@ -88,7 +97,8 @@ def nested_proof(
     rng = np.random.default_rng(seed)
     rows = []
     for ci, (name, f, truth) in enumerate(cases):
-        r = truth[None] + rng.normal(size=(datasets, n, 2)) * cmp.sigma[None]
+        nd = datasets if f is None or planted_datasets is None else planted_datasets
+        r = truth[None] + rng.normal(size=(nd, n, 2)) * cmp.sigma[None]
         ev = cmp.evaluate(cmp.units(r), permutations, seed + ci, alpha)
         got = [cmp.models[cmp.family[c]][3] if a else None for c, a in zip(ev["choice"], ev["accepted"])]
         want = name if f is not None else None
@@ -96,17 +106,17 @@ def nested_proof(
         row = {
             "true": name,
             "strength": f,
-            "datasets": datasets,
+            "datasets": nd,
             "accepted": {c: got.count(c) for c in cmp.candidates},
             "right": right,
-            "share_right": right / datasets,
-            "share_right_ci95": wilson(right, datasets),
+            "share_right": right / nd,
+            "share_right_ci95": wilson(right, nd),
             "nested_gain_mean": float(ev["nested_gain"].mean()),
         }
         if f is None:
-            wrong = datasets - right
-            row["false_effect_share"] = wrong / datasets
-            row["false_effect_ci95"] = wilson(wrong, datasets)
+            wrong = nd - right
+            row["false_effect_share"] = wrong / nd
+            row["false_effect_ci95"] = wilson(wrong, nd)
         rows.append(row)
     return {
         "rows": rows,

@@ -200,16 +200,28 @@ def test_the_nested_score_of_the_choice_is_not_optimistic():
 def test_synthetic_proof_false_effects_at_most_5_percent_and_strong_effects_traced():
     """The proof on the field design without the simulator (noise 1 pp / 10 mm, 200 data sets a
     case, 199 permutations): pure noise and an offset-only discrepancy add an effect in at most
-    5 % of the data sets; a discrepancy no candidate can make adds none in 95 %; each candidate
+    5 % of the data sets, and so does the offset plus main effects of the factors (a trend no
+    candidate was made from, which the gate against the offset + linear discrepancy stops); a
+    pattern outside every model's span adds none in 95 %; each candidate
     planted at its strongest plausible amplitude (plus the offset) is traced right in most data
     sets (all but the cushion, whose signature beyond an offset is near the noise: reported)."""
     from taichi_shotcrete.calibration.nested_proof import nested_proof, proof_table, wilson
 
     sigs, bounds = closed_form_signatures()
     strong = {k: v for k, v in sigs.items() if k != "cushion"}
-    rep = nested_proof(FACTORS, SIGMA, strong, {k: bounds[k] for k in strong}, datasets=200, permutations=199)
+    trend = [[1.5, 15.0], [1.5, 15.0], [0.7, 7.0]]  # pp, mm per half-range of size, distance, angle
+    rep = nested_proof(
+        FACTORS,
+        SIGMA,
+        strong,
+        {k: bounds[k] for k in strong},
+        datasets=200,
+        planted_datasets=100,
+        permutations=199,
+        trend=trend,
+    )
     rows = {r["true"]: r for r in rep["rows"]}
-    for case in ("noise", "offset"):
+    for case in ("noise", "offset", "trend"):
         assert rows[case]["datasets"] == 200 and rows[case]["false_effect_share"] <= 0.05, rows[case]
     assert rows["discrepancy"]["share_right"] >= 0.95
     for name in strong:
