@@ -20,17 +20,17 @@ The **choice** of an effect is scored nested: for each held-out group k, the mod
 chosen without k, refitted without k and used to predict k; the mean of these errors is the
 selection's out-of-sample score, and its gain over the null's, paired per group, has standard
 error sd(d_k) / sqrt(n).  The **family-wise** test across candidates permutes the null model's
-residuals over the groups (Freedman-Lane: both outputs of a group move together), adds them to
-the null model's fitted values, and takes the maximum over candidates of each one's gain over
-the null (single-step max-T; Westfall & Young 1993): p of a candidate = share of permutations
-whose maximum gain is at least its own.
+residuals over the groups and flips their signs (Freedman-Lane; both outputs of a group move
+together), adds them to the null model's fitted values, and takes the maximum over candidates
+of each one's gain over the null (single-step max-T; Westfall & Young 1993): p of a candidate =
+share of rearrangements whose maximum gain is at least its own.
 
 An effect is **accepted** when it is the full data's choice, the nested gain exceeds its standard
 error, its family-wise p < ``alpha``, and the selection's nested score is below the best score of
 every generic discrepancy (base, offset, offset + linear): a candidate whose pattern a linear
 trend in the factors predicts as well is not credited with it (with the offset null alone, an
 offset plus main effects of the factors was traced to a candidate in 23 % of synthetic data sets;
-with this gate in none of 200, ``tests/app/test_compare.py``).  Every fit is exact bounded least
+with this gate in 0 of 200, ``tests/app/test_compare.py``).  Every fit is exact bounded least
 squares, vectorised over many residuals at once, so that a proof can run hundreds of data sets in
 seconds (:mod:`.nested_proof`).  Pure numpy; no simulator run.
 """
@@ -40,6 +40,9 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+
+from .residual import FACTORS
+from .surrogate import RANGE_SCALE_MM, REBOUND_SCALE_PP
 
 DISCREPANCIES = ("none", "offset", "linear")
 _DISC_NAME = {"none": "base", "offset": "offset", "linear": "offset+linear"}
@@ -210,10 +213,18 @@ class Comparison:
         null = self.loo(self.null, R).mean(axis=1)
         return np.stack([null - self.loo(m, R).mean(axis=1) for m in self.family[1:]]).reshape(-1, R.shape[0])
 
-    def familywise(self, R, permutations=999, seed=0, blocks=None) -> np.ndarray:
+    def familywise(self, R, permutations=999, seed=0, blocks=None, scheme="both") -> np.ndarray:
         """(candidates, data sets): single-step max-T adjusted p of each candidate's gain, under
-        Freedman-Lane permutations of the null model's residuals over the groups (within
-        ``blocks``, a label per group, where given: e.g. the aggregate class, whose noise differs)."""
+        Freedman-Lane rearrangements of the null model's residuals (Winkler et al. 2014): with
+        ``scheme`` "permute" over the groups (within ``blocks``, a label per group, where given:
+        e.g. the aggregate class, whose noise differs), "flip" their signs per group (symmetric
+        errors), or "both".  Both outputs of a group move together.  Permutations alone cannot
+        confirm a main-effect pattern on 8 groups however strong: a 4/4 split is mapped onto
+        itself or its reverse by 2 x 4! 4! / 8! = 2.9 % of them, so its p stays near 0.03 and its
+        max over candidates near 0.05 (a strong cushion's distance pattern: p 0.054); with sign
+        flips the floor is 2 / 2^8 = 0.8 %."""
+        if scheme not in ("permute", "flip", "both"):
+            raise ValueError(f"scheme must be permute, flip or both, not {scheme!r}")
         if not self.candidates:
             return np.zeros((0, R.shape[0]))
         n, Nd = self.n, R.shape[0]
@@ -227,24 +238,29 @@ class Comparison:
             if blocks is None
             else np.unique(np.asarray(blocks), return_inverse=True)[1]
         )
-        perms = np.empty((permutations, n), dtype=int)
+        perms = np.tile(np.arange(n), (permutations, 1))
+        signs = np.ones((permutations, n))
         for b in range(permutations):
-            p = np.arange(n)
-            for lab in np.unique(labels):
-                idx = np.flatnonzero(labels == lab)
-                p[idx] = idx[rng.permutation(len(idx))]
-            perms[b] = p
+            if scheme != "flip":
+                for lab in np.unique(labels):
+                    idx = np.flatnonzero(labels == lab)
+                    perms[b, idx] = idx[rng.permutation(len(idx))]
+            if scheme != "permute":
+                signs[b] = rng.choice([-1.0, 1.0], size=n)
         T = self.gains(R)
         tmax = np.empty((Nd, permutations))
         chunk = max(1, 20000 // max(1, Nd))
         for s in range(0, permutations, chunk):
-            P = perms[s : s + chunk]
+            P, Sg = perms[s : s + chunk], signs[s : s + chunk]
             rows = np.concatenate([P, P + n], axis=1)  # (b, 2n): both outputs of a group move together
-            Rp = (fitted[:, None, :] + E[:, rows]).reshape(-1, 2 * n)
+            flip = np.concatenate([Sg, Sg], axis=1)
+            Rp = (fitted[:, None, :] + E[:, rows] * flip[None]).reshape(-1, 2 * n)
             tmax[:, s : s + len(P)] = self.gains(Rp).max(axis=0).reshape(Nd, len(P))
         return (1 + (tmax[None] >= T[:, :, None] - 1e-12).sum(axis=2)) / (permutations + 1)
 
-    def evaluate(self, R, permutations=999, seed=0, alpha=0.05, blocks=None, every_p=False) -> dict:
+    def evaluate(
+        self, R, permutations=999, seed=0, alpha=0.05, blocks=None, every_p=False, scheme="both"
+    ) -> dict:
         """Everything the verdict needs, for every residual of R at once: arrays per data set.  The
         permutations are run only for the data sets that pass the other tests (the rest cannot be
         accepted; their p is NaN) unless ``every_p``."""
@@ -261,7 +277,7 @@ class Comparison:
         need = np.ones(len(R), dtype=bool) if every_p else (full > 0) & (gain > se) & beats
         p_adj = np.full((len(self.candidates), len(R)), np.nan)
         if need.any():
-            p_adj[:, need] = self.familywise(R[need], permutations, seed, blocks)
+            p_adj[:, need] = self.familywise(R[need], permutations, seed, blocks, scheme)
         p_choice = np.array([p_adj[c - 1, i] if c > 0 else 1.0 for i, c in enumerate(full)])
         accepted = need & (full > 0) & (gain > se) & beats & (p_choice < alpha)
         return {
@@ -291,6 +307,7 @@ def compare_models(
     alpha=0.05,
     seed=0,
     blocks=None,
+    scheme="both",
 ) -> dict:
     """The comparison of the module docstring for one residual (groups, 2: pp, mm): a report of
     plain numbers (JSON-ready).  ``models``: every model's leave-one-group-out score in sigma,
@@ -300,7 +317,7 @@ def compare_models(
     p of each candidate; ``accepted``: the effect added, or None."""
     cmp = Comparison(factors, sigma, J, signatures, bounds, null)
     R = cmp.units(residual)
-    ev = cmp.evaluate(R, permutations, seed, alpha, blocks, every_p=True)
+    ev = cmp.evaluate(R, permutations, seed, alpha, blocks, every_p=True, scheme=scheme)
     n = cmp.n
     null_err = ev["err_null"][0]
     models = {}
@@ -339,7 +356,7 @@ def compare_models(
         },
         "familywise": {
             "permutations": int(permutations),
-            "scheme": "Freedman-Lane under the null model, max over candidates",
+            "scheme": f"Freedman-Lane under the null model ({scheme}), max over candidates",
             "adjusted_p": {c: float(p) for c, p in zip(cmp.candidates, ev["p_adjusted"][:, 0])},
         },
         "choice": effect,
@@ -349,19 +366,77 @@ def compare_models(
     }
 
 
+def with_null(name: str, nested: dict) -> str:
+    """The name of candidate ``name``'s model with the null's discrepancy in report ``nested``."""
+    return name if nested["null_model"] == "base" else f"{name}+{nested['null_model']}"
+
+
+def loop_comparison(groups, base_rows, J, signatures, bounds, sigma, null, permutations, alpha) -> dict:
+    """The comparison of one step of ``loop.run_loop``: the residual against the base fit's check
+    runs, J converted from the calibration's stacked units to pp and mm, in units of the
+    structure test's sigma (the calibration's 1 pp and 10 mm where it is not measured, said in
+    ``sigma_source``)."""
+    n = len(groups)
+    r = np.array(
+        [
+            [g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
+            for g, b in zip(groups, base_rows)
+        ]
+    )
+    known = all(np.isfinite(sigma)) and min(sigma) > 0
+    sig = list(sigma) if known else [REBOUND_SCALE_PP, RANGE_SCALE_MM]
+    Jp = np.asarray(J) * np.repeat([REBOUND_SCALE_PP, RANGE_SCALE_MM], n)[:, None]
+    F = [[g[f] for f in FACTORS] for g in groups]
+    rep = compare_models(
+        r,
+        sig,
+        F,
+        J=Jp,
+        signatures=signatures,
+        bounds=bounds,
+        null=null,
+        permutations=permutations,
+        alpha=alpha,
+    )
+    rep["sigma_source"] = "the structure test's sigma" if known else "not measured: the calibration's units"
+    return rep
+
+
 def amplitude_bounds(candidate, ends: dict) -> dict:
     """Setting -> (lo, hi): the plausible range of a candidate's amplitude, in units of its
-    signature.  A setting run at one end (``ends`` holds one value v; signature = with - without
-    at v) has a = (value - off) / (v - off) over its range; one run at both ends (signature =
-    hi-end - lo-end) has a = (value - off) / (hi - lo)."""
+    signature.  ``ends``: setting -> the values it was run at, or {value: (groups, 2) with -
+    without at it} (``ranking.candidate_signatures``' ends).  A setting run at one end v
+    (signature = with - without at v) has a = (value - off) / (v - off) over its range.  One run
+    at both ends (signature = hi-end - lo-end, the secant) reaches, at each end, that end's own
+    measured effect: a = its projection on the secant (in the calibration's 1 pp and 10 mm), and
+    the range is the hull of those and 0; so an effect that acts on one side of "off" only reaches
+    its full size (a = -1 or 1), where the linear values (value - off) / (hi - lo), used without
+    the arrays, would cap it at the share of the range on that side."""
     out = {}
     for s, (lo, hi) in candidate.ranges.items():
         off = candidate.off[s]
-        vals = sorted(ends[s])
+        e = ends[s]
+        vals = sorted(e)
         span = (vals[0] - off) if len(vals) == 1 else (vals[-1] - vals[0])
         a, b = (lo - off) / span, (hi - off) / span
+        if len(vals) == 2 and isinstance(e, dict):
+            w = np.array([1.0 / REBOUND_SCALE_PP, 1.0 / RANGE_SCALE_MM])
+            lo_e, hi_e = (np.asarray(e[v], dtype=float) * w for v in vals)
+            sec = hi_e - lo_e
+            ss = float((sec**2).sum())
+            if ss > 0:
+                pa, pb = float((lo_e * sec).sum() / ss), float((hi_e * sec).sum() / ss)
+                a, b = min(pa, pb, 0.0), max(pa, pb, 0.0)
         out[s] = (float(min(a, b)), float(max(a, b)))
     return out
 
 
-__all__ = ["Comparison", "DISCREPANCIES", "METHOD", "amplitude_bounds", "compare_models"]
+__all__ = [
+    "Comparison",
+    "DISCREPANCIES",
+    "METHOD",
+    "amplitude_bounds",
+    "compare_models",
+    "loop_comparison",
+    "with_null",
+]

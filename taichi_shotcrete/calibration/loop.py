@@ -34,7 +34,15 @@
    parameter is subtracted; its p value is the share
    of 400 random permutations of its signatures over the groups that gain at least as
    much (a structured signature must beat the same numbers in random places).
-5. **Add the best** candidate whose penalised gain is > 0 and p < ``alpha``: recalibrate
+   The ranking is reported; since issue 28 it no longer decides (its permutation test cannot
+   credit an offset, it has no generic competitor, its choice is not nested).  The
+   **nested comparison** (:mod:`.compare`) does: every model, base, a generic discrepancy
+   (per-output offset, offset + linear in the factors) and each candidate with it, scored by
+   leave-one-group-out in sigma units with the choice of effect refitted without the held-out
+   group, against the offset-only model (paired standard error) and a Freedman-Lane max-T
+   test across candidates (``report.json`` "nested_scores").
+5. **Add the accepted** candidate (``verdict_method`` "nested"; with "ranking" the best whose
+   penalised gain is > 0 and p < ``alpha``): recalibrate
    with the base parameters and the candidate's settings (their plausible ranges as
    bounds; the design takes over the last calibration's design points and fit with the
    effect off, whose runs are stored, and adds ``refit_points`` new Sobol points), report
@@ -61,6 +69,8 @@ from ..batch.executor import current_ledger, ledger_cost, record_runs
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
+from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
+from .power import loop_power
 from .ranking import _bounds, _one_sided, _per_group, candidate_signatures, rank_candidates, signature_jobs
 from .report import _markdown, _plots
 from .residual import (
@@ -73,6 +83,8 @@ from .residual import (
     surrogate_jacobian,
 )
 from .surrogate import DEFAULT_PARAMS, Param
+
+VERDICT_METHODS = ("nested", "ranking")
 
 
 def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
@@ -131,6 +143,9 @@ def run_loop(
     prefetch: bool = True,
     add: list[str] | None = None,
     power_trials: int = 0,
+    verdict_method: str = "nested",
+    null: str = "offset",
+    permutations: int = 999,
 ) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
@@ -146,13 +161,25 @@ def run_loop(
     ``power_trials``: with N > 0, after the first ranking, how strong each candidate's effect
     must be for the loop to find it, from N synthetic residuals per case built on the measured
     signatures and seed spread (:mod:`.power`; no new runs): ``out_dir``/power.md, power.csv,
-    power_exact.png, power_noisy.png and ``report.json`` "power"."""
+    power_exact.png, power_noisy.png and ``report.json`` "power".
+
+    ``verdict_method``: "nested" (default) adds the effect that :func:`.compare.compare_models`
+    accepts (nested leave-one-group-out against the ``null`` discrepancy and every generic one,
+    Freedman-Lane max-T over ``permutations``; ``report.json`` "nested_scores", one per step);
+    "ranking" the old rule, the first candidate of ``rank_candidates`` that "helps" (its
+    comparison is still computed and reported)."""
     from ..shotcrete.job import run_spray
     from .candidates import CANDIDATES
 
     t_start = time.perf_counter()
     fn = fn or run_spray
-    n_sig = check_seeds if signature_seeds is None else max(1, min(signature_seeds, check_seeds))
+    if signature_seeds is not None and signature_seeds < 1:
+        raise SettingError("--signature-seeds", signature_seeds, "an integer >= 1")
+    if verdict_method not in VERDICT_METHODS:
+        raise SettingError("verdict_method", verdict_method, " or ".join(VERDICT_METHODS))
+    # not capped by the check seeds: the signature's seeds follow them (check_seeds + 1, ...), so no run
+    # is both in a signature and in the residual, and more reference seeds are what finding 9 asks for
+    n_sig = check_seeds if signature_seeds is None else int(signature_seeds)
     candidates = dict(CANDIDATES if candidates is None else candidates)
     forced = check_added(add or [], candidates, recalibrate)
     max_effects = max(max_effects, len(forced))
@@ -201,6 +228,7 @@ def run_loop(
         return se
 
     selected: list[str] = []
+    nested_scores: list[dict] = []
     power = None
     if power_trials < 0:
         raise SettingError("--power-trials", power_trials, "an integer >= 0 (0: no power estimate)")
@@ -255,6 +283,7 @@ def run_loop(
         J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
         st_sigma = [history[-1]["structure"][k]["sigma"] for _, k, _ in OUTPUTS]
         one_sided = _one_sided(sig_ends)
+        bounds = {nm: amplitude_bounds(left[nm], sig_ends[nm]) for nm in left}
         ranked = rank_candidates(
             groups,
             base_rows,
@@ -264,7 +293,18 @@ def run_loop(
             alpha=alpha,
             sigma=st_sigma,
             one_sided=one_sided,
+            bounds=bounds,
         )
+        nested = loop_comparison(
+            groups, base_rows, J, signatures, bounds, st_sigma, null, permutations, alpha
+        )
+        nested["step"] = len(selected) + 1
+        nested_scores.append(nested)
+        for c in ranked:
+            c["nested_accepted"] = c["name"] == nested["accepted"]
+            c["familywise_p"] = nested["familywise"]["adjusted_p"][c["name"]]
+            c["nested_model_loo_score"] = nested["models"][with_null(c["name"], nested)]["loo_score"]
+            c["amplitude_bounds"] = {k: list(v) for k, v in bounds[c["name"]].items()}
         for c in ranked:
             c["step"] = len(selected) + 1
             c["signature"] = {}
@@ -282,7 +322,7 @@ def run_loop(
                 }
         all_candidates += ranked
         if power_trials > 0 and not selected:
-            power = _power(
+            power = loop_power(
                 groups,
                 J,
                 signatures,
@@ -297,7 +337,18 @@ def run_loop(
                 log,
                 one_sided,
             )
-        best = next((c for c in ranked if c["helps"]), None)
+        if verdict_method == "nested":
+            best = next((c for c in ranked if c["name"] == nested["accepted"]), None)
+        else:
+            best = next((c for c in ranked if c["helps"]), None)
+        nn = nested["nested"]
+        log(
+            f"loop: nested leave-one-group-out (sigma units): {nested['null_model']} "
+            f"{nn['null_score']:.3f}, selection {nn['selection_score']:.3f} (gain {nn['gain']:.3f} +- "
+            f"{nn['gain_se']:.3f}), chosen {nested['choice'] or 'none'}, family-wise p "
+            + ", ".join(f"{k} {v:.3f}" for k, v in nested["familywise"]["adjusted_p"].items())
+            + f"; accepted: {nested['accepted'] or 'none'}"
+        )
         log(
             "loop: candidates "
             + "; ".join(
@@ -408,6 +459,10 @@ def run_loop(
         "final_fitted": final["fitted"],
         "final_fitted_uncertainty": final.get("fitted_uncertainty", rep["fitted_uncertainty"]),
         "power": power,
+        "verdict_method": METHOD
+        if verdict_method == "nested"
+        else "ranking (penalised LOO gain > 0, p < alpha)",
+        "nested_scores": nested_scores,
         # every run the loop used, stored before or run now, with its own wall time on one core
         "cost": ledger_cost(current_ledger())
         | {"elapsed_s": time.perf_counter() - t_start, "workers": "dask" if dask is not None else workers},
@@ -420,58 +475,15 @@ def run_loop(
             "alpha": alpha,
             "measurement_sd": list(measurement_sd),
             "signature_seeds": n_sig,
+            "verdict_method": verdict_method,
+            "null": null,
+            "permutations": permutations,
         },
     }
     (out_dir / "report.json").write_text(json.dumps(report, indent=1, default=float))
     (out_dir / "report.md").write_text(_markdown(report))
     _plots(report, base_rep, rep, groups, out_dir)
     return report
-
-
-def _power(
-    groups,
-    J,
-    signatures,
-    st,
-    n_sig,
-    check_seeds,
-    measurement_sd,
-    trials,
-    penalty,
-    alpha,
-    out_dir,
-    log,
-    one_sided=None,
-) -> dict | None:
-    """The detection-power estimate at the base fit (:mod:`.power`), with the seed spread the
-    base structure test ``st`` used, or None (logged) when that spread is not known."""
-    from .power import detection_power, write_power
-
-    se = [st[nm]["seed_se"] for _, nm, _ in OUTPUTS]
-    if not all(np.isfinite(se)):
-        log(
-            "loop: no power estimate: the seed spread of a check value is not measured (one check seed and "
-            "no "
-            "signature runs at the fit to borrow it from)"
-        )
-        return None
-    log(f"loop: detection power, {trials} synthetic residuals per case (no new runs)")
-    pw = detection_power(
-        groups,
-        J,
-        signatures,
-        se,
-        measurement_sd,
-        n_sig,
-        check_seeds,
-        trials=trials,
-        penalty=penalty,
-        alpha=alpha,
-        log=log,
-        one_sided=one_sided,
-    )
-    write_power(pw, out_dir)
-    return pw
 
 
 def refit_given_trials(rep: dict, cand) -> list[dict]:

@@ -69,6 +69,7 @@ def nested_proof(
     trend=None,
     alpha: float = 0.05,
     seed: int = 0,
+    scheme: str = "both",
 ) -> dict:
     """The proof of the module docstring: ``datasets`` residuals per case (``planted_datasets`` for
     the cases with a candidate planted, where given), each traced by the
@@ -99,7 +100,7 @@ def nested_proof(
     for ci, (name, f, truth) in enumerate(cases):
         nd = datasets if f is None or planted_datasets is None else planted_datasets
         r = truth[None] + rng.normal(size=(nd, n, 2)) * cmp.sigma[None]
-        ev = cmp.evaluate(cmp.units(r), permutations, seed + ci, alpha)
+        ev = cmp.evaluate(cmp.units(r), permutations, seed + ci, alpha, scheme=scheme)
         got = [cmp.models[cmp.family[c]][3] if a else None for c, a in zip(ev["choice"], ev["accepted"])]
         want = name if f is not None else None
         right = sum(g == want for g in got)

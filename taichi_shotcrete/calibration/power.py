@@ -234,3 +234,49 @@ def write_power(power: dict, out_dir) -> None:
             f"strength x the signature measured at the base fit, {power['trials']} data sets a row",
         )
     (out_dir / "power.md").write_text("\n".join(L))
+
+
+def loop_power(
+    groups,
+    J,
+    signatures,
+    st,
+    n_sig,
+    check_seeds,
+    measurement_sd,
+    trials,
+    penalty,
+    alpha,
+    out_dir,
+    log,
+    one_sided=None,
+) -> dict | None:
+    """The detection-power estimate at the base fit (:mod:`.power`), with the seed spread the
+    base structure test ``st`` used, or None (logged) when that spread is not known."""
+    from .residual import OUTPUTS
+
+    se = [st[nm]["seed_se"] for _, nm, _ in OUTPUTS]
+    if not all(np.isfinite(se)):
+        log(
+            "loop: no power estimate: the seed spread of a check value is not measured (one check seed and "
+            "no "
+            "signature runs at the fit to borrow it from)"
+        )
+        return None
+    log(f"loop: detection power, {trials} synthetic residuals per case (no new runs)")
+    pw = detection_power(
+        groups,
+        J,
+        signatures,
+        se,
+        measurement_sd,
+        n_sig,
+        check_seeds,
+        trials=trials,
+        penalty=penalty,
+        alpha=alpha,
+        log=log,
+        one_sided=one_sided,
+    )
+    write_power(pw, out_dir)
+    return pw

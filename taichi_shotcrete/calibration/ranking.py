@@ -9,6 +9,7 @@ import numpy as np
 from ..batch.executor import Job, run_jobs
 from ..batch.field import fitted_config
 from ..shotcrete.settings import SprayConfig
+from .compare import _solve
 from .residual import _stack, rank_units
 
 
@@ -27,20 +28,37 @@ def _fit(A: np.ndarray, r: np.ndarray, nonneg=()) -> np.ndarray:
         free[bad] = False
 
 
-def _loo(r: np.ndarray, A: np.ndarray, n: int, nonneg=()) -> tuple[float, np.ndarray]:
+def _loo(r: np.ndarray, A: np.ndarray, n: int, nonneg=(), box=None) -> tuple[float, np.ndarray]:
     """Leave-one-group-out fit of r ~ A x (both outputs of a group left out together; x[k] >=
-    0 for k in ``nonneg``); returns the weighted MAE and the per-group, per-output absolute errors."""
+    0 for k in ``nonneg``, or lo <= x <= hi with ``box`` = (lo, hi) arrays: exact bounded least
+    squares); returns the weighted MAE and the per-group, per-output absolute errors."""
     err = np.zeros((n, 2))
     for k in range(n):
         test = np.array([k, k + n])
         train = np.setdiff1d(np.arange(2 * n), test)
-        if A.shape[1]:
+        if not A.shape[1]:
+            pred = np.zeros(2)
+        elif box is not None:
+            x = np.linalg.lstsq(A[train], r[train], rcond=None)[0]
+            if np.all(x >= box[0]) and np.all(x <= box[1]):  # unconstrained within the bounds: the optimum
+                pred = A[test] @ x
+            else:
+                pred = _solve(A, box[0], box[1], r[None], train, test)[0][0]
+        else:
             x = _fit(A[train], r[train], nonneg)
             pred = A[test] @ x
-        else:
-            pred = np.zeros(2)
         err[k] = np.abs(r[test] - pred)
     return float(err.mean()), err
+
+
+def _box(d: int, settings, bounds: dict | None):
+    """(lo, hi) of [J dp, amplitudes]: dp free, each amplitude within ``bounds`` (setting ->
+    (lo, hi)); None without bounds."""
+    if not bounds:
+        return None
+    lo = np.concatenate([np.full(d, -np.inf), [bounds.get(s, (-np.inf, np.inf))[0] for s in settings]])
+    hi = np.concatenate([np.full(d, np.inf), [bounds.get(s, (-np.inf, np.inf))[1] for s in settings]])
+    return lo, hi
 
 
 def rank_candidates(
@@ -54,13 +72,16 @@ def rank_candidates(
     seed: int = 0,
     sigma=None,
     one_sided: dict | None = None,
+    bounds: dict | None = None,
 ) -> list[dict]:
     """Score every candidate (see the module docstring, step 4).  ``signatures``: name ->
     {setting: array (groups, 2)}; ``J``: array (2 groups, base parameters); ``sigma``: the
     noise sd of a residual, rebound pp and range mm (the units of ``rank_units``);
     ``one_sided``: name -> the settings whose "off" is an end of their range, whose amplitude
     is held >= 0 (a negative one is an effect the candidate cannot make: a negative rolling
-    friction or air speed)."""
+    friction or air speed); ``bounds``: name -> {setting: (lo, hi)}, the plausible range of each
+    amplitude in units of its signature (``compare.amplitude_bounds``; replaces ``one_sided``
+    for that candidate: exact bounded least squares)."""
     n = len(groups)
     w, units = rank_units(sigma)
     wv = np.ones(2 * n) if w is None else np.repeat(w, n)
@@ -80,15 +101,20 @@ def rank_candidates(
         S = np.column_stack([wv * _stack(np.asarray(s)) for s in sig.values()])
         A = np.column_stack([J, S])
         nonneg = [J.shape[1] + i for i, st in enumerate(sig) if st in (one_sided or {}).get(name, ())]
-        score, err = _loo(r, A, n, nonneg)
-        x = _fit(A, r, nonneg)
+        box = _box(J.shape[1], list(sig), (bounds or {}).get(name))
+        score, err = _loo(r, A, n, nonneg, box)
+        if box is None:
+            x = _fit(A, r, nonneg)
+        else:
+            rows = np.arange(2 * n)
+            x = _solve(A, box[0], box[1], r[None], rows, rows[:1], coef=True)[2][0]
         gain = base_score - score
         pen = penalty * base_score * S.shape[1]
         count = 0
         for _ in range(permutations):
             perm = rng.permutation(n)
             Sp = np.concatenate([S[:n][perm], S[n:][perm]])
-            sp, _ = _loo(r, np.column_stack([J, Sp]), n, nonneg)
+            sp, _ = _loo(r, np.column_stack([J, Sp]), n, nonneg, box)
             count += (base_score - sp) >= gain
         p = (count + 1) / (permutations + 1)
         amps = {s: float(a) for s, a in zip(sig, x[J.shape[1] :])}

@@ -230,3 +230,30 @@ def test_synthetic_proof_false_effects_at_most_5_percent_and_strong_effects_trac
     assert lo <= rows["noise"]["false_effect_share"] <= hi
     assert wilson(5, 100) == pytest.approx((0.02154, 0.11175), abs=1e-4)  # the textbook value
     assert "| noise |" in proof_table(rep)
+
+
+def test_amplitude_bounds_reach_each_end_s_own_measured_effect():
+    """One-ended settings: 0..1 (the signature is the plausible extreme).  Two-ended, linear
+    response (cushion bond, off 1 in 0.2..2): (0.2 - 1) / 1.8 .. (2 - 1) / 1.8.  Two-ended, acting
+    below off only (no change at 2): -1 .. 0, so the full weak-wall effect is reachable, which the
+    linear values would cap at -0.44."""
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.calibration.compare import amplitude_bounds
+
+    pat = np.column_stack([1 / np.array([g["spray_distance_m"] for g in DESIGN]), np.zeros(N)])
+    c = CANDIDATES["cushion"]
+    linear = {
+        "cushion_wall_bond_scale": {0.2: 2.4 * pat, 2.0: -3.0 * pat},
+        "cushion_wall_damping_scale": (0.5, 1.5),
+    }
+    b = amplitude_bounds(c, linear)
+    assert b["cushion_wall_bond_scale"] == pytest.approx((-0.8 / 1.8, 1.0 / 1.8))
+    assert b["cushion_wall_damping_scale"] == pytest.approx((-0.5, 0.5))
+    one_side = {
+        "cushion_wall_bond_scale": {0.2: 4.8 * pat, 2.0: 0.0 * pat},
+        "cushion_wall_damping_scale": (0.5, 1.5),
+    }
+    assert amplitude_bounds(c, one_side)["cushion_wall_bond_scale"] == pytest.approx((-1.0, 0.0))
+    assert amplitude_bounds(CANDIDATES["itz"], {"itz_bond_scale": (0.2,)})["itz_bond_scale"] == pytest.approx(
+        (0, 1)
+    )

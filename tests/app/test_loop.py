@@ -774,3 +774,48 @@ def test_structure_projects_by_generalised_least_squares():
     left = rs - J @ x
     assert st["rebound_pp"]["residual_after_retuning"] == pytest.approx(left[:8])
     assert st["range_mm"]["residual_after_retuning"] == pytest.approx(left[8:] * 10.0)
+
+
+def test_loop_verdict_is_the_nested_comparison_and_signature_seeds_are_not_capped(tmp_path):
+    """The loop adds what ``compare.compare_models`` accepts and reports it per step under
+    ``nested_scores`` (with ``verdict_method``); the ranking's amplitudes stay inside their
+    plausible ranges; ``--signature-seeds 2`` with one check seed runs seeds 2 and 3 (it was
+    silently cut to 1), and 0 is refused naming the option."""
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.calibration.compare import METHOD
+
+    seeds = []
+
+    def counted(cfg, seed, arch):
+        seeds.append(seed)
+        return fake_run(cfg, seed, arch)
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
+    kw = dict(
+        points=10,
+        seeds=1,
+        check_seeds=1,
+        workers=0,
+        log=lambda m: None,
+        store=tmp_path / "runs",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={k: CANDIDATES[k] for k in ("bond_on_impact", "air_jet")},
+    )
+    rep = run_loop(data, preset("quick"), tmp_path / "loop", signature_seeds=2, fn=counted, **kw)
+    assert rep["settings"]["signature_seeds"] == 2 and {2, 3} <= set(seeds) and max(seeds) == 3
+    assert rep["verdict_method"] == METHOD and len(rep["nested_scores"]) == 1
+    ns = rep["nested_scores"][0]
+    assert ns["accepted"] == "bond_on_impact" == rep["selected_effects"][0]
+    assert (
+        ns["nested"]["gain"] > ns["nested"]["gain_se"]
+        and ns["familywise"]["adjusted_p"]["bond_on_impact"] < 0.05
+    )
+    for c in rep["candidates"]:
+        for s, a in c["amplitudes"].items():
+            lo, hi = c["amplitude_bounds"][s]
+            assert lo - 1e-9 <= a <= hi + 1e-9
+    on_disk = json.loads((tmp_path / "loop" / "report.json").read_text())
+    assert on_disk["nested_scores"][0]["models"].keys() == ns["models"].keys()
+    with pytest.raises(SettingError, match="--signature-seeds"):
+        run_loop(data, preset("quick"), tmp_path / "x", signature_seeds=0, fn=counted, **kw)
