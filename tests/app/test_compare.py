@@ -257,3 +257,74 @@ def test_amplitude_bounds_reach_each_end_s_own_measured_effect():
     assert amplitude_bounds(CANDIDATES["itz"], {"itz_bond_scale": (0.2,)})["itz_bond_scale"] == pytest.approx(
         (0, 1)
     )
+
+
+def test_field_residual_rebuilt_from_the_published_tables_is_an_offset():
+    """The default-preset field residual and the four one-seed signatures as published in
+    docs/results/2026-12-17-default-loop-four-candidates.md (no J: not stored), at the loop's sigma
+    (1.83 pp, 98 mm): the audit's rebuild to the hundredth (base 3.10 sigma, two free constants
+    0.85, bond on impact 1.27, bond on impact over the offset -0.14 +- 0.14), and nothing accepted."""
+    from taichi_shotcrete.calibration.compare import compare_models
+
+    r = [[12.52, 49], [11.24, 0], [9.63, 25], [8.76, -73], [14.09, 53], [12.63, 43], [8.82, 4], [7.26, -65]]
+    sig = {
+        "air_jet": [
+            [0.76, -9],
+            [0.66, -407],
+            [0.48, -21],
+            [-5.86, 24],
+            [-0.26, -20],
+            [-0.35, -56],
+            [0.19, -54],
+            [-0.68, -147],
+        ],
+        "itz": [
+            [29.36, 93],
+            [45.43, -139],
+            [32.51, 172],
+            [45.21, -49],
+            [3.49, 2],
+            [4.12, 2],
+            [3.80, -10],
+            [4.36, 15],
+        ],
+        "bond_on_impact": [
+            [16.20, 48],
+            [17.22, -241],
+            [19.21, 182],
+            [30.65, 352],
+            [29.40, 64],
+            [24.72, 168],
+            [10.86, 141],
+            [15.55, 251],
+        ],
+        "rolling_resistance": [
+            [0.00, 89],
+            [0.91, 178],
+            [-0.09, 277],
+            [11.31, 60],
+            [-0.47, 28],
+            [-0.70, 43],
+            [-0.25, 51],
+            [-0.11, 136],
+        ],
+    }
+    sigs = {k: {"s": np.array(v, dtype=float)} for k, v in sig.items()}
+    rep = compare_models(
+        np.array(r, float),
+        (1.83, 98.0),
+        FACTORS,
+        signatures=sigs,
+        bounds={k: {"s": (0.0, 1.0)} for k in sig},
+        permutations=999,
+    )
+    m = rep["models"]
+    assert m["base"]["loo_score"] == pytest.approx(3.10, abs=0.005)
+    assert m["offset"]["loo_score"] == pytest.approx(0.85, abs=0.005)
+    assert m["bond_on_impact"]["loo_score"] == pytest.approx(1.27, abs=0.005)
+    boi = m["bond_on_impact+offset"]
+    assert boi["gain_over_null"] == pytest.approx(-0.14, abs=0.005) and boi["gain_se"] == pytest.approx(
+        0.14, abs=0.005
+    )
+    assert rep["accepted"] is None and rep["nested"]["gain"] < 0
+    assert all(p > 0.5 for p in rep["familywise"]["adjusted_p"].values())
