@@ -4,12 +4,13 @@ leave-one-group-out score, gain, penalty and permutation p value of each."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from ..batch.executor import Job, run_jobs
 from ..batch.field import fitted_config
 from ..shotcrete.settings import SprayConfig
-from .compare import _solve
 from .residual import _stack, rank_units
 
 
@@ -39,16 +40,41 @@ def _loo(r: np.ndarray, A: np.ndarray, n: int, nonneg=(), box=None) -> tuple[flo
         if not A.shape[1]:
             pred = np.zeros(2)
         elif box is not None:
-            x = np.linalg.lstsq(A[train], r[train], rcond=None)[0]
-            if np.all(x >= box[0]) and np.all(x <= box[1]):  # unconstrained within the bounds: the optimum
-                pred = A[test] @ x
-            else:
-                pred = _solve(A, box[0], box[1], r[None], train, test)[0][0]
+            pred = A[test] @ _box_fit(A[train], r[train], box)
         else:
             x = _fit(A[train], r[train], nonneg)
             pred = A[test] @ x
         err[k] = np.abs(r[test] - pred)
     return float(err.mean()), err
+
+
+def _box_fit(A: np.ndarray, r: np.ndarray, box) -> np.ndarray:
+    """Least squares r ~ A x with box[0] <= x <= box[1], exact: the unconstrained solution where it
+    is within the bounds, else the best feasible one of every combination of the bounded columns
+    free or at a bound, the others refitted (one vector: ``compare._solve`` does many at once)."""
+    lo, hi = box
+    x = np.linalg.lstsq(A, r, rcond=None)[0]
+    if np.all(x >= lo) and np.all(x <= hi):
+        return x
+    nb = [j for j in range(A.shape[1]) if np.isfinite(lo[j]) or np.isfinite(hi[j])]
+    best, out = np.inf, None
+    for combo in itertools.product(*[[None, lo[j], hi[j]] for j in nb]):
+        fixed = {j: v for j, v in zip(nb, combo) if v is not None and np.isfinite(v)}
+        if len(fixed) < sum(v is not None for v in combo):
+            continue  # an infinite bound
+        y = np.zeros(A.shape[1])
+        for j, v in fixed.items():
+            y[j] = v
+        rest = [k for k in range(A.shape[1]) if k not in fixed]
+        res = r - A @ y
+        if rest:
+            y[rest] = np.linalg.lstsq(A[:, rest], res, rcond=None)[0]
+        if np.any(y < lo - 1e-9) or np.any(y > hi + 1e-9):
+            continue
+        obj = float(((r - A @ y) ** 2).sum())
+        if obj < best - 1e-12 * (1 + best if np.isfinite(best) else 1):
+            best, out = obj, y
+    return out
 
 
 def _box(d: int, settings, bounds: dict | None):
@@ -103,11 +129,7 @@ def rank_candidates(
         nonneg = [J.shape[1] + i for i, st in enumerate(sig) if st in (one_sided or {}).get(name, ())]
         box = _box(J.shape[1], list(sig), (bounds or {}).get(name))
         score, err = _loo(r, A, n, nonneg, box)
-        if box is None:
-            x = _fit(A, r, nonneg)
-        else:
-            rows = np.arange(2 * n)
-            x = _solve(A, box[0], box[1], r[None], rows, rows[:1], coef=True)[2][0]
+        x = _fit(A, r, nonneg) if box is None else _box_fit(A, r, box)
         gain = base_score - score
         pen = penalty * base_score * S.shape[1]
         count = 0

@@ -15,6 +15,7 @@ from ..batch.field import group_config
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
+from .compare import amplitude_bounds, loop_comparison
 from .ranking import _one_sided, candidate_signatures, rank_candidates
 from .report import _confusion_plot
 from .residual import OUTPUTS, pooled_seed_se, structure, surrogate_jacobian
@@ -167,6 +168,8 @@ def synthetic_proof(
     log=print,
     store=None,
     fn=None,
+    verdict_method: str = "nested",
+    permutations: int = 999,
 ) -> dict:
     """The confusion table of the residual analysis: synthetic data made by the simulator with
     a known effect (or none) at known strengths, traced by steps 2-4 of the loop.
@@ -181,8 +184,11 @@ def synthetic_proof(
     candidates' signatures and the base parameters' sensitivities, all computed once (the
     calibration's design runs do not depend on the data).  What is left out: refitting the
     base parameters to each synthetic set (the ranking's J projection stands in for it), so
-    this measures the tracing, not the recalibration.  Writes ``out_dir``/confusion.csv,
-    confusion.md, confusion.png and proof.json; returns the report."""
+    this measures the tracing, not the recalibration.  The effect traced is the one the loop
+    would add: with ``verdict_method`` "nested" (default) the nested comparison's
+    (:func:`.compare.loop_comparison`, ``permutations``), with "ranking" the first ranked
+    candidate that "helps"; both only where the structure test finds structure.  Writes
+    ``out_dir``/confusion.csv, confusion.md, confusion.png and proof.json; returns the report."""
     import csv
 
     from ..shotcrete.job import run_spray
@@ -221,6 +227,7 @@ def synthetic_proof(
         first_seed=check_seeds + 1,
     )
     one_sided = _one_sided(ends)
+    bounds = {nm: amplitude_bounds(CANDIDATES[nm], ends[nm]) for nm in CANDIDATES}
     J = surrogate_jacobian(rep["_surrogates"], groups, np.array(rep["_u_star"]))
     if measurement_sd is None:  # one simulator run per data set: its sd is one run's seed sd + the noise
         one = [pooled_seed_se(rep, k) * math.sqrt(check_seeds) for k, _, _ in OUTPUTS]
@@ -263,10 +270,25 @@ def synthetic_proof(
                     seed=d,
                     sigma=[st_res[k]["sigma"] for _, k, _ in OUTPUTS],
                     one_sided=one_sided,
+                    bounds=bounds,
+                    permutations=400 if verdict_method == "ranking" else 0,  # its p decides nothing else
                 )
-                best = (
-                    next((c["name"] for c in ranked if c["helps"]), None) if st_res["beyond_noise"] else None
+                nested = loop_comparison(
+                    data,
+                    rep["groups"],
+                    J,
+                    signatures,
+                    bounds,
+                    [st_res[k]["sigma"] for _, k, _ in OUTPUTS],
+                    "offset",
+                    permutations,
+                    alpha,
                 )
+                if verdict_method == "nested":
+                    best = nested["accepted"]
+                else:
+                    best = next((c["name"] for c in ranked if c["helps"]), None)
+                best = best if st_res["beyond_noise"] else None
                 trials.append(
                     {
                         "true": case,
@@ -277,9 +299,15 @@ def synthetic_proof(
                         "beyond_noise": st_res["beyond_noise"],
                         "selected": best or "none",
                         "scores": {
-                            c["name"]: {"penalised_gain": c["penalised_gain"], "p_value": c["p_value"]}
+                            c["name"]: {
+                                "penalised_gain": c["penalised_gain"],
+                                "p_value": c["p_value"] if verdict_method == "ranking" else None,
+                                "familywise_p": nested["familywise"]["adjusted_p"][c["name"]],
+                            }
                             for c in ranked
                         },
+                        "nested": nested["nested"]
+                        | {"choice": nested["choice"], "accepted": nested["accepted"]},
                     }
                 )
     names = ["none"] + list(CANDIDATES)
@@ -306,6 +334,7 @@ def synthetic_proof(
         "synth_seeds": list(synth_seeds),
         "noise_pp": noise_pp,
         "noise_draws": noise_draws,
+        "verdict_method": verdict_method,
         "confusion": rows,
         "detected_in_half_or_more": detected,
         "trials": trials,

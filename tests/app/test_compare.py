@@ -152,6 +152,11 @@ def test_bounded_least_squares_is_exact():
         assert pred[i] == pytest.approx(Af[14:] @ x[i])
         active += bool(np.any(np.isclose(x[i], lo) | np.isclose(x[i], hi)))
     assert 10 < active < 40  # the bounds bind in some rows, not in all
+    from taichi_shotcrete.calibration.ranking import _box_fit  # the ranking's one-vector version
+
+    for i in range(len(R)):
+        y = _box_fit(A, R[i, :14], (lo, hi))
+        assert ((R[i, :14] - A @ y) ** 2).sum() == pytest.approx(obj[i], rel=1e-9, abs=1e-9)
 
 
 def test_an_offset_is_credited_to_the_discrepancy_and_a_planted_effect_to_its_candidate():

@@ -219,6 +219,7 @@ def test_synthetic_proof_confusion_table(tmp_path):
         fn=fake_run,
     )
     rows = {r["true"]: r for r in rep["confusion"]}
+    assert rep["verdict_method"] == "nested" and all("nested" in t for t in rep["trials"])
     assert all(r["trials"] == 4 for r in rows.values())
     for name, r in rows.items():
         assert r[name] >= 3, (name, r)  # at least 3 of 4 trials traced to the true effect (or to none)
