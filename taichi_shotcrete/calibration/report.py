@@ -11,6 +11,32 @@ import numpy as np
 from .residual import FACTORS, OUTPUTS
 
 
+def _nested_tables(rep: dict) -> list[str]:
+    """The nested comparison of each step (``report.json`` "nested_scores"), which decides."""
+    L = []
+    for ns in rep.get("nested_scores") or []:
+        nn, fw = ns["nested"], ns["familywise"]["adjusted_p"]
+        L += [
+            "",
+            f"Nested comparison, step {ns['step']} (leave-one-group-out mean absolute error per group in "
+            f"sigma, {ns.get('sigma_source', '')}; null model: {ns['null_model']}). The choice of effect "
+            f"made without the held-out group: score {nn['selection_score']:.3f} against the null's "
+            f"{nn['null_score']:.3f}, gain {nn['gain']:+.3f} +- {nn['gain_se']:.3f} (paired over the "
+            f"groups), chosen in the folds: {', '.join(nn['fold_choices'])}; best generic discrepancy "
+            f"{nn['best_generic_score']:.3f}. Accepted: **{ns['accepted'] or 'none'}**.",
+            "",
+            "| model | LOO score | gain over the null | se | family-wise p |",
+            "|---|---|---|---|---|",
+        ]
+        for name, m in ns["models"].items():
+            eff = name.split("+")[0]
+            p = f"{fw[eff]:.3f}" if eff in fw and name.endswith("+" + ns["null_model"]) else ""
+            L.append(
+                f"| {name} | {m['loo_score']:.3f} | {m['gain_over_null']:+.3f} | {m['gain_se']:.3f} | {p} |"
+            )
+    return L
+
+
 def _markdown(rep: dict) -> str:
     b, f = rep["base_error"], rep["final_error"]
     sp = rep["seed_spread_ci95"]
@@ -66,6 +92,7 @@ def _markdown(rep: dict) -> str:
         "from "
         "the low end to the high end.",
     ]
+    L += _nested_tables(rep)
     L += _signature_tables(rep)
     L += [
         "",

@@ -818,5 +818,8 @@ def test_loop_verdict_is_the_nested_comparison_and_signature_seeds_are_not_cappe
             assert lo - 1e-9 <= a <= hi + 1e-9
     on_disk = json.loads((tmp_path / "loop" / "report.json").read_text())
     assert on_disk["nested_scores"][0]["models"].keys() == ns["models"].keys()
+    md = (tmp_path / "loop" / "report.md").read_text()
+    assert "Nested comparison, step 1" in md and "Accepted: **bond_on_impact**" in md
+    assert f"| offset | {ns['models']['offset']['loo_score']:.3f} |" in md
     with pytest.raises(SettingError, match="--signature-seeds"):
         run_loop(data, preset("quick"), tmp_path / "x", signature_seeds=0, fn=counted, **kw)
