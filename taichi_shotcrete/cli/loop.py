@@ -91,7 +91,9 @@ def cmd_loop(args) -> int:
         log=log,
         store=args.store,
         measurement_sd=msd,
-        signature_seeds=args.signature_seeds or (1 if args.quick else None),
+        signature_seeds=args.signature_seeds
+        if args.signature_seeds is not None
+        else (1 if args.quick else None),
         recalibrate=not args.rank_only,
         prefetch=not args.no_prefetch,
         add=forced,

@@ -823,3 +823,13 @@ def test_loop_verdict_is_the_nested_comparison_and_signature_seeds_are_not_cappe
     assert f"| offset | {ns['models']['offset']['loo_score']:.3f} |" in md
     with pytest.raises(SettingError, match="--signature-seeds"):
         run_loop(data, preset("quick"), tmp_path / "x", signature_seeds=0, fn=counted, **kw)
+
+
+def test_cli_refuses_signature_seeds_0_before_any_run(tmp_path, capsys):
+    """``shotcrete loop --signature-seeds 0`` was read as "not given" (quick: 1); now it is refused,
+    naming the option, before any run."""
+    from taichi_shotcrete.cli import main
+
+    assert main(["loop", "--quick", "--signature-seeds", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "--signature-seeds" in capsys.readouterr().err
+    assert not (tmp_path / "x" / "runs").exists()
