@@ -333,3 +333,30 @@ def test_field_residual_rebuilt_from_the_published_tables_is_an_offset():
     )
     assert rep["accepted"] is None and rep["nested"]["gain"] < 0
     assert all(p > 0.5 for p in rep["familywise"]["adjusted_p"].values())
+
+
+def test_a_sigma_per_group_weighs_each_group_by_its_own_noise():
+    """sigma per group and output (e.g. per aggregate class: the 15 mm groups scatter more): a
+    model without a discrepancy scores as the residual and signatures divided by it do at sigma 1;
+    the offset stays a constant in pp and mm (not in sigma), so a pure physical offset is predicted
+    exactly whatever the sigmas."""
+    from taichi_shotcrete.calibration.compare import compare_models
+
+    rng = np.random.default_rng(9)
+    s = np.where(FACTORS[:, :1] > 10, [[3.0, 60.0]], [[0.5, 25.0]])
+    r = rng.normal(size=(N, 2)) * s + [4.0, 30.0]
+    sigs = {"a": {"x": rng.normal(size=(N, 2)) * s}, "b": {"y": rng.normal(size=(N, 2)) * s}}
+    bounds = {"a": {"x": (0.0, 1.0)}, "b": {"y": (-0.5, 0.5)}}
+    got = compare_models(r, s, FACTORS, signatures=sigs, bounds=bounds, permutations=99)
+    scaled = {k: {st: v / s for st, v in d.items()} for k, d in sigs.items()}
+    ref = compare_models(r / s, (1.0, 1.0), FACTORS, signatures=scaled, bounds=bounds, permutations=99)
+    for m in ("base", "a", "b"):
+        assert got["models"][m]["loo_score"] == pytest.approx(ref["models"][m]["loo_score"], rel=1e-9)
+    assert got["models"]["offset"]["loo_score"] != pytest.approx(
+        ref["models"]["offset"]["loo_score"], rel=1e-3
+    )
+    flat = compare_models(
+        np.tile([4.0, 30.0], (N, 1)), s, FACTORS, signatures=sigs, bounds=bounds, permutations=9
+    )
+    assert flat["models"]["offset"]["loo_score"] == pytest.approx(0.0, abs=1e-9)
+    assert flat["models"]["base"]["loo_score"] == pytest.approx(np.mean(np.abs([4.0, 30.0] / s)), rel=1e-9)
