@@ -338,7 +338,13 @@ def compare_models(
         x = cmp.fit(chosen, R)[0]
         amps = dict(zip(cmp.settings[effect], x[-len(cmp.settings[effect]) :].tolist()))
     folds = [cmp.models[cmp.family[c]][3] or "none" for c in ev["fold_choice"][0]]
+    accepted = effect if bool(ev["accepted"][0]) else None
+    # candidates that, alone (base + candidate within its plausible range, no free constant), predict
+    # as well as the null's discrepancy, within one standard error: what could make the offset
+    alike = [c for c in cmp.candidates if models[c]["gain_over_null"] > -max(models[c]["gain_se"], 1e-12)]
     return {
+        "summary": _summary(cmp.null, models, accepted, nested_gain=ev["nested_gain"][0], alike=alike),
+        "as_good_as_the_null_alone": alike,
         "method": METHOD,
         "score": "leave-one-group-out mean absolute error per group, in sigma",
         "sigma": cmp.sigma.tolist(),
@@ -361,9 +367,25 @@ def compare_models(
         },
         "choice": effect,
         "choice_amplitudes": amps,
-        "accepted": effect if bool(ev["accepted"][0]) else None,
+        "accepted": accepted,
         "alpha": alpha,
     }
+
+
+def _summary(null, models, accepted, nested_gain, alike) -> str:
+    """One sentence: what the comparison found."""
+    if accepted:
+        return f"{accepted} predicts the held-out groups better than the {null} and every generic discrepancy"
+    if null == "base":
+        return "no candidate predicts the held-out groups better than the base model"
+    b, d = models["base"], models[null]
+    s = (
+        f"no candidate's pattern beats a free {null} out of sample (nested gain {nested_gain:+.2f} sigma); "
+        f"the {null} predicts at {d['loo_score']:.2f} sigma against the base model's {b['loo_score']:.2f}"
+    )
+    if alike:
+        s += f"; alone within its plausible range, as well as the {null}: " + ", ".join(alike)
+    return s
 
 
 def with_null(name: str, nested: dict) -> str:

@@ -463,6 +463,7 @@ def run_loop(
         if verdict_method == "nested"
         else "ranking (penalised LOO gain > 0, p < alpha)",
         "nested_scores": nested_scores,
+        "verdict_reason": nested_scores[-1]["summary"] if nested_scores else None,
         # every run the loop used, stored before or run now, with its own wall time on one core
         "cost": ledger_cost(current_ledger())
         | {"elapsed_s": time.perf_counter() - t_start, "workers": "dask" if dask is not None else workers},

@@ -23,7 +23,7 @@ def _nested_tables(rep: dict) -> list[str]:
             f"made without the held-out group: score {nn['selection_score']:.3f} against the null's "
             f"{nn['null_score']:.3f}, gain {nn['gain']:+.3f} +- {nn['gain_se']:.3f} (paired over the "
             f"groups), chosen in the folds: {', '.join(nn['fold_choices'])}; best generic discrepancy "
-            f"{nn['best_generic_score']:.3f}. Accepted: **{ns['accepted'] or 'none'}**.",
+            f"{nn['best_generic_score']:.3f}. Accepted: **{ns['accepted'] or 'none'}**: {ns['summary']}.",
             "",
             "| model | LOO score | gain over the null | se | family-wise p |",
             "|---|---|---|---|---|",

@@ -333,6 +333,11 @@ def test_field_residual_rebuilt_from_the_published_tables_is_an_offset():
     )
     assert rep["accepted"] is None and rep["nested"]["gain"] < 0
     assert all(p > 0.5 for p in rep["familywise"]["adjusted_p"].values())
+    # an offset no candidate's pattern beats; none alone (no free constant, amplitude within its range)
+    # predicts it within a standard error of the offset: bond on impact comes nearest, -0.42 +- 0.39
+    assert rep["as_good_as_the_null_alone"] == []
+    assert m["bond_on_impact"]["gain_over_null"] == pytest.approx(-0.42, abs=0.005)
+    assert rep["summary"].startswith("no candidate's pattern beats a free offset")
 
 
 def test_a_sigma_per_group_weighs_each_group_by_its_own_noise():
@@ -360,3 +365,21 @@ def test_a_sigma_per_group_weighs_each_group_by_its_own_noise():
     )
     assert flat["models"]["offset"]["loo_score"] == pytest.approx(0.0, abs=1e-9)
     assert flat["models"]["base"]["loo_score"] == pytest.approx(np.mean(np.abs([4.0, 30.0] / s)), rel=1e-9)
+
+
+def test_finding_1_mended_an_offset_shaped_cause_is_named_not_credited():
+    """The residual and a candidate are the same +10 pp / +50 mm in every group (plus noise): no
+    pattern tells the candidate from a free offset, so it is not accepted, but the report names it
+    among those that make the offset within their plausible range (a candidate of half that size
+    at most, bounded to 0..0.5, cannot)."""
+    from taichi_shotcrete.calibration.compare import compare_models
+
+    rng = np.random.default_rng(0)
+    sig = np.tile([10.0, 50.0], (N, 1))
+    r = sig + rng.normal(size=(N, 2)) * [0.3, 3.0]
+    sigs = {"flat": {"s": sig}, "small": {"s": sig.copy()}}
+    rep = compare_models(
+        r, (0.3, 3.0), FACTORS, signatures=sigs, bounds={"flat": {"s": (0, 1)}, "small": {"s": (0, 0.5)}}
+    )
+    assert rep["accepted"] is None and rep["as_good_as_the_null_alone"] == ["flat"]
+    assert "as well as the offset: flat" in rep["summary"]
