@@ -46,7 +46,7 @@ from .surrogate import RANGE_SCALE_MM, REBOUND_SCALE_PP
 
 DISCREPANCIES = ("none", "offset", "linear")
 _DISC_NAME = {"none": "base", "offset": "offset", "linear": "offset+linear"}
-METHOD = "nested leave-one-group-out against a generic discrepancy, Freedman-Lane max-T permutations"
+METHOD = "nested leave-one-group-out against a generic discrepancy, Freedman-Lane max-T (permutations, flips)"
 
 
 def _solve(A, lo, hi, R, train, test, coef=False):
