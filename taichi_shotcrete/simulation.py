@@ -132,8 +132,6 @@ class Simulation:
         self.dt = ti.field(r, ())
         self.lo = ti.Vector.field(3, r, ())
         self.hi = ti.Vector.field(3, r, ())
-        self.lo[None] = lo
-        self.hi[None] = hi
         self.wall_force = ti.Vector.field(3, r, nw)  # force of the particles on each wall, last step [N]
         self.wall_acc = ti.Vector.field(3, r, nw)  # ... accumulated during this step
         self.rebuild = ti.field(ti.i32, ())
@@ -187,6 +185,9 @@ class Simulation:
         self.steps = 0
         self.prepared = False
         self.list_drift = None
+        # written once every field is declared (DenseGrid.write_values says why)
+        self.lo[None] = lo
+        self.hi[None] = hi
         self.push_parameters()
 
     # ------------------------------------------------------------------ set-up

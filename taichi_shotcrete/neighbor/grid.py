@@ -71,9 +71,7 @@ class DenseGrid:
         self.lo = ti.Vector.field(3, real, ())
         self.h = ti.field(real, ())
         self.dims = ti.Vector.field(3, ti.i32, ())
-        self.lo[None] = lo
-        self.h[None] = h
-        self.dims[None] = dims.astype(np.int32)
+        self._values = (np.asarray(lo, dtype=float), float(h), dims.astype(np.int32))
         self.count = ti.field(ti.i32, n_cells)
         self.start = ti.field(ti.i32, n_cells)
         self.total = ti.field(ti.i32, ())
@@ -81,6 +79,16 @@ class DenseGrid:
         self.cell_of = ti.field(ti.i32, capacity)
         self.slot_of = ti.field(ti.i32, capacity)
         self.binned = ti.field(ti.i32, capacity)  # 1 if binned by the last build
+
+    def write_values(self) -> None:
+        """Write the grid's origin, cell edge and dimensions.  Called by the owner once all
+        its fields are declared: a write from Python materialises the fields declared so far
+        as one Taichi SNode tree, and taichi 1.7 crashes (a segmentation fault) past 512 trees
+        in a process, so fields and writes are not interleaved."""
+        lo, h, dims = self._values
+        self.lo[None] = lo
+        self.h[None] = h
+        self.dims[None] = dims
 
     @ti.func
     def cell3(self, p):
@@ -126,9 +134,7 @@ class NeighborSearch:
         self.two_level = self.r_max > self.r_split * (1 + 1e-12)
         self.skin_host = float(skin)
         self.skin = ti.field(real, ())
-        self.skin[None] = skin
         self.r_split_f = ti.field(real, ())
-        self.r_split_f[None] = self.r_split * (1 + 1e-12)
         self.fine = DenseGrid(lo, hi, 2 * self.r_split + skin, n, real)
         self.coarse = DenseGrid(lo, hi, 2 * self.r_max + skin, n, real) if self.two_level else None
         self.nbr = ti.field(ti.i32, (n, self.K))
@@ -147,10 +153,16 @@ class NeighborSearch:
         self.v_lo = ti.Vector.field(3, real, ())
         self.v_hi = ti.Vector.field(3, real, ())
         self.drift_auto = ti.field(ti.i32, ())  # 0: the caller sets drift (slabs.py)
-        self.drift_auto[None] = 1
         self.max_needed = ti.field(ti.i32, ())
         self.worst = ti.field(ti.i32, ())
         self.builds = 0
+        # the values, once every field is declared (DenseGrid.write_values says why)
+        self.skin[None] = skin
+        self.r_split_f[None] = self.r_split * (1 + 1e-12)
+        self.fine.write_values()
+        if self.coarse is not None:
+            self.coarse.write_values()
+        self.drift_auto[None] = 1
         self.tag.fill(-1)
         self.tag2.fill(-1)
 
