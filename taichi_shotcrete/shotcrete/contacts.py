@@ -19,9 +19,10 @@ simulation runs with, in this order:
    ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
 6. the bonds' bounds (``bond_rupture_stretch`` s: k̄n = σ̄_c / (s R̄_m), R̄_m the mean mortar
    radius, k̄s in Table 6's ratio; ``bond_max_gap``; either makes the moment arm end at the
-   contact point) and formation rule
+   contact point), formation rule
    (``bond_formation``: ``contact``, ``impact`` with ``bond_impact_overlap``, or ``generation``:
-   the batch's bonds are installed at launch by the scene, only wall contacts bond as they form);
+   the batch's bonds are installed at launch by the scene, only wall contacts bond as they form)
+   and moment contribution factor (``bond_moment_factor``, -1 for the engine's 1);
 7. the stage: ``relax`` (bonds do not form; local damping ``local_damping``), ``spray``
    (bonds form as the rule says for the pairs of Table 6 that bond; ``spray_local_damping``), or
    ``rest`` (as spray, with ``rest_local_damping``).
@@ -84,6 +85,8 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
             table.set_bond(a, b, max_gap=c.bond_max_gap, arm_at_contact=True)
         if c.bond_formation == "impact":
             table.set_bond(a, b, form_min_overlap=c.bond_impact_overlap, form_to_anchored=True)
+        if c.bond_moment_factor >= 0:
+            table.set_bond(a, b, mcf=c.bond_moment_factor)
     return table
 
 

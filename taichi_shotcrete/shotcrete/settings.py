@@ -258,6 +258,17 @@ class SprayConfig:
         0.5,
         group=G_BOND,
     )
+    bond_moment_factor: float = setting(
+        -1.0,
+        "moment contribution factor of every bond of Table 6 (PFC's beta-bar in the peak stresses, 0 .. 1): "
+        "0 lets a bond fail by its normal and shear forces only, as a liquid or paste bridge carries no "
+        "bending; -1: the engine's 1 (the full Potyondy-Cundall moment)",
+        "",
+        -1.0,
+        1.0,
+        allowed="-1 (1, the full moment) or 0 .. 1",
+        group=G_BOND,
+    )
     paste_damping_ratio: float = setting(
         -1.0,
         "normal critical damping ratio of every contact with paste (mortar-mortar, aggregate-mortar, "
@@ -561,10 +572,15 @@ class SprayConfig:
             )
         from ..config import STIFFNESS_UNITS, STRENGTH_UNITS
 
-        for name in ("paste_damping_ratio", "aggregate_wall_damping_ratio", "aggregate_damping_ratio"):
+        for name in (
+            "paste_damping_ratio",
+            "aggregate_wall_damping_ratio",
+            "aggregate_damping_ratio",
+            "bond_moment_factor",
+        ):
             v = getattr(self, name)
-            if not (v == -1.0 or 0.0 <= v <= 0.99):
-                raise SettingError(name, v, "-1 (Table 6) or 0 .. 0.99")
+            if not (v == -1.0 or v >= 0.0):  # the declared range gives the top
+                raise SettingError(name, v, _allowed(next(f for f in fields(self) if f.name == name)))
         if self.spray_mode not in ("batch", "continuous"):
             raise SettingError("spray_mode", self.spray_mode, "batch or continuous")
         if self.stop_rule not in ("rest", "bracket"):

@@ -28,6 +28,7 @@ ADDED_SETTINGS_OFF = {
     "paste_damping_ratio": -1.0,
     "aggregate_wall_damping_ratio": -1.0,
     "aggregate_damping_ratio": -1.0,
+    "bond_moment_factor": -1.0,
     "dashpot_no_tension": False,
 }
 

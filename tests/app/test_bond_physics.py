@@ -181,3 +181,12 @@ def test_a_mortar_ball_on_the_wall_bounces_as_the_paste_damping_says(beta):
     sim.run(until=sim.time + 2e-3)
     e = -float(sim.state.v.to_numpy()[0, 0])
     assert e == pytest.approx(restitution(beta), rel=0.04)
+
+
+def test_bond_moment_factor_reaches_every_bonding_pair():
+    c = preset("quick").with_settings({"bond_moment_factor": "0"})
+    t, t0 = scene_contact_table(c, "spray"), scene_contact_table(preset("quick"), "spray")
+    for a, b in BONDING_PAIRS:
+        assert _bond(t, a, b).mcf == 0.0 and _bond(t0, a, b).mcf == 1.0
+    with pytest.raises(SettingError, match="bond_moment_factor"):
+        preset("quick").with_settings({"bond_moment_factor": "-0.5"})
