@@ -1,6 +1,7 @@
 """Every scene script runs for a few steps as a user runs it: the engine demo (every ball
 accounted for, a bad angle refused) and the spray scene script (its summary and frames)."""
 
+import json
 import os
 import subprocess
 import sys
@@ -109,3 +110,21 @@ def test_synthetic_proof_script_takes_the_proof_options(tmp_path):
     p = _script("synthetic_proof.py", "--help", tmp_path=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "--synth-seeds" in p.stdout and "--noise-draws" in p.stdout
+
+
+def test_adhesion_steps_script(tmp_path):
+    """One step on a tiny batch: the table, its JSON and plot; the steps' settings accumulate
+    (step 2 carries step 1's paste damping); a bad step number is refused before any run."""
+    p = _script("adhesion_steps.py", "--mode", "batch", "--steps", "2", *TINY, tmp_path=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = tmp_path / "outputs" / "adhesion_steps"
+    rows = json.loads((out / "steps.json").read_text())["rows"]
+    assert [r["step"] for r in rows] == [0, 2]
+    assert (
+        rows[1]["settings"]["paste_damping_ratio"] == "0.8"
+        and rows[1]["settings"]["bond_formation"] == "impact"
+    )
+    assert all(0.0 <= r["rebound_pct"] <= 100.0 for r in rows) and (out / "steps.png").stat().st_size > 0
+    assert "| 2 | bonds form on impact" in (out / "steps.md").read_text()
+    bad = _script("adhesion_steps.py", "--steps", "9", tmp_path=tmp_path)
+    assert bad.returncode != 0 and "--steps" in bad.stderr
