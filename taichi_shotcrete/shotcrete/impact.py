@@ -10,7 +10,11 @@ for a square patch of side ``BED_SIDE`` x the projectile's diameter (at least 80
 the batch's porosity, placed at random against the wall, and settled onto it under a push of
 ``PUSH_G`` g towards the wall with Table 4's local damping, velocities zeroed every 25 cycles.
 Then its touching pairs and its contacts with the wall that Table 6 bonds are bonded (a fresh,
-cohesive layer; PFC's ``bond gap``), the push is removed and the state kept.  A bed of 0 mm is
+cohesive layer; PFC's ``bond gap``), the push is removed and the state kept.  The bed is the
+scene's deposit: the particles joined to the wall through intact bonds are *anchored* (so that
+``bond_formation = impact``, which bonds only to the wall or to anchored pieces, bonds a stone
+to the bed), and the bed carries the scene's ``deposit_local_damping`` (the projectile none:
+the scene damps a particle only after ``deposit_damping_delay_s`` stuck).  A bed of 0 mm is
 the bare wall.
 
 A trial.  The bed's state is restored, the projectile placed two diameters in front of the bed's
@@ -32,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import runtime
 from ..effects import Gravity
 from ..errors import SettingError
 from ..simulation import Simulation
@@ -71,6 +76,7 @@ class Bed:
         c = cfg
         r, phase = grading(c, self.side**2 * self.h, rng) if self.h > 0 else (np.zeros(0), np.zeros(0, int))
         self.n_bed = len(r)
+        self.anchored = 0  # bed particles joined to the wall through intact bonds (_settle)
         self.wall_x = 0.0
         r_proj = self.d / 2
         rmin = min(c.mortar_radius_mm[0] / 1e3, c.aggregate_range_mm[0] / 2e3, r_proj)
@@ -146,6 +152,14 @@ class Bed:
         flag[: self.n_bed] = 1
         sim.state.bondable.from_numpy(flag)
         self.bonds = sim.install_bonds(-math.inf, 0.05 * float(sim.state.r.to_numpy()[: self.n_bed].min()))
+        # the bed is deposit: joined to the wall through its bonds (so that under
+        # ``bond_formation = impact``, which bonds only to the wall or to anchored pieces, a
+        # stone may bond to it), and damped as the scene damps its deposit
+        self.anchored = sim.bond_store.refresh_anchored(self.n_bed)
+        alpha = np.full(sim.state.capacity, -1.0)
+        if self.cfg.deposit_local_damping > 0:
+            alpha[: self.n_bed] = self.cfg.deposit_local_damping
+        sim.state.alpha_p.from_numpy(alpha.astype(runtime.np_real()))
         sim.time, sim.steps = 0.0, 0
 
     def _surface(self) -> float:
@@ -266,6 +280,7 @@ def run_impacts(
                     "bed_mm": h,
                     "bed_measured_mm": -1e3 * bed.surface_x,
                     "bed_particles": bed.n_bed,
+                    "bed_anchored": bed.anchored,
                     "trials": trials,
                     "rebounds": k,
                     "undecided": res.count("undecided"),

@@ -27,6 +27,8 @@ def test_impacts_on_the_bare_wall_and_a_bed(tmp_path):
     bare, bed = rows
     assert bare["bed_particles"] == 0 and bare["rebounds"] == 3  # nothing on the bare wall holds a stone
     assert bed["bed_particles"] > 50 and 5 <= bed["bed_measured_mm"] <= 20
+    # the bed is deposit: bonded to the wall through its bonds (so bonds formed on impact reach it)
+    assert bare["bed_anchored"] == 0 and bed["bed_anchored"] >= 0.5 * bed["bed_particles"]
     assert 0 <= bed["rebounds"] <= 3 and math.isclose(bed["p_rebound"], bed["rebounds"] / 3)
     with open(tmp_path / "impact.csv") as f:
         assert len(list(csv.DictReader(f))) == 2
