@@ -24,7 +24,10 @@ The projectile has *rebounded* once it moves away from the wall faster than 0.5 
 near side in front of the bed's surface and nothing holds it (no intact bond, no contact: a stone
 caught on a long bond swings out and back); it is *kept* once it is slower than 0.05 m/s at three
 checks running (every 100 steps); a trial that decides neither in 30 ms counts as kept and is
-reported (``undecided``).
+reported (``undecided``).  A rebounded projectile's normal and total speed as it leaves, over its
+impact speed, are the cushion's effective restitution (``exit_normal_ratio``,
+``exit_speed_ratio``: medians over the rebounds), to compare with the one pair's restitution
+that ``shotcrete bonds`` assumes in its capture margins.
 """
 
 from __future__ import annotations
@@ -77,6 +80,7 @@ class Bed:
         r, phase = grading(c, self.side**2 * self.h, rng) if self.h > 0 else (np.zeros(0), np.zeros(0, int))
         self.n_bed = len(r)
         self.anchored = 0  # bed particles joined to the wall through intact bonds (_settle)
+        self.exit = None  # the last rebound's (normal, total) exit speed over the impact speed
         self.wall_x = 0.0
         r_proj = self.d / 2
         rmin = min(c.mortar_radius_mm[0] / 1e3, c.aggregate_range_mm[0] / 2e3, r_proj)
@@ -230,6 +234,7 @@ class Bed:
         st.n_used[None] = i + 1
         sim.rebuild[None] = 1
         slow = 0
+        self.exit = None
         while sim.time < TRIAL_TIME_S:
             sim.step(CHECK_STEPS)
             if st.active[i] == 0:
@@ -237,6 +242,7 @@ class Bed:
             v = st.v[i].to_numpy()
             x = st.x[i].to_numpy()
             if v[0] < -0.5 and x[0] + r < self.surface_x and not self._held(i):
+                self.exit = (-float(v[0]) / speed, float(np.linalg.norm(v)) / speed)
                 return "rebound"
             slow = slow + 1 if np.linalg.norm(v) < 0.05 else 0
             if slow >= 3:
@@ -270,7 +276,11 @@ def run_impacts(
             bed = Bed(cfg, d_eff, h, seed)
             for v in speeds:
                 rng = np.random.default_rng([seed, int(1000 * d), int(10 * h), int(100 * v)])
-                res = [bed.shoot(v, rng, mortar) for _ in range(trials)]
+                res, exits = [], []
+                for _ in range(trials):
+                    res.append(bed.shoot(v, rng, mortar))
+                    if bed.exit is not None:
+                        exits.append(bed.exit)
                 k = res.count("rebound")
                 lo, hi = wilson(k, trials)
                 row = {
@@ -287,6 +297,10 @@ def run_impacts(
                     "p_rebound": k / trials,
                     "p_lo": lo,
                     "p_hi": hi,
+                    # the rebounded projectiles' normal and total speed as they leave, over the
+                    # impact speed (medians; empty when none left with its velocity known)
+                    "exit_normal_ratio": float(np.median([e[0] for e in exits])) if exits else None,
+                    "exit_speed_ratio": float(np.median([e[1] for e in exits])) if exits else None,
                 }
                 rows.append(row)
                 _write_rows(rows, cfg, out)  # after every row: a run stopped half way keeps its rows
@@ -341,14 +355,16 @@ def _groups(rows: list) -> dict:
 def impact_markdown(rows: list) -> str:
     L = [
         "| projectile | speed m/s | bed mm (measured) | bed particles | trials | rebounds | P(rebound) "
-        "| 95 % interval | undecided |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| 95 % interval | undecided | exit speed / impact speed: normal, total |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        en, et = r.get("exit_normal_ratio"), r.get("exit_speed_ratio")
+        ex = "-" if en is None else f"{en:.3f}, {et:.3f}"
         L.append(
             f"| {r['projectile']} | {r['speed_m_s']:g} | {r['bed_mm']:g} ({r['bed_measured_mm']:.0f}) | "
             f"{r['bed_particles']} | {r['trials']} | {r['rebounds']} | {r['p_rebound']:.2f} | "
-            f"[{r['p_lo']:.2f}, {r['p_hi']:.2f}] | {r['undecided']} |"
+            f"[{r['p_lo']:.2f}, {r['p_hi']:.2f}] | {r['undecided']} | {ex} |"
         )
     return "\n".join(L) + "\n"
 

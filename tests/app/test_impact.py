@@ -8,6 +8,7 @@ import pytest
 
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete import preset
+from taichi_shotcrete.shotcrete.contacts import scene_contact_table
 from taichi_shotcrete.shotcrete.impact import run_impacts, wilson
 
 
@@ -26,6 +27,13 @@ def test_impacts_on_the_bare_wall_and_a_bed(tmp_path):
     rows = run_impacts(cfg, [5.0], [20.0], [0.0, 10.0], 3, tmp_path, log=lambda *a: None)
     bare, bed = rows
     assert bare["bed_particles"] == 0 and bare["rebounds"] == 3  # nothing on the bare wall holds a stone
+    # head-on onto the bare wall the stone leaves at the aggregate-wall pair's restitution,
+    # e = exp(-pi beta / sqrt(1 - beta^2)) (first order in dt: within 10 % at the run's dt)
+    table = scene_contact_table(cfg, "spray")
+    lin = table.pair(table.index("aggregate"), table.index("wall"))
+    e = math.exp(-math.pi * lin.beta / math.sqrt(1 - lin.beta**2))
+    assert bare["exit_normal_ratio"] == pytest.approx(e, rel=0.1)
+    assert bare["exit_speed_ratio"] == pytest.approx(bare["exit_normal_ratio"], rel=0.02)  # no sideways kick
     assert bed["bed_particles"] > 50 and 5 <= bed["bed_measured_mm"] <= 20
     # the bed is deposit: bonded to the wall through its bonds (so bonds formed on impact reach it)
     assert bare["bed_anchored"] == 0 and bed["bed_anchored"] >= 0.5 * bed["bed_particles"]
