@@ -47,7 +47,12 @@ def main(argv=None) -> int:
     p.add_argument("--feed-rate-kg-s", type=float, default=10.0, help="continuous: feed rate (default 10)")
     p.add_argument("--default-preset", action="store_true", help="the default preset (quick otherwise)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--steps", default=None, help="the steps to run, comma separated (default: all)")
+    p.add_argument(
+        "--steps",
+        default=None,
+        help="the steps to run, comma separated (default: all); step 0 (Table 6 as read) always runs, "
+        "as the reference",
+    )
     p.add_argument("--out", default="outputs/adhesion_steps")
     p.add_argument("--publish", default=None, metavar="DIR")
     args = p.parse_args(argv)
@@ -68,12 +73,13 @@ def main(argv=None) -> int:
     cfg0 = preset("quick" if args.quick else "default").with_settings(base)  # checked before any run
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    wanted = range(len(STEPS)) if args.steps is None else [int(v) for v in args.steps.split(",")]
+    wanted = list(range(len(STEPS))) if args.steps is None else _step_numbers(args.steps)
     for k in wanted:
         if not 0 <= k < len(STEPS):
             from taichi_shotcrete.errors import SettingError
 
             raise SettingError("--steps", args.steps, f"step numbers within 0 .. {len(STEPS) - 1}")
+    wanted = sorted(set(wanted) | {0})  # the reference: Table 6 as read
     rows, acc = [], {}
     for k, (name, sets) in enumerate(STEPS):
         acc |= sets
@@ -112,6 +118,16 @@ def main(argv=None) -> int:
     print(text)
     publish(args, f"adhesion-steps-{args.mode}", text, [out / "steps.png"])
     return 0
+
+
+def _step_numbers(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        from taichi_shotcrete.errors import SettingError
+
+        allowed = f"step numbers within 0 .. {len(STEPS) - 1}, comma separated"
+        raise SettingError("--steps", text, allowed) from None
 
 
 def _broken(b: dict) -> int:
