@@ -51,6 +51,7 @@ def critical_dt(materials, state) -> tuple[float, int]:
             else:
                 kn_b = np.full(len(sel), p.kn)
                 ks_b = np.full(len(sel), p.ks)
+            kn_b = kn_b * p.plastic_ratio  # the plastic spring unloads along plastic_ratio x kn
             bond = materials.bond(a, b)
             if bond is not None:
                 bkn, bks = bond.kn, bond.ks

@@ -16,7 +16,8 @@ The table has one section per material pair, in the shape of the paper's Table 6
 
 Optional keys: ``beta_s`` (shear damping ratio, default 0), ``dp_no_tension`` (bool),
 ``emod``/``kratio`` (stiffness from a modulus), ``rolling_friction`` (rolling resistance
-mu_r, default 0: off), ``pb_fa`` (bond friction angle [deg], default 0), ``mcf`` (moment
+mu_r, default 0: off), ``plastic_ratio`` (unloading over loading stiffness of the plastic
+spring, default 1: elastic), ``pb_fa`` (bond friction angle [deg], default 0), ``mcf`` (moment
 contribution factor, default 1), ``form_on_contact`` (default true), ``pb_max_gap`` (g_max /
 R_min, default 0: none), ``pb_arm_at_contact`` (default false), ``pb_form_min_overlap``
 (overlap / R_min a contact needs to bond, default 0), ``pb_form_to_anchored`` (bond only to a
@@ -49,7 +50,18 @@ from .materials import LinearContact, Material, MaterialTable, ParallelBond, did
 STIFFNESS_UNITS = {"N/m": 1.0, "kN/m": 1e3, "MN/m": 1e6}
 STRENGTH_UNITS = {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6}
 
-LINEAR_KEYS = {"kn", "ks", "mu", "beta", "beta_s", "dp_no_tension", "emod", "kratio", "rolling_friction"}
+LINEAR_KEYS = {
+    "kn",
+    "ks",
+    "mu",
+    "beta",
+    "beta_s",
+    "dp_no_tension",
+    "emod",
+    "kratio",
+    "rolling_friction",
+    "plastic_ratio",
+}
 BOND_KEYS = {
     "pb_kn",
     "pb_ks",
@@ -170,6 +182,7 @@ def contact_table(
             emod=_number(section, "emod", sec.get("emod", 0.0)),
             kratio=_number(section, "kratio", sec.get("kratio", 1.0)),
             rolling_friction=_number(section, "rolling_friction", sec.get("rolling_friction", 0.0)),
+            plastic_ratio=_number(section, "plastic_ratio", sec.get("plastic_ratio", 1.0)),
         )
         table.set_pair(a, b, LinearContact(**lin))
         if any(k in sec for k in BOND_KEYS if k not in BOND_FORM_KEYS):

@@ -57,6 +57,10 @@ class LinearContact:
         rolling_friction: rolling resistance coefficient mu_r [-] of the constant directional
             torque M_r = -mu_r R_eff F_n w_r/|w_r| (``contact/linear.py`` ``rolling_torque``);
             0 (default) switches it off.
+        plastic_ratio: unloading over loading normal stiffness k2 / k1 [-] of the Walton-Braun
+            plastic spring (``contact/plastic.py``): the contact loads along kn and unloads along
+            plastic_ratio x kn, keeping a plastic overlap; restitution 1/sqrt(ratio) without
+            dashpot.  1 (default): the linear elastic spring.
     """
 
     kn: float = 1e5
@@ -68,6 +72,7 @@ class LinearContact:
     emod: float = 0.0
     kratio: float = 1.0
     rolling_friction: float = 0.0
+    plastic_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         for name, lo in (("kn", 0.0), ("ks", 0.0), ("mu", 0.0), ("emod", 0.0), ("rolling_friction", 0.0)):
@@ -80,6 +85,8 @@ class LinearContact:
                 raise SettingError(name, v, "0 <= beta < 1 (critical damping ratio)")
         if not (self.kratio > 0):
             raise SettingError("kratio", self.kratio, "a value > 0")
+        if not (1.0 <= self.plastic_ratio <= 1e4):
+            raise SettingError("plastic_ratio", self.plastic_ratio, "1 (elastic) .. 1e4 (k2 / k1)")
 
     @classmethod
     def keys(cls) -> tuple[str, ...]:

@@ -82,6 +82,8 @@ class Simulation:
         rolling: compile in rolling resistance; ``None``: when a pair of the table has
             ``rolling_friction`` > 0 (then its value may change at run time; without it the
             pair loop is ~20 % faster).
+        plastic: compile in the plastic normal spring (``contact/plastic.py``); ``None``: when a
+            pair of the table has ``plastic_ratio`` > 1 (its values may then change at run time).
     """
 
     def __init__(
@@ -100,6 +102,7 @@ class Simulation:
         max_bonds: int = 0,
         serial: bool | None = None,
         rolling: bool | None = None,
+        plastic: bool | None = None,
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
@@ -163,6 +166,7 @@ class Simulation:
             if (wanted.get(name) if wanted.get(name) is not None else T.needed(materials))
         ]
         self.rolling = any(isinstance(t, TERMS["rolling"]) for t in self.terms)
+        self.plastic = bool(plastic) if plastic is not None else PairTables.needs_plastic(materials)
         self.contact_loops = ContactLoops(
             self.state,
             self.walls,
@@ -173,6 +177,7 @@ class Simulation:
             capacity,
             max_walls,
             r,
+            plastic=self.plastic,
         )
         self.checks = StateChecks(self.state, self.walls, self.tables, self.bond_store, capacity, r)
 
@@ -270,7 +275,7 @@ class Simulation:
 
     def push_parameters(self) -> None:
         """Copy the material table into the Taichi fields (no recompilation)."""
-        self.tables.push(self.materials, self.rolling)
+        self.tables.push(self.materials, self.rolling, self.plastic)
         if self.bond_store is not None:
             self.bond_store.push(self.materials, runtime.np_real())
 
@@ -311,6 +316,7 @@ class Simulation:
             self.split_ratio,
             self.real,
             serial=self.serial,
+            plastic=self.plastic,
         )
         if self.list_drift is not None:
             self.nbr.drift_auto[None] = 0

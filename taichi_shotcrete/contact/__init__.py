@@ -1,6 +1,7 @@
 """Contact laws and the loops that apply them.
 
 * :mod:`.linear` -- PFC ``linear`` (springs, slider, dashpots): the law of every contact;
+* :mod:`.plastic` -- the Walton-Braun plastic normal spring, where a pair's ``plastic_ratio`` > 1;
 * :mod:`.parallel_bond` -- the linear parallel bond (Potyondy & Cundall 2004);
 * :mod:`.rolling` -- rolling resistance (constant directional torque), a contact term;
 * :mod:`.tables` -- the material table's numbers in fields, per material pair;
@@ -13,11 +14,21 @@ Adding one: a file with its law and a class built from (state, tables, wall_acc)
 line in ``TERMS``, and its test.
 """
 
-from .linear import linear_force, rotate_into_plane, stiffness
+from .linear import linear_force, linear_force_from, rotate_into_plane, stiffness
+from .plastic import plastic_normal
 from .rolling import RollingResistance, rolling_torque
 
 #: optional contact terms by name: a simulation compiles in those its material table needs
 #: (``Simulation(..., terms=...)`` overrides)
 TERMS = {"rolling": RollingResistance}
 
-__all__ = ["TERMS", "RollingResistance", "linear_force", "rolling_torque", "rotate_into_plane", "stiffness"]
+__all__ = [
+    "TERMS",
+    "RollingResistance",
+    "linear_force",
+    "linear_force_from",
+    "plastic_normal",
+    "rolling_torque",
+    "rotate_into_plane",
+    "stiffness",
+]

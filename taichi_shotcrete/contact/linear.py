@@ -58,10 +58,18 @@ def stiffness(kn_direct, ks_direct, emod, kratio, r_a, r_b, is_wall: ti.template
 
 @ti.func
 def linear_force(gap, n, vrel, fs_old, kn, ks, mu, beta_n, beta_s, no_tension, m_c, dt):
-    """Evaluate the linear model for one active contact (gap <= 0).
+    """The linear model for one active contact (gap <= 0): :func:`linear_force_from` with the
+    linear spring's normal force kn (-gap)."""
+    return linear_force_from(kn * (-gap), n, vrel, fs_old, kn, ks, mu, beta_n, beta_s, no_tension, m_c, dt)
+
+
+@ti.func
+def linear_force_from(fn_lin, n, vrel, fs_old, kn, ks, mu, beta_n, beta_s, no_tension, m_c, dt):
+    """Evaluate the linear model for one active contact whose spring gives ``fn_lin`` [N] >= 0
+    (kn (-gap) for the linear spring; ``plastic.py`` for the plastic one).
 
     Args:
-        gap: surface gap g [m] (<= 0).
+        fn_lin: the normal spring's force [N] (compression positive).
         n: unit normal from A to B.
         vrel: velocity of B relative to A at the contact point [m/s].
         fs_old: stored linear shear force on A from the previous step [N].
@@ -74,7 +82,6 @@ def linear_force(gap, n, vrel, fs_old, kn, ks, mu, beta_n, beta_s, no_tension, m
     """
     vn = vrel.dot(n)
     vt = vrel - vn * n
-    fn_lin = kn * (-gap)
     fn = fn_lin
     if beta_n > 0.0:
         fn -= 2.0 * beta_n * ti.sqrt(m_c * kn) * vn

@@ -4,17 +4,20 @@ Verlet lists) and its particle-wall contacts.
 For each active contact (gap < 0) the loops compute the geometry (normal n from the owner to
 the partner, gap, the moment arms to the contact point at the middle of the overlap, the
 relative surface velocity), the stiffness (``contact/linear.py`` ``stiffness``) and the linear
-law (``linear_force``), keep the shear history (per Verlet slot, per wall), form a bond where
-the pair forms bonds on contact (``contact/bonds.py``), and add every contact term of
-``terms`` (``contact/__init__.py`` ``TERMS``; rolling resistance).  The partner's share goes
-in by atomic add (a wall's into ``wall_acc``).  A contact that has separated forgets its
-shear history.
+law (``linear_force_from``; the normal spring linear, or plastic where the pair's
+``plastic_ratio`` > 1 and the plastic spring is compiled in), keep the shear history (per
+Verlet slot, per wall) and the plastic overlap, form a bond where the pair forms bonds on
+contact (``contact/bonds.py``), and add every contact term of ``terms``
+(``contact/__init__.py`` ``TERMS``; rolling resistance).  The partner's share goes in by
+atomic add (a wall's into ``wall_acc``).  A contact that has separated forgets its shear
+history and its plastic overlap.
 """
 
 import taichi as ti
 
 from ..walls import PLANE
-from .linear import linear_force, stiffness
+from .linear import linear_force, linear_force_from, stiffness
+from .plastic import plastic_normal
 
 
 @ti.data_oriented
@@ -27,12 +30,25 @@ class ContactLoops:
         bonds: the bond store, or None (bonds compiled out).
         terms: the contact terms compiled in (each with ``pair`` and ``wall``, ``contact/rolling.py``).
         max_walls: wall slots (the shear history has one per particle and wall).
+        plastic: the plastic normal spring compiled in (``plastic.py``; a pair uses it where its
+            ``plastic_ratio`` > 1); its plastic overlap is kept per Verlet slot (``histp`` of
+            the neighbour search) and per particle and wall (``histp_w``).
 
     The neighbour lists are set with :meth:`attach` before the first step.
     """
 
     def __init__(
-        self, state, walls, tables, wall_acc, bonds, terms, capacity: int, max_walls: int, real
+        self,
+        state,
+        walls,
+        tables,
+        wall_acc,
+        bonds,
+        terms,
+        capacity: int,
+        max_walls: int,
+        real,
+        plastic: bool = False,
     ) -> None:
         self.state = state
         self.walls = walls
@@ -42,6 +58,8 @@ class ContactLoops:
         self.has_bonds = bonds is not None
         self.terms = list(terms)
         self.hist_w = ti.Vector.field(3, real, (capacity, max(max_walls, 1)))  # shear history with each wall
+        self.plastic = bool(plastic)
+        self.histp_w = ti.field(real, (capacity, max(max_walls, 1))) if self.plastic else None
         self.nbr = None
 
     def attach(self, nbr) -> None:
@@ -77,20 +95,45 @@ class ContactLoops:
                 kn, ks = stiffness(
                     tb.kn[ai, aj], tb.ks[ai, aj], tb.emod[ai, aj], tb.kratio[ai, aj], ri, st.r[j], False
                 )
-                F, fs, fn = linear_force(
-                    gap,
-                    n,
-                    vrel,
-                    nbr.hist[i, k],
-                    kn,
-                    ks,
-                    tb.mu[ai, aj],
-                    tb.beta[ai, aj],
-                    tb.beta_s[ai, aj],
-                    tb.dp_no_tension[ai, aj],
-                    mi * mj / (mi + mj),
-                    dt,
-                )
+                F = ti.Vector([0.0, 0.0, 0.0])
+                fs = ti.Vector([0.0, 0.0, 0.0])
+                if ti.static(self.plastic):
+                    fn_l = kn * (-gap)
+                    beta_n = tb.beta[ai, aj]
+                    ratio = tb.plastic_ratio[ai, aj]
+                    if ratio > 1.0:
+                        fn_l, nbr.histp[i, k] = plastic_normal(-gap, nbr.histp[i, k], kn, ratio)
+                        if fn_l <= 0.0:  # inside the dent: the surfaces have parted
+                            beta_n = 0.0
+                    F, fs, _ = linear_force_from(
+                        fn_l,
+                        n,
+                        vrel,
+                        nbr.hist[i, k],
+                        kn,
+                        ks,
+                        tb.mu[ai, aj],
+                        beta_n,
+                        tb.beta_s[ai, aj],
+                        tb.dp_no_tension[ai, aj],
+                        mi * mj / (mi + mj),
+                        dt,
+                    )
+                else:
+                    F, fs, _ = linear_force(
+                        gap,
+                        n,
+                        vrel,
+                        nbr.hist[i, k],
+                        kn,
+                        ks,
+                        tb.mu[ai, aj],
+                        tb.beta[ai, aj],
+                        tb.beta_s[ai, aj],
+                        tb.dp_no_tension[ai, aj],
+                        mi * mj / (mi + mj),
+                        dt,
+                    )
                 nbr.hist[i, k] = fs
                 if ti.static(self.has_bonds):
                     self.bonds.on_contact(i, j, ai, aj, gap, ti.min(ri, st.r[j]))
@@ -105,6 +148,9 @@ class ContactLoops:
             elif nbr.hist[i, k].norm_sqr() > 0.0:
                 # contact lost: forget its shear history (written only when there is one)
                 nbr.hist[i, k] = ti.Vector([0.0, 0.0, 0.0])
+            if ti.static(self.plastic):  # and its plastic overlap
+                if not (st.active[j] != 0 and d2 < rsum * rsum and d2 > 0.0) and nbr.histp[i, k] != 0.0:
+                    nbr.histp[i, k] = 0.0
         return fi, ti_
 
     @ti.func
@@ -120,6 +166,8 @@ class ContactLoops:
             if walls.kind[w] == PLANE and walls.plane_distance(w, st.x[i]) >= st.r[i]:
                 if self.hist_w[i, w].norm_sqr() > 0.0:
                     self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
+                if ti.static(self.plastic):
+                    self.histp_w[i, w] = 0.0
                 continue
             sd, n, q = walls.surface(w, st.x[i])
             gap = sd - st.r[i]
@@ -131,20 +179,45 @@ class ContactLoops:
                 kn, ks = stiffness(
                     tb.kn[ai, aw], tb.ks[ai, aw], tb.emod[ai, aw], tb.kratio[ai, aw], st.r[i], st.r[i], True
                 )
-                F, fs, fn = linear_force(
-                    gap,
-                    n,
-                    vrel,
-                    self.hist_w[i, w],
-                    kn,
-                    ks,
-                    tb.mu[ai, aw],
-                    tb.beta[ai, aw],
-                    tb.beta_s[ai, aw],
-                    tb.dp_no_tension[ai, aw],
-                    st.m[i],
-                    dt,
-                )
+                F = ti.Vector([0.0, 0.0, 0.0])
+                fs = ti.Vector([0.0, 0.0, 0.0])
+                if ti.static(self.plastic):
+                    fn_l = kn * (-gap)
+                    beta_n = tb.beta[ai, aw]
+                    ratio = tb.plastic_ratio[ai, aw]
+                    if ratio > 1.0:
+                        fn_l, self.histp_w[i, w] = plastic_normal(-gap, self.histp_w[i, w], kn, ratio)
+                        if fn_l <= 0.0:  # inside the dent: the surfaces have parted
+                            beta_n = 0.0
+                    F, fs, _ = linear_force_from(
+                        fn_l,
+                        n,
+                        vrel,
+                        self.hist_w[i, w],
+                        kn,
+                        ks,
+                        tb.mu[ai, aw],
+                        beta_n,
+                        tb.beta_s[ai, aw],
+                        tb.dp_no_tension[ai, aw],
+                        st.m[i],
+                        dt,
+                    )
+                else:
+                    F, fs, _ = linear_force(
+                        gap,
+                        n,
+                        vrel,
+                        self.hist_w[i, w],
+                        kn,
+                        ks,
+                        tb.mu[ai, aw],
+                        tb.beta[ai, aw],
+                        tb.beta_s[ai, aw],
+                        tb.dp_no_tension[ai, aw],
+                        st.m[i],
+                        dt,
+                    )
                 self.hist_w[i, w] = fs
                 if ti.static(self.has_bonds):
                     self.bonds.on_contact(i, -(w + 1), ai, aw, gap, st.r[i])
@@ -153,6 +226,9 @@ class ContactLoops:
                 self.wall_acc[w] -= F
                 for term in ti.static(self.terms):
                     fi, ti_ = term.wall(i, w, ai, aw, n, gap, kn, dt, fi, ti_)
-            elif self.hist_w[i, w].norm_sqr() > 0.0:
-                self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
+            else:
+                if self.hist_w[i, w].norm_sqr() > 0.0:
+                    self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
+                if ti.static(self.plastic):
+                    self.histp_w[i, w] = 0.0
         return fi, ti_

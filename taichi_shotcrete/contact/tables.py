@@ -3,7 +3,7 @@
 One field per :class:`~taichi_shotcrete.materials.LinearContact` attribute, under the same
 name, indexed ``[material_a, material_b]`` (both orders hold the pair's values): ``kn``,
 ``ks`` [N/m], ``mu`` [-], ``beta``, ``beta_s`` [-], ``dp_no_tension`` (0/1), ``emod`` [Pa],
-``kratio`` [-], ``rolling_friction`` [-]; and ``local_damping`` [-] per material
+``kratio`` [-], ``rolling_friction`` [-], ``plastic_ratio`` [-]; and ``local_damping`` [-] per material
 (:class:`~taichi_shotcrete.materials.Material`).  A pair with no contact model holds zeros
 (``kratio`` 1).  The names are the TOML keys of ``config.py`` as well, so a number has one
 name from the file to the kernel.  The parallel bonds' table is the bond store's
@@ -33,14 +33,27 @@ class PairTables:
             setattr(self, k, ti.field(ti.i32 if k in INT_KEYS else real, (n_mat, n_mat)))
         self.local_damping = ti.field(real, n_mat)
 
-    def push(self, materials: MaterialTable, rolling_compiled: bool) -> None:
-        """Copy the table's numbers in; ``rolling_compiled``: whether the contact loops have
-        the rolling term (a table asking for rolling resistance without it is refused)."""
+    @staticmethod
+    def needs_plastic(materials: MaterialTable) -> bool:
+        """Does a pair of the table have the plastic spring (``plastic_ratio`` > 1)?"""
+        nm = len(materials.materials)
+        return any(
+            materials.pair(i, j).plastic_ratio > 1.0
+            for i in range(nm)
+            for j in range(nm)
+            if materials.has_pair(i, j)
+        )
+
+    def push(self, materials: MaterialTable, rolling_compiled: bool, plastic_compiled: bool = False) -> None:
+        """Copy the table's numbers in; ``rolling_compiled``, ``plastic_compiled``: whether the
+        contact loops have the rolling term and the plastic spring (a table asking for either
+        without it is refused)."""
         M = self.n_mat
         arrays = {
             k: np.zeros((M, M), dtype=np.int32 if k in INT_KEYS else float) for k in LinearContact.keys()
         }
         arrays["kratio"][:] = 1.0
+        arrays["plastic_ratio"][:] = 1.0
         nm = len(materials.materials)
         for i in range(nm):
             for j in range(nm):
@@ -54,6 +67,13 @@ class PairTables:
                 float(arrays["rolling_friction"].max()),
                 "0 here: this simulation was built without rolling resistance (it is compiled in only "
                 "when a pair has rolling_friction > 0 before the Simulation is built)",
+            )
+        if arrays["plastic_ratio"].max() > 1.0 and not plastic_compiled:
+            raise SettingError(
+                "plastic_ratio",
+                float(arrays["plastic_ratio"].max()),
+                "1 here: this simulation was built without the plastic spring (it is compiled in only "
+                "when a pair has plastic_ratio > 1 before the Simulation is built)",
             )
         f = runtime.np_real()
         for k, arr in arrays.items():

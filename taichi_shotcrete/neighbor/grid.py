@@ -116,7 +116,18 @@ class NeighborSearch:
     """
 
     def __init__(
-        self, state, lo, hi, r_min, r_max, skin, max_neighbors, split_ratio, real, serial: bool = False
+        self,
+        state,
+        lo,
+        hi,
+        r_min,
+        r_max,
+        skin,
+        max_neighbors,
+        split_ratio,
+        real,
+        serial: bool = False,
+        plastic: bool = False,
     ) -> None:
         if not (max_neighbors >= 1):
             raise SettingError("max_neighbors", max_neighbors, "an integer >= 1")
@@ -145,6 +156,10 @@ class NeighborSearch:
         self.nbr_n2 = ti.field(ti.i32, n)
         self.hist2 = ti.Vector.field(3, real, (n, self.K))
         self.tag2 = ti.field(ti.i32, (n, self.K))
+        # the plastic spring's overlap per slot (contact/plastic.py), carried like the shear history
+        self.plastic = bool(plastic)
+        self.histp = ti.field(real, (n, self.K)) if self.plastic else None
+        self.histp2 = ti.field(real, (n, self.K)) if self.plastic else None
         self.x_build = ti.Vector.field(3, real, n)
         # the reference the travel since the build is measured from moves with ``drift``:
         # x_build + drift * tau, tau the time since the build (advanced by the integrator)
@@ -392,13 +407,18 @@ class NeighborSearch:
                 j = self.nbr2[i, k]
                 h = zero
                 t = -1
+                hp = 0.0
                 for q in range(n_old):
                     if self.nbr[i, q] == j:
                         h = self.hist[i, q]
                         t = self.tag[i, q]
+                        if ti.static(self.plastic):
+                            hp = self.histp[i, q]
                         break
                 self.hist2[i, k] = h
                 self.tag2[i, k] = t
+                if ti.static(self.plastic):
+                    self.histp2[i, k] = hp
         for i in range(self.state.n_used[None]):
             n_new = ti.min(self.nbr_n2[i], self.K)
             self.nbr_n[i] = n_new
@@ -406,6 +426,8 @@ class NeighborSearch:
                 self.nbr[i, k] = self.nbr2[i, k]
                 self.hist[i, k] = self.hist2[i, k]
                 self.tag[i, k] = self.tag2[i, k]
+                if ti.static(self.plastic):
+                    self.histp[i, k] = self.histp2[i, k]
 
     # ------------------------------------------------------------------ host
     def pairs(self) -> np.ndarray:

@@ -14,7 +14,8 @@ simulation runs with, in this order:
 4. the paste's damping (``paste_damping_ratio`` on the normal dashpot of every pair with mortar,
    ``aggregate_wall_damping_ratio`` on aggregate-wall, ``aggregate_damping_ratio`` on
    aggregate-aggregate, each -1 for Table 6's; ``dashpot_no_tension``
-   on every pair), the nozzle left as it is;
+   on every pair) and plasticity (``paste_plastic_ratio``: the plastic spring on every pair with
+   mortar), the nozzle left as it is;
 5. the candidate effects' contact settings (rolling resistance, the cushion's wall ratios, the
    ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
 6. the bonds' bounds (``bond_rupture_stretch`` s: k̄n = σ̄_c / (s R̄_m), R̄_m the mean mortar
@@ -127,9 +128,9 @@ PASTE_PAIRS = (("mortar", "mortar"), ("aggregate", "mortar"), ("mortar", "wall")
 
 
 def apply_paste_damping(table: MaterialTable, c: SprayConfig) -> None:
-    """``paste_damping_ratio``, ``aggregate_wall_damping_ratio``, ``aggregate_damping_ratio`` and
-    ``dashpot_no_tension`` on
-    the particle and wall pairs, in place (the nozzle's pairs keep the wall's as scaled)."""
+    """``paste_damping_ratio``, ``aggregate_wall_damping_ratio``, ``aggregate_damping_ratio``,
+    ``paste_plastic_ratio`` and ``dashpot_no_tension`` on the particle and wall pairs, in place
+    (the nozzle's pairs keep the wall's as scaled)."""
     ratio = {pair: c.paste_damping_ratio for pair in PASTE_PAIRS}
     ratio[("aggregate", "wall")] = c.aggregate_wall_damping_ratio
     ratio[("aggregate", "aggregate")] = c.aggregate_damping_ratio
@@ -137,6 +138,12 @@ def apply_paste_damping(table: MaterialTable, c: SprayConfig) -> None:
         ia, ib = table.index(a), table.index(b)
         if beta >= 0 and table.has_pair(ia, ib):
             table.set_pair(a, b, dataclasses.replace(table.pair(ia, ib), beta=beta))
+    if c.paste_plastic_ratio > 1.0:
+        for a, b in PASTE_PAIRS:
+            ia, ib = table.index(a), table.index(b)
+            if table.has_pair(ia, ib):
+                plastic = dataclasses.replace(table.pair(ia, ib), plastic_ratio=c.paste_plastic_ratio)
+                table.set_pair(a, b, plastic)
     if c.dashpot_no_tension:
         names = [n for n in table.names if n != "nozzle"]
         for i, a in enumerate(names):

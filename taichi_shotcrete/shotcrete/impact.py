@@ -329,13 +329,16 @@ def plot_impacts(rows: list, path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for (proj, v), grp in _groups(rows).items():
-        h = [r["bed_mm"] for r in grp]
+    groups = _groups(rows)
+    for k, ((proj, v), grp) in enumerate(groups.items()):
+        # a small sideways shift per series, so that series at the same P do not hide each other
+        shift = 0.4 * (k - 0.5 * (len(groups) - 1))
+        h = [r["bed_mm"] + shift for r in grp]
         p = np.array([r["p_rebound"] for r in grp])
         err = np.array([[r["p_rebound"] - r["p_lo"] for r in grp], [r["p_hi"] - r["p_rebound"] for r in grp]])
         err = np.maximum(err, 0.0)  # rounding
         ax.errorbar(h, p, yerr=err, marker="o", capsize=3, label=f"{proj}, {v:g} m/s")
-    ax.set_xlabel("bed thickness [mm]")
+    ax.set_xlabel("bed thickness [mm] (series shifted by 0.4 mm from each other)")
     ax.set_ylabel("P(rebound), 95 % interval")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)

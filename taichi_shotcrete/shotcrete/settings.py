@@ -6,7 +6,7 @@ Every setting has a unit, an allowed range and a meaning, declared once with the
 value raises a :class:`~taichi_shotcrete.errors.SettingError` naming it, before any work
 starts.
 
-This file is longer than 500 lines because each of the scene's 52 settings is declared here
+This file is longer than 500 lines because each of the scene's settings (66) is declared here
 once, with its unit, range and meaning.
 """
 
@@ -298,6 +298,17 @@ class SprayConfig:
         -1.0,
         0.99,
         allowed="-1 (Table 6) or 0 .. 0.99",
+        group=G_BOND,
+    )
+    paste_plastic_ratio: float = setting(
+        1.0,
+        "unloading over loading stiffness of every contact with paste (mortar-mortar, aggregate-mortar, "
+        "mortar-wall): the Walton-Braun plastic spring (contact/plastic.py), a dent the paste keeps, "
+        "restitution 1/sqrt(ratio) before damping; the time step shrinks with sqrt(ratio) where these "
+        "pairs set it; 1: the linear elastic spring",
+        "",
+        1.0,
+        100.0,
         group=G_BOND,
     )
     dashpot_no_tension: bool = setting(

@@ -30,6 +30,7 @@ ADDED_SETTINGS_OFF = {
     "aggregate_damping_ratio": -1.0,
     "bond_moment_factor": -1.0,
     "dashpot_no_tension": False,
+    "paste_plastic_ratio": 1.0,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):

@@ -1,6 +1,7 @@
 """Verification cases of the linear contact law and the walls: restitution and contact duration
-(particle-particle and particle-wall), reflection from a tilted plane and inside a cone,
-momentum and energy of a cloud, rolling to 5/7 of the initial speed, the Coulomb limit."""
+(particle-particle and particle-wall), the plastic spring's restitution and dent, reflection
+from a tilted plane and inside a cone, momentum and energy of a cloud, rolling to 5/7 of the
+initial speed, the Coulomb limit."""
 
 from __future__ import annotations
 
@@ -24,8 +25,8 @@ from .common import (
 
 
 # ---------------------------------------------------------------- impacts
-def _pair_impact(beta: float = 0.3, v0: float = 1.0):
-    table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=0.3, beta=beta))
+def _pair_impact(beta: float = 0.3, v0: float = 1.0, plastic_ratio: float = 1.0):
+    table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=0.3, beta=beta, plastic_ratio=plastic_ratio))
     m = RHO * 4 / 3 * math.pi * R**3
     tc = duration_closed_form(KN, m / 2, beta)
     sim = _sim(table, dt=tc / 2000)
@@ -70,9 +71,10 @@ def case_duration_pp() -> CaseResult:
     )
 
 
-def _wall_impact(wall, x0, v0, beta=0.3, mu=0.0, steps=20000):
-    """Fire one ball at a wall; returns (outgoing velocity, steps in contact, dt, sim)."""
-    table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=mu, beta=beta))
+def _wall_impact(wall, x0, v0, beta=0.3, mu=0.0, steps=20000, plastic_ratio=1.0):
+    """Fire one ball at a wall; returns (outgoing velocity, steps in contact, dt, the contact
+    duration's closed form); the simulation is kept as ``_wall_impact.last``."""
+    table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=mu, beta=beta, plastic_ratio=plastic_ratio))
     m = RHO * 4 / 3 * math.pi * R**3
     tc = duration_closed_form(KN, m, beta)
     sim = _sim(table, dt=tc / 2000)
@@ -86,6 +88,7 @@ def _wall_impact(wall, x0, v0, beta=0.3, mu=0.0, steps=20000):
             steps_in += 1
         elif steps_in:
             break
+    _wall_impact.last = sim
     return sim.state.v.to_numpy()[0], steps_in, float(sim.dt[None]), tc
 
 
@@ -113,6 +116,47 @@ def case_duration_wall() -> CaseResult:
         "sphere-plane normal impact: contact duration vs closed form (m_c = m)",
         beta=beta,
     )
+
+
+PLASTIC_RATIO = 4.0  # k2 / k1 of the plastic cases: e = 1 / sqrt(4) = 0.5
+
+
+def case_plastic_pp() -> CaseResult:
+    """Two spheres with the plastic spring (contact/plastic.py), no dashpot, head-on."""
+    e, _, _ = _pair_impact(0.0, plastic_ratio=PLASTIC_RATIO)
+    return _result(
+        "plastic_pp",
+        e,
+        1.0 / math.sqrt(PLASTIC_RATIO),
+        0.01,
+        "two-sphere head-on impact, Walton-Braun plastic spring k2 = 4 k1, no dashpot: restitution vs "
+        "1/sqrt(k2/k1)",
+        plastic_ratio=PLASTIC_RATIO,
+    )
+
+
+def case_plastic_wall() -> CaseResult:
+    """A sphere onto a plane with the plastic spring, no dashpot; the dent it leaves."""
+    v, _, _, _ = _wall_impact(
+        Plane((0, 0, 0), (0, 0, 1), "wall"), (0, 0, R + 2e-6), (0, 0, -1.0), 0.0, plastic_ratio=PLASTIC_RATIO
+    )
+    sim = _wall_impact.last
+    m = RHO * 4 / 3 * math.pi * R**3
+    dmax = 1.0 * math.sqrt(m / KN)  # the largest overlap: k1 dmax^2 / 2 = m v^2 / 2
+    dent = float(sim.contact_loops.histp_w.to_numpy()[0, 0])
+    res = _result(
+        "plastic_wall",
+        v[2] / 1.0,
+        1.0 / math.sqrt(PLASTIC_RATIO),
+        0.01,
+        "sphere-plane normal impact, plastic spring k2 = 4 k1, no dashpot: restitution vs 1/sqrt(k2/k1); "
+        "the dent as it leaves vs dmax (1 - k1/k2)",
+        plastic_ratio=PLASTIC_RATIO,
+        dent_m=dent,
+        dent_expected_m=dmax * (1 - 1 / PLASTIC_RATIO),
+    )
+    res.passed = res.passed and abs(dent / (dmax * (1 - 1 / PLASTIC_RATIO)) - 1) < 0.01
+    return res
 
 
 def _reflection_angle(v_out, n_out, t_hat) -> float:
