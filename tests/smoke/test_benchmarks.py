@@ -2,12 +2,15 @@
 end state (kinetic energy) code to code."""
 
 import json
+import math
 import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+
+from taichi_shotcrete.errors import SettingError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -95,3 +98,35 @@ def test_pack20_kinetic_energy_matches_peers():
 
     out = pack.main(["--n", "20", "--threads", "1"])
     assert out["kinetic_energy_j"] == pytest.approx(5.2418e-7, rel=1e-4)
+
+
+def test_spray_benchmark_smoke(capsys, tmp_path):
+    """The real scene, two tiny runs at a fixed simulated time: the rates are made of the runs'
+    own counts, the phases add up to the stepping time, the cost of an answer follows from the
+    seed spread; a bad option is named before any run."""
+    import spray
+
+    tiny = ["--set", "spray_distance_m=0.2", "--set", "batch_length_m=0.008", "--set", "relax_cycles=200"]
+    out = spray.main(
+        ["--seeds", "2", "--sim-time-s", "0.03", "--json", "--out", str(tmp_path / "s.json"), *tiny]
+    )
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed["particle_steps_per_s"] == pytest.approx(out["particle_steps_per_s"])
+    assert json.loads((tmp_path / "s.json").read_text())["steps"] == out["steps"]
+    second = out["runs"][1]
+    dt = second["sim_time_s"] / second["steps"]
+    assert 0.03 <= second["sim_time_s"] <= 0.03 + 260 * dt  # the cap at a chunk's end: no stop rule
+    phase_s = sum(p["seconds"] for p in second["phases"].values())
+    assert phase_s == pytest.approx(second["step_s"], rel=1e-9)
+    assert second["phases"]["relax"]["steps"] == 200 and second["phases"]["flight"]["steps"] > 0
+    assert out["particle_steps_per_s"] > 0 and 0 < out["host_share"] < 1 and out["neighbour_builds"] > 0
+    sd = float(np.std(out["rebound_pct"], ddof=1))
+    assert out["seed_sd_pp"] == pytest.approx(sd)
+    if sd > 0:
+        from scipy.stats import t
+
+        need = math.ceil((t.ppf(0.975, 1) * sd / 0.5) ** 2)
+        assert out["seeds_for_ci95_0p5"] == need
+        assert out["core_s_for_ci95_0p5"] == pytest.approx(need * out["run_wall_s"])
+    with pytest.raises(SettingError, match="--sim-time-s"):
+        spray.main(["--sim-time-s", "9"])
