@@ -393,11 +393,13 @@ def with_null(name: str, nested: dict) -> str:
     return name if nested["null_model"] == "base" else f"{name}+{nested['null_model']}"
 
 
-def loop_comparison(groups, base_rows, J, signatures, bounds, sigma, null, permutations, alpha) -> dict:
+def loop_comparison(
+    groups, base_rows, J, signatures, bounds, sigma, null, permutations, alpha, sigma_source=None
+) -> dict:
     """The comparison of one step of ``loop.run_loop``: the residual against the base fit's check
-    runs, J converted from the calibration's stacked units to pp and mm, in units of the
-    structure test's sigma (the calibration's 1 pp and 10 mm where it is not measured, said in
-    ``sigma_source``)."""
+    runs, J converted from the calibration's stacked units to pp and mm, in units of ``sigma``
+    (rebound pp, range mm, or one such pair per group: ``noise.class_noise``; the calibration's
+    1 pp and 10 mm where it is not measured, said in ``sigma_source``)."""
     n = len(groups)
     r = np.array(
         [
@@ -405,8 +407,9 @@ def loop_comparison(groups, base_rows, J, signatures, bounds, sigma, null, permu
             for g, b in zip(groups, base_rows)
         ]
     )
-    known = all(np.isfinite(sigma)) and min(sigma) > 0
-    sig = list(sigma) if known else [REBOUND_SCALE_PP, RANGE_SCALE_MM]
+    s = np.asarray(sigma, dtype=float)
+    known = bool(np.all(np.isfinite(s)) and np.min(s) > 0)
+    sig = s if known else [REBOUND_SCALE_PP, RANGE_SCALE_MM]
     Jp = np.asarray(J) * np.repeat([REBOUND_SCALE_PP, RANGE_SCALE_MM], n)[:, None]
     F = [[g[f] for f in FACTORS] for g in groups]
     rep = compare_models(
@@ -420,7 +423,9 @@ def loop_comparison(groups, base_rows, J, signatures, bounds, sigma, null, permu
         permutations=permutations,
         alpha=alpha,
     )
-    rep["sigma_source"] = "the structure test's sigma" if known else "not measured: the calibration's units"
+    rep["sigma_source"] = (
+        (sigma_source or "the structure test's sigma") if known else "not measured: the calibration's units"
+    )
     return rep
 
 

@@ -70,6 +70,7 @@ from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
 from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
+from .noise import class_noise, runs_at_fit
 from .power import loop_power
 from .ranking import _bounds, _one_sided, _per_group, candidate_signatures, rank_candidates, signature_jobs
 from .report import _markdown, _plots
@@ -295,9 +296,28 @@ def run_loop(
             one_sided=one_sided,
             bounds=bounds,
         )
-        nested = loop_comparison(
-            groups, base_rows, J, signatures, bounds, st_sigma, null, permutations, alpha
+        # sigma per group: the seed spread of its aggregate class over every run at the fit (check and
+        # reference seeds, stored now), robust, with the measurement sd in quadrature (noise.py)
+        noise = class_noise(
+            groups,
+            runs_at_fit(groups, base, rep["fitted"], check_seeds + n_sig, arch, store),
+            check_seeds,
+            measurement_sd,
         )
+        good = np.all(np.isfinite(noise["sigma"])) and np.min(noise["sigma"]) > 0
+        nested = loop_comparison(
+            groups,
+            base_rows,
+            J,
+            signatures,
+            bounds,
+            noise["sigma"] if good else st_sigma,
+            null,
+            permutations,
+            alpha,
+            sigma_source="per aggregate class, every run at the fit" if good else None,
+        )
+        nested["noise"] = noise
         nested["step"] = len(selected) + 1
         nested_scores.append(nested)
         for c in ranked:

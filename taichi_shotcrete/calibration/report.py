@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .noise import noise_table
 from .residual import FACTORS, OUTPUTS
 
 
@@ -34,6 +35,8 @@ def _nested_tables(rep: dict) -> list[str]:
             L.append(
                 f"| {name} | {m['loo_score']:.3f} | {m['gain_over_null']:+.3f} | {m['gain_se']:.3f} | {p} |"
             )
+        if ns.get("noise"):
+            L += noise_table(ns["noise"])
     return L
 
 

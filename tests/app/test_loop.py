@@ -818,9 +818,21 @@ def test_loop_verdict_is_the_nested_comparison_and_signature_seeds_are_not_cappe
             assert lo - 1e-9 <= a <= hi + 1e-9
     on_disk = json.loads((tmp_path / "loop" / "report.json").read_text())
     assert on_disk["nested_scores"][0]["models"].keys() == ns["models"].keys()
+    # sigma per group: its aggregate class's seed sd over every run at the fit (check seed 1, reference
+    # seeds 2 and 3: 3 runs a group, 12 a class), the measurement sd in quadrature; the comparison uses it
+    nz = ns["noise"]
+    assert np.array(ns["sigma"]) == pytest.approx(np.array(nz["sigma"]), rel=1e-12)
+    assert ns["sigma_source"].startswith("per aggregate class")
+    for p in nz["per_group"].values():
+        sd = nz["classes"][p["class"]]["seed_sd"]
+        assert p["runs"] == 3 and nz["classes"][p["class"]]["runs"] == 12
+        assert p["sigma"]["rebound_pp"] == pytest.approx(math.hypot(sd["rebound_pp"], 0.08), rel=1e-12)
+        assert p["sigma"]["range_mm"] == pytest.approx(math.hypot(sd["range_mm"], 0.8), rel=1e-12)
+    assert 0.03 < nz["classes"]["15"]["seed_sd"]["rebound_pp"] < 0.3  # fake_run's 0.1 pp
     md = (tmp_path / "loop" / "report.md").read_text()
     assert "Nested comparison, step 1" in md and "Accepted: **bond_on_impact**" in md
     assert f"| offset | {ns['models']['offset']['loo_score']:.3f} |" in md
+    assert "Noise of the comparison per group" in md
     with pytest.raises(SettingError, match="--signature-seeds"):
         run_loop(data, preset("quick"), tmp_path / "x", signature_seeds=0, fn=counted, **kw)
 
