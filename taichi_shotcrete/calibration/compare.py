@@ -171,16 +171,34 @@ class Comparison:
         g = np.asarray(groups)
         return np.concatenate([g, g + self.n])
 
-    def loo(self, name, R, groups=None) -> np.ndarray:
-        """(data sets, held-out groups): the mean absolute error in sigma of each group held out of
-        the fit of model ``name`` on ``groups`` (default all)."""
+    def loo_outputs(self, name, R, groups=None) -> np.ndarray:
+        """(data sets, held-out groups, 2 outputs): the absolute error in sigma of each group's
+        rebound and range held out of the fit of model ``name`` on ``groups`` (default all)."""
         A, lo, hi, _ = self.models[name]
         groups = list(range(self.n)) if groups is None else list(groups)
-        err = np.zeros((R.shape[0], len(groups)))
+        err = np.zeros((R.shape[0], len(groups), 2))
         for i, k in enumerate(groups):
             rest = [g for g in groups if g != k]
             pred, _, _ = _solve(A, lo, hi, R, self._rows(rest), self._rows([k]))
-            err[:, i] = np.abs(R[:, self._rows([k])] - pred).mean(axis=1)
+            err[:, i] = np.abs(R[:, self._rows([k])] - pred)
+        return err
+
+    def loo(self, name, R, groups=None) -> np.ndarray:
+        """(data sets, held-out groups): the mean absolute error in sigma of each group held out of
+        the fit of model ``name`` on ``groups`` (default all)."""
+        return self.loo_outputs(name, R, groups).mean(axis=2)
+
+    def nested_outputs(self, R, choice) -> np.ndarray:
+        """(data sets, groups, 2): the selection's absolute errors per output, each fold's model
+        ``choice`` (``nested``'s, index into ``family``) refitted without the held-out group."""
+        err = np.zeros((R.shape[0], self.n, 2))
+        for k in range(self.n):
+            rest = [g for g in range(self.n) if g != k]
+            for c in np.unique(choice[:, k]):
+                rows = np.flatnonzero(choice[:, k] == c)
+                A, lo, hi, _ = self.models[self.family[c]]
+                pred = _solve(A, lo, hi, R[rows], self._rows(rest), self._rows([k]))[0]
+                err[rows, k] = np.abs(R[rows][:, self._rows([k])] - pred)
         return err
 
     def fit(self, name, R) -> np.ndarray:
@@ -320,16 +338,20 @@ def compare_models(
     ev = cmp.evaluate(R, permutations, seed, alpha, blocks, every_p=True, scheme=scheme)
     n = cmp.n
     null_err = ev["err_null"][0]
+    null_out = cmp.loo_outputs(cmp.null, R)[0]
     models = {}
     for name in cmp.models:
-        e = cmp.loo(name, R)[0]
+        eo = cmp.loo_outputs(name, R)[0]
+        e = eo.mean(axis=1)
         d = null_err - e
         models[name] = {
             "loo_score": float(e.mean()),
             "gain_over_null": float(d.mean()),
             "gain_se": float(d.std(ddof=1) / np.sqrt(n)),
             "per_group": e.tolist(),
+            "gain_by_output": _by_output(null_out - eo),
         }
+    sel_out = cmp.nested_outputs(R, ev["fold_choice"])[0]
     ch = int(ev["choice"][0])
     chosen = cmp.family[ch]
     effect = cmp.models[chosen][3]
@@ -355,6 +377,7 @@ def compare_models(
             "null_score": float(null_err.mean()),
             "gain": float(ev["nested_gain"][0]),
             "gain_se": float(ev["nested_gain_se"][0]),
+            "gain_by_output": _by_output(null_out - sel_out),
             "fold_choices": folds,
             "choice_stability": folds.count(effect or "none") / n,
             "best_generic_score": float(ev["generic_score"][0]),
@@ -369,6 +392,15 @@ def compare_models(
         "choice_amplitudes": amps,
         "accepted": accepted,
         "alpha": alpha,
+    }
+
+
+def _by_output(d) -> dict:
+    """Paired gains (groups, 2 outputs) in sigma -> {output: {gain: mean, gain_se: sd / sqrt(n)}}."""
+    n = d.shape[0]
+    return {
+        k: {"gain": float(d[:, i].mean()), "gain_se": float(d[:, i].std(ddof=1) / np.sqrt(n))}
+        for i, k in enumerate(("rebound_pp", "range_mm"))
     }
 
 

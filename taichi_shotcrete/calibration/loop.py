@@ -46,9 +46,9 @@
    with the base parameters and the candidate's settings (their plausible ranges as
    bounds; the design takes over the last calibration's design points and fit with the
    effect off, whose runs are stored, and adds ``refit_points`` new Sobol points), report
-   the error before and after (in sample and LOO, both outputs), whether
-   the gain exceeds the seed spread, and the fitted effect parameters with jackknife
-   uncertainty.  Repeat while a candidate still helps (``max_effects``).
+   the error before and after (in sample and LOO, both outputs), whether each added
+   effect's out-of-sample gain exceeds its standard error (:mod:`.gain`), and the fitted
+   effect parameters with jackknife uncertainty.  Repeat while a candidate still helps (``max_effects``).
 
 Verdict: ``"explained"`` when the final residual has no structure left (F test and
 chi-square not significant) — including when the base model had none to begin with —
@@ -70,12 +70,19 @@ from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
 from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
+from .gain import BASIS, gain_exceeds, out_of_sample_gain, seed_spread
 from .noise import class_noise, runs_at_fit
 from .power import loop_power
-from .ranking import _bounds, _one_sided, _per_group, candidate_signatures, rank_candidates, signature_jobs
+from .ranking import (
+    _bounds,
+    _one_sided,
+    candidate_signatures,
+    rank_candidates,
+    signature_entries,
+    signature_jobs,
+)
 from .report import _markdown, _plots
 from .residual import (
-    BORROWED_SOURCE,
     MEASUREMENT_SD,
     OUTPUTS,
     _errors,
@@ -327,19 +334,7 @@ def run_loop(
             c["amplitude_bounds"] = {k: list(v) for k, v in bounds[c["name"]].items()}
         for c in ranked:
             c["step"] = len(selected) + 1
-            c["signature"] = {}
-            for s, per_end in sig_ends[c["name"]].items():
-                ends = [{"value": float(v), "per_group": _per_group(groups, a)} for v, a in per_end.items()]
-                c["signature"][s] = ends[
-                    0
-                ] | {  # the end farthest from off first (the keys before the ends were run)
-                    "ends": ends,
-                    "ranked_on": (
-                        "with - without at the value"
-                        if len(ends) == 1
-                        else f"the change from {min(per_end):g} to {max(per_end):g} (both ends)"
-                    ),
-                }
+            c["signature"] = signature_entries(groups, sig_ends[c["name"]])
         all_candidates += ranked
         if power_trials > 0 and not selected:
             power = loop_power(
@@ -437,21 +432,8 @@ def run_loop(
         verdict = "explained"
     b_err, f_err = history[0]["error"], final["error"]
 
-    def mean_ci(key):  # None with one check seed: no spread measured, so no gain can be said to exceed it
-        h = [r[key] for r in rep["groups"] if np.isfinite(r[key])]
-        return float(np.mean(h)) if h else None
-
-    spread = {"rebound_pp": mean_ci("rebound_pct_ci95"), "range_mm": mean_ci("spray_range_mm_ci95")}
-    spread_source = "check runs"
-    if None in spread.values() and borrowed[0] is not None:
-        # one check seed: the half-width from the pooled replicates at the latest fit that had them (Student t
-        # with
-        # the pooled degrees of freedom, groups x (check + signature seeds - 1))
-        from scipy import stats
-
-        t = float(stats.t.ppf(0.975, len(groups) * (check_seeds + n_sig - 1)))
-        spread = {"rebound_pp": t * borrowed[0][0], "range_mm": t * borrowed[0][1]}
-        spread_source = BORROWED_SOURCE + ("" if borrowed[1] == len(selected) else f" of step {borrowed[1]}")
+    spread, spread_source = seed_spread(rep, borrowed, len(groups), check_seeds + n_sig - 1, len(selected))
+    gains = out_of_sample_gain(selected, nested_scores)
     report = {
         "base_error": b_err,
         "final_error": f_err,
@@ -461,12 +443,13 @@ def run_loop(
         "recalibrated": bool(recalibrate or forced),
         "forced": forced,
         "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
-        "gain_exceeds_seed_spread": {
-            k: None if spread[k] is None else bool(b_err["in_sample"][k] - f_err["in_sample"][k] > spread[k])
-            for k in spread
-        },
+        # out of sample, paired over the groups, against its standard error (gain.py; was in-sample MAE
+        # against one group's half-width)
+        "gain_exceeds_seed_spread": gain_exceeds(gains),
+        "gain_exceeds_seed_spread_basis": BASIS,
+        "out_of_sample_gain": gains,
         "seed_spread_ci95": spread,
-        "seed_spread_source": spread_source if spread["rebound_pp"] is not None else None,
+        "seed_spread_source": spread_source,
         "history": history,
         "groups": [dict(g) for g in groups],
         "base_residuals": {

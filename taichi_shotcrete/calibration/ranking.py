@@ -291,6 +291,24 @@ def _per_group(groups: list[dict], a: np.ndarray) -> dict:
     return {str(g["group"]): {"rebound_pp": float(x[0]), "range_mm": float(x[1])} for g, x in zip(groups, a)}
 
 
+def signature_entries(groups: list[dict], per_setting: dict) -> dict:
+    """A candidate's signatures for ``report.json``: setting -> the end farthest from off (its
+    value and per-group values; the keys from before both ends were run), ``ends`` (every end
+    run) and ``ranked_on``.  ``per_setting``: setting -> {value: (groups, 2) with - without}."""
+    out = {}
+    for s, per_end in per_setting.items():
+        ends = [{"value": float(v), "per_group": _per_group(groups, a)} for v, a in per_end.items()]
+        out[s] = ends[0] | {
+            "ends": ends,
+            "ranked_on": (
+                "with - without at the value"
+                if len(ends) == 1
+                else f"the change from {min(per_end):g} to {max(per_end):g} (both ends)"
+            ),
+        }
+    return out
+
+
 def _one_sided(ends: dict) -> dict:
     """name -> the settings run at one end only (``candidate_signatures``' ends)."""
     return {name: {s for s, e in per.items() if len(e) == 1} for name, per in ends.items()}

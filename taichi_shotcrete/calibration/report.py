@@ -64,15 +64,13 @@ def _markdown(rep: dict) -> str:
         (
             f"Seed spread (mean 95 % CI half-width of a group's mean, from the "
             f"{rep.get('seed_spread_source') or 'check runs'}): rebound {sp['rebound_pp']:.2f} pp, "
-            f"range {sp['range_mm']:.1f} mm; in-sample gain beyond it: rebound "
-            f"{_yes_no(rep['gain_exceeds_seed_spread']['rebound_pp'])}, range "
-            f"{_yes_no(rep['gain_exceeds_seed_spread']['range_mm'])}"
+            f"range {sp['range_mm']:.1f} mm."
             if sp["rebound_pp"] is not None and sp["range_mm"] is not None
-            else "Seed spread of a group's check mean: not measured (one check seed), so no gain can be "
-            "said to "
-            "exceed it; the structure test below borrows it from the signature's runs at the fit when they "
-            "were run first (default), else is the F test alone"
-        ),
+            else "Seed spread of a group's check mean: not measured (one check seed); the structure test "
+            "below borrows it from the signature's runs at the fit when they were run first (default), else "
+            "is the F test alone."
+        )
+        + _gain_line(rep),
         "",
         "Scores in units of "
         + (rep["candidates"][0].get("score_units", "calibration (1 pp, 10 mm)") if rep["candidates"] else "-")
@@ -125,6 +123,28 @@ def _markdown(rep: dict) -> str:
             "",
         ]
     return "\n".join(L)
+
+
+def _gain_line(rep: dict) -> str:
+    """The added effects' out-of-sample gains against their standard errors (``gain.py``)."""
+    g = rep.get("out_of_sample_gain")
+    if g is None:
+        return ""
+    ex = rep["gain_exceeds_seed_spread"]
+    if not g:
+        return " No effect added: no gain (gain beyond its standard error: rebound no, range no)."
+    parts = [
+        f"{e['effect']} (step {e['step']}, {e['basis']}): rebound {e['rebound_pp']['gain']:+.3f} +- "
+        f"{e['rebound_pp']['gain_se']:.3f}, range {e['range_mm']['gain']:+.3f} +- "
+        f"{e['range_mm']['gain_se']:.3f}"
+        for e in g
+    ]
+    return (
+        " Out-of-sample gain over the null model in sigma, paired over the groups: "
+        + "; ".join(parts)
+        + f"; beyond its standard error: rebound {_yes_no(ex['rebound_pp'])}, "
+        f"range {_yes_no(ex['range_mm'])}."
+    )
 
 
 def _yes_no(v) -> str:

@@ -383,3 +383,24 @@ def test_finding_1_mended_an_offset_shaped_cause_is_named_not_credited():
     )
     assert rep["accepted"] is None and rep["as_good_as_the_null_alone"] == ["flat"]
     assert "as well as the offset: flat" in rep["summary"]
+
+
+def test_the_gain_per_output_averages_to_the_gain():
+    """``gain_by_output`` (the rebound's and the range's paired gains over the null, in sigma)
+    averages to the gain of both outputs, for every model and for the nested selection, whose
+    per-output errors (``nested_outputs``) are the selection's errors split by output."""
+    from taichi_shotcrete.calibration.compare import Comparison, compare_models
+
+    F = [[g[f] for f in ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")] for g in DESIGN]
+    sigs = _field_like_signatures()
+    rng = np.random.default_rng(5)
+    r = np.tile([5.0, 40.0], (N, 1)) + 0.8 * sigs["size"]["s"] + rng.normal(size=(N, 2)) * [1.0, 10.0]
+    rep = compare_models(r, SIGMA, F, signatures=sigs, permutations=49)
+    for m in list(rep["models"].values()) + [rep["nested"]]:
+        by = m["gain_by_output"]
+        gain = m["gain_over_null"] if "gain_over_null" in m else m["gain"]
+        assert (by["rebound_pp"]["gain"] + by["range_mm"]["gain"]) / 2 == pytest.approx(gain, abs=1e-12)
+    cmp = Comparison(F, SIGMA, signatures=sigs)
+    R = cmp.units(np.stack([r, r[::-1]]))
+    err, choice = cmp.nested(R)
+    assert cmp.nested_outputs(R, choice).mean(axis=2) == pytest.approx(err, abs=1e-12)

@@ -262,8 +262,13 @@ def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
     assert c["forced"] and c["selected"] and not c["helps"]
     assert rep["history"][1]["added"] == "rolling_resistance" and "rolling_friction" in rep["final_fitted"]
     assert "as asked with --add" in (tmp_path / "loop" / "report.md").read_text()
+    # its gain is that of its fixed model over the offset out of sample: none here
+    (g,) = rep["out_of_sample_gain"]
+    assert g["effect"] == "rolling_resistance" and g["basis"] == "fixed model rolling_resistance+offset"
+    assert rep["gain_exceeds_seed_spread"] == {"rebound_pp": False, "range_mm": False}
     plain = loop(tmp_path, data)  # the same runs without --add: nothing added
     assert plain["selected_effects"] == [] and plain["forced"] == []
+    assert plain["out_of_sample_gain"] == [] and not any(plain["gain_exceeds_seed_spread"].values())
 
     # bad names are refused before any run, naming the option and the choices
     def no_run(*a, **k):
@@ -546,7 +551,11 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     )
     assert math.isnan(rep0["history"][0]["structure"]["rebound_pp"]["chi2_p"])
     assert rep0["seed_spread_ci95"]["rebound_pp"] is None and rep0["seed_spread_source"] is None
-    assert all(v is None for v in rep0["gain_exceeds_seed_spread"].values())
+    # the gain is the comparison's, out of sample: known with one check seed too (it was None)
+    assert rep0["gain_exceeds_seed_spread"] == {
+        k: rep0["out_of_sample_gain"][0][k]["gain"] > rep0["out_of_sample_gain"][0][k]["gain_se"]
+        for k in ("rebound_pp", "range_mm")
+    }
 
 
 def test_signature_values_run_both_ends_when_off_is_inside_the_range():
@@ -845,3 +854,26 @@ def test_cli_refuses_signature_seeds_0_before_any_run(tmp_path, capsys):
     assert main(["loop", "--quick", "--signature-seeds", "0", "--out", str(tmp_path / "x")]) == 2
     assert "--signature-seeds" in capsys.readouterr().err
     assert not (tmp_path / "x" / "runs").exists()
+
+
+def test_gain_exceeds_seed_spread_is_the_out_of_sample_gain_against_its_standard_error(tmp_path):
+    """A weak bond on impact (bond zone fraction 0.9: +0.4-0.9 pp) is accepted by the nested
+    comparison, whose selection gains 1.9 +- 0.7 sigma in the rebound out of sample.  The old rule
+    (in-sample MAE difference, 0.09 pp, against one group's 95 % half-width, 0.29 pp) said the
+    rebound's gain did not exceed the seed spread; the key now says whether each output's nested
+    gain exceeds its paired standard error (``report.json`` out_of_sample_gain)."""
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.calibration.gain import BASIS
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.9}, noise=0.05)
+    rep = loop(tmp_path, data, candidates={k: CANDIDATES[k] for k in ("bond_on_impact", "air_jet")})
+    assert rep["selected_effects"] == ["bond_on_impact"]
+    b, f, sp = rep["base_error"]["in_sample"], rep["final_error"]["in_sample"], rep["seed_spread_ci95"]
+    assert not b["rebound_pp"] - f["rebound_pp"] > sp["rebound_pp"]  # the old rule: no
+    (g,) = rep["out_of_sample_gain"]
+    by = rep["nested_scores"][0]["nested"]["gain_by_output"]
+    assert g["basis"] == "nested selection" and g["rebound_pp"] == by["rebound_pp"]
+    assert g["rebound_pp"]["gain"] > 2 * g["rebound_pp"]["gain_se"] > 0
+    assert rep["gain_exceeds_seed_spread"]["rebound_pp"] is True
+    assert rep["gain_exceeds_seed_spread_basis"] == BASIS
+    assert "Out-of-sample gain over the null model" in (tmp_path / "loop" / "report.md").read_text()
