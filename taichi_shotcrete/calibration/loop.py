@@ -71,7 +71,7 @@ from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
 from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
 from .gain import BASIS, gain_exceeds, out_of_sample_gain, seed_spread
-from .noise import class_noise, runs_at_fit
+from .noise import fit_noise
 from .power import loop_power
 from .ranking import (
     _bounds,
@@ -93,6 +93,7 @@ from .residual import (
 from .surrogate import DEFAULT_PARAMS, Param
 
 VERDICT_METHODS = ("nested", "ranking")
+REFERENCE_SEEDS_MIN = 2  # the default's floor of signature (and reference) seeds
 
 
 def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
@@ -166,6 +167,10 @@ def run_loop(
     reported, and ``report.json`` lists them under ``forced``); after them the loop goes on as
     usual while ``max_effects`` allows.
 
+    ``signature_seeds``: seeds of each signature's runs and of their reference runs at the fit
+    (after the check seeds); default the check seeds, at least 2 (one would be a single reference
+    run per group shared by every signature; asked for, it runs with a warning).
+
     ``power_trials``: with N > 0, after the first ranking, how strong each candidate's effect
     must be for the loop to find it, from N synthetic residuals per case built on the measured
     signatures and seed spread (:mod:`.power`; no new runs): ``out_dir``/power.md, power.csv,
@@ -187,7 +192,14 @@ def run_loop(
         raise SettingError("verdict_method", verdict_method, " or ".join(VERDICT_METHODS))
     # not capped by the check seeds: the signature's seeds follow them (check_seeds + 1, ...), so no run
     # is both in a signature and in the residual, and more reference seeds are what finding 9 asks for
-    n_sig = check_seeds if signature_seeds is None else int(signature_seeds)
+    # at least 2 by default: with one, every signature subtracts the same single reference run per
+    # group (the audit's finding 9: its noise in every candidate's column, correlated 0.5 between any two)
+    n_sig = max(REFERENCE_SEEDS_MIN, check_seeds) if signature_seeds is None else int(signature_seeds)
+    if n_sig < REFERENCE_SEEDS_MIN:
+        log(
+            f"loop: warning: --signature-seeds {n_sig}: one reference run per group, shared by every "
+            f"signature (its noise in every candidate's column); {REFERENCE_SEEDS_MIN} or more avoid it"
+        )
     candidates = dict(CANDIDATES if candidates is None else candidates)
     forced = check_added(add or [], candidates, recalibrate)
     max_effects = max(max_effects, len(forced))
@@ -303,27 +315,11 @@ def run_loop(
             one_sided=one_sided,
             bounds=bounds,
         )
-        # sigma per group: the seed spread of its aggregate class over every run at the fit (check and
-        # reference seeds, stored now), robust, with the measurement sd in quadrature (noise.py)
-        noise = class_noise(
-            groups,
-            runs_at_fit(groups, base, rep["fitted"], check_seeds + n_sig, arch, store),
-            check_seeds,
-            measurement_sd,
-        )
-        good = np.all(np.isfinite(noise["sigma"])) and np.min(noise["sigma"]) > 0
-        nested = loop_comparison(
-            groups,
-            base_rows,
-            J,
-            signatures,
-            bounds,
-            noise["sigma"] if good else st_sigma,
-            null,
-            permutations,
-            alpha,
-            sigma_source="per aggregate class, every run at the fit" if good else None,
-        )
+        # sigma per group: its aggregate class's seed sd over every run at the fit, robust, + measurement sd
+        noise = fit_noise(groups, base, rep["fitted"], check_seeds, n_sig, measurement_sd, arch, store)
+        sig = noise["sigma"] if noise["usable"] else st_sigma
+        args = (groups, base_rows, J, signatures, bounds, sig, null, permutations, alpha)
+        nested = loop_comparison(*args, sigma_source=noise["source"] if noise["usable"] else None)
         nested["noise"] = noise
         nested["step"] = len(selected) + 1
         nested_scores.append(nested)
@@ -479,6 +475,7 @@ def run_loop(
             "alpha": alpha,
             "measurement_sd": list(measurement_sd),
             "signature_seeds": n_sig,
+            "reference_runs_per_group": n_sig,
             "verdict_method": verdict_method,
             "null": null,
             "permutations": permutations,

@@ -135,6 +135,17 @@ def runs_at_fit(groups: list[dict], base, fitted: dict, seeds: int, arch: str, s
     return out
 
 
+def fit_noise(groups, base, fitted, check_seeds, n_sig, measurement_sd, arch, store) -> dict:
+    """``class_noise`` of the stored runs at ``fitted`` (check seeds 1..C and reference seeds
+    C+1..C+``n_sig``), with ``usable`` (every sigma finite and > 0) and ``source``."""
+    runs = runs_at_fit(groups, base, fitted, check_seeds + n_sig, arch, store)
+    noise = class_noise(groups, runs, check_seeds, measurement_sd)
+    s = np.asarray(noise["sigma"], dtype=float)
+    noise["usable"] = bool(np.all(np.isfinite(s)) and np.min(s) > 0)
+    noise["source"] = "per aggregate class, every run at the fit"
+    return noise
+
+
 def noise_table(noise: dict) -> list[str]:
     """report.md lines: sigma per group, its class and runs."""
     L = [
@@ -162,4 +173,4 @@ def noise_table(noise: dict) -> list[str]:
     return L
 
 
-__all__ = ["class_noise", "noise_table", "robust_sd", "runs_at_fit"]
+__all__ = ["class_noise", "fit_noise", "noise_table", "robust_sd", "runs_at_fit"]

@@ -236,7 +236,16 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="seeds of each candidate's signature runs and their pairs without it, after the check "
-        "runs' seeds (default as many as check seeds; quick 1)",
+        "runs' seeds (default as many as check seeds, at least 2; quick 2; 1 runs with a warning: one "
+        "reference run per group shared by every signature)",
+    )
+    lp.add_argument(
+        "--verdict",
+        default="nested",
+        metavar="nested|ranking",
+        help="what adds an effect: nested (default: nested leave-one-group-out against a generic "
+        "discrepancy, family-wise test) or ranking (the old rule: penalised LOO gain > 0 and "
+        "permutation p < 0.05); both are computed and reported",
     )
     lp.add_argument(
         "--max-effects", type=int, default=None, help="effects to add at most (default 2; quick 1)"

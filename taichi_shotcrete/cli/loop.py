@@ -56,9 +56,15 @@ def cmd_loop(args) -> int:
     import os
 
     from ..batch.field import read_groups
-    from ..calibration.loop import run_loop
+    from ..calibration.loop import REFERENCE_SEEDS_MIN, VERDICT_METHODS, run_loop
     from ..errors import SettingError
 
+    if args.verdict not in VERDICT_METHODS:
+        raise SettingError(
+            "--verdict",
+            args.verdict,
+            "nested (the nested out-of-sample comparison, default) or ranking (the old rule)",
+        )
     groups = read_groups(args.data)
     params = fit_params(args)
     try:
@@ -91,9 +97,11 @@ def cmd_loop(args) -> int:
         log=log,
         store=args.store,
         measurement_sd=msd,
+        # quick: 2 (was 1: one reference run per group, shared by every signature)
         signature_seeds=args.signature_seeds
         if args.signature_seeds is not None
-        else (1 if args.quick else None),
+        else (REFERENCE_SEEDS_MIN if args.quick else None),
+        verdict_method=args.verdict,
         recalibrate=not args.rank_only,
         prefetch=not args.no_prefetch,
         add=forced,

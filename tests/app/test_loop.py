@@ -877,3 +877,87 @@ def test_gain_exceeds_seed_spread_is_the_out_of_sample_gain_against_its_standard
     assert rep["gain_exceeds_seed_spread"]["rebound_pp"] is True
     assert rep["gain_exceeds_seed_spread_basis"] == BASIS
     assert "Out-of-sample gain over the null model" in (tmp_path / "loop" / "report.md").read_text()
+
+
+def test_signatures_have_two_reference_seeds_by_default(tmp_path):
+    """With one check seed and no --signature-seeds, every signature was paired with one reference
+    run per group at the fit, the same for every candidate (the audit's finding 9); now the
+    signature and reference runs take seeds 2 and 3 by default; 1 asked for explicitly still runs,
+    with a warning in the log, and the report names the reference runs per group."""
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+
+    tags = []
+
+    def counted(cfg, seed, arch):
+        tags.append(seed)
+        return fake_run(cfg, seed, arch)
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
+    kw = dict(
+        points=10,
+        seeds=1,
+        check_seeds=1,
+        workers=0,
+        store=tmp_path / "runs",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+        recalibrate=False,
+        fn=counted,
+    )
+    logs = []
+    rep = run_loop(data, preset("quick"), tmp_path / "loop", log=logs.append, **kw)
+    assert rep["settings"]["signature_seeds"] == 2 == rep["settings"]["reference_runs_per_group"]
+    assert set(tags) == {1, 2, 3}
+    assert all(p["runs"] == 3 for p in rep["nested_scores"][0]["noise"]["per_group"].values())
+    assert not any("one reference run per group" in m for m in logs)
+    logs1 = []
+    one = run_loop(data, preset("quick"), tmp_path / "one", log=logs1.append, signature_seeds=1, **kw)
+    assert one["settings"]["reference_runs_per_group"] == 1
+    assert any("warning: --signature-seeds 1: one reference run per group" in m for m in logs1)
+
+
+def test_cli_quick_loop_runs_two_signature_seeds(tmp_path, monkeypatch):
+    """``shotcrete loop --quick`` asks for 2 signature seeds (it asked for 1: one shared reference run
+    per group); an explicit --signature-seeds is passed as given."""
+    import taichi_shotcrete.calibration.loop as loop_mod
+    from taichi_shotcrete.cli import main
+
+    got = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_loop(*a, **k):
+        got.append(k)
+        raise Stop
+
+    monkeypatch.setattr(loop_mod, "run_loop", fake_loop)
+    for extra, want in (([], 2), (["--signature-seeds", "3"], 3)):
+        with pytest.raises(Stop):
+            main(["loop", "--quick", "--out", str(tmp_path / "x"), *extra])
+        assert got[-1]["signature_seeds"] == want
+
+
+def test_cli_verdict_option(tmp_path, monkeypatch, capsys):
+    """``shotcrete loop --verdict ranking`` keeps the old rule reachable (run_loop's verdict_method;
+    default nested); another value is refused naming the option, before any run."""
+    import taichi_shotcrete.calibration.loop as loop_mod
+    from taichi_shotcrete.cli import main
+
+    got = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_loop(*a, **k):
+        got.append(k)
+        raise Stop
+
+    monkeypatch.setattr(loop_mod, "run_loop", fake_loop)
+    for extra, want in (([], "nested"), (["--verdict", "ranking"], "ranking")):
+        with pytest.raises(Stop):
+            main(["loop", "--quick", "--out", str(tmp_path / "x"), *extra])
+        assert got[-1]["verdict_method"] == want
+    assert main(["loop", "--quick", "--verdict", "best", "--out", str(tmp_path / "y")]) == 2
+    assert "--verdict" in capsys.readouterr().err and len(got) == 2
