@@ -46,9 +46,9 @@
    with the base parameters and the candidate's settings (their plausible ranges as
    bounds; the design takes over the last calibration's design points and fit with the
    effect off, whose runs are stored, and adds ``refit_points`` new Sobol points), report
-   the error before and after (in sample and LOO, both outputs), whether
-   the gain exceeds the seed spread, and the fitted effect parameters with jackknife
-   uncertainty.  Repeat while a candidate still helps (``max_effects``).
+   the error before and after (in sample and LOO, both outputs), whether each added
+   effect's out-of-sample gain exceeds its standard error (:mod:`.gain`), and the fitted
+   effect parameters with jackknife uncertainty.  Repeat while a candidate still helps (``max_effects``).
 
 Verdict: ``"explained"`` when the final residual has no structure left (F test and
 chi-square not significant) — including when the base model had none to begin with —
@@ -70,11 +70,19 @@ from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
 from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
+from .gain import BASIS, gain_exceeds, out_of_sample_gain, seed_spread
+from .noise import fit_noise
 from .power import loop_power
-from .ranking import _bounds, _one_sided, _per_group, candidate_signatures, rank_candidates, signature_jobs
+from .ranking import (
+    _bounds,
+    _one_sided,
+    candidate_signatures,
+    rank_candidates,
+    signature_entries,
+    signature_jobs,
+)
 from .report import _markdown, _plots
 from .residual import (
-    BORROWED_SOURCE,
     MEASUREMENT_SD,
     OUTPUTS,
     _errors,
@@ -85,6 +93,7 @@ from .residual import (
 from .surrogate import DEFAULT_PARAMS, Param
 
 VERDICT_METHODS = ("nested", "ranking")
+REFERENCE_SEEDS_MIN = 2  # the default's floor of signature (and reference) seeds
 
 
 def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
@@ -158,6 +167,10 @@ def run_loop(
     reported, and ``report.json`` lists them under ``forced``); after them the loop goes on as
     usual while ``max_effects`` allows.
 
+    ``signature_seeds``: seeds of each signature's runs and of their reference runs at the fit
+    (after the check seeds); default the check seeds, at least 2 (one would be a single reference
+    run per group shared by every signature; asked for, it runs with a warning).
+
     ``power_trials``: with N > 0, after the first ranking, how strong each candidate's effect
     must be for the loop to find it, from N synthetic residuals per case built on the measured
     signatures and seed spread (:mod:`.power`; no new runs): ``out_dir``/power.md, power.csv,
@@ -179,7 +192,14 @@ def run_loop(
         raise SettingError("verdict_method", verdict_method, " or ".join(VERDICT_METHODS))
     # not capped by the check seeds: the signature's seeds follow them (check_seeds + 1, ...), so no run
     # is both in a signature and in the residual, and more reference seeds are what finding 9 asks for
-    n_sig = check_seeds if signature_seeds is None else int(signature_seeds)
+    # at least 2 by default: with one, every signature subtracts the same single reference run per
+    # group (the audit's finding 9: its noise in every candidate's column, correlated 0.5 between any two)
+    n_sig = max(REFERENCE_SEEDS_MIN, check_seeds) if signature_seeds is None else int(signature_seeds)
+    if n_sig < REFERENCE_SEEDS_MIN:
+        log(
+            f"loop: warning: --signature-seeds {n_sig}: one reference run per group, shared by every "
+            f"signature (its noise in every candidate's column); {REFERENCE_SEEDS_MIN} or more avoid it"
+        )
     candidates = dict(CANDIDATES if candidates is None else candidates)
     forced = check_added(add or [], candidates, recalibrate)
     max_effects = max(max_effects, len(forced))
@@ -295,9 +315,12 @@ def run_loop(
             one_sided=one_sided,
             bounds=bounds,
         )
-        nested = loop_comparison(
-            groups, base_rows, J, signatures, bounds, st_sigma, null, permutations, alpha
-        )
+        # sigma per group: its aggregate class's seed sd over every run at the fit, robust, + measurement sd
+        noise = fit_noise(groups, base, rep["fitted"], check_seeds, n_sig, measurement_sd, arch, store)
+        sig = noise["sigma"] if noise["usable"] else st_sigma
+        args = (groups, base_rows, J, signatures, bounds, sig, null, permutations, alpha)
+        nested = loop_comparison(*args, sigma_source=noise["source"] if noise["usable"] else None)
+        nested["noise"] = noise
         nested["step"] = len(selected) + 1
         nested_scores.append(nested)
         for c in ranked:
@@ -307,19 +330,7 @@ def run_loop(
             c["amplitude_bounds"] = {k: list(v) for k, v in bounds[c["name"]].items()}
         for c in ranked:
             c["step"] = len(selected) + 1
-            c["signature"] = {}
-            for s, per_end in sig_ends[c["name"]].items():
-                ends = [{"value": float(v), "per_group": _per_group(groups, a)} for v, a in per_end.items()]
-                c["signature"][s] = ends[
-                    0
-                ] | {  # the end farthest from off first (the keys before the ends were run)
-                    "ends": ends,
-                    "ranked_on": (
-                        "with - without at the value"
-                        if len(ends) == 1
-                        else f"the change from {min(per_end):g} to {max(per_end):g} (both ends)"
-                    ),
-                }
+            c["signature"] = signature_entries(groups, sig_ends[c["name"]])
         all_candidates += ranked
         if power_trials > 0 and not selected:
             power = loop_power(
@@ -417,21 +428,8 @@ def run_loop(
         verdict = "explained"
     b_err, f_err = history[0]["error"], final["error"]
 
-    def mean_ci(key):  # None with one check seed: no spread measured, so no gain can be said to exceed it
-        h = [r[key] for r in rep["groups"] if np.isfinite(r[key])]
-        return float(np.mean(h)) if h else None
-
-    spread = {"rebound_pp": mean_ci("rebound_pct_ci95"), "range_mm": mean_ci("spray_range_mm_ci95")}
-    spread_source = "check runs"
-    if None in spread.values() and borrowed[0] is not None:
-        # one check seed: the half-width from the pooled replicates at the latest fit that had them (Student t
-        # with
-        # the pooled degrees of freedom, groups x (check + signature seeds - 1))
-        from scipy import stats
-
-        t = float(stats.t.ppf(0.975, len(groups) * (check_seeds + n_sig - 1)))
-        spread = {"rebound_pp": t * borrowed[0][0], "range_mm": t * borrowed[0][1]}
-        spread_source = BORROWED_SOURCE + ("" if borrowed[1] == len(selected) else f" of step {borrowed[1]}")
+    spread, spread_source = seed_spread(rep, borrowed, len(groups), check_seeds + n_sig - 1, len(selected))
+    gains = out_of_sample_gain(selected, nested_scores)
     report = {
         "base_error": b_err,
         "final_error": f_err,
@@ -441,12 +439,13 @@ def run_loop(
         "recalibrated": bool(recalibrate or forced),
         "forced": forced,
         "candidates": [{k: v for k, v in c.items()} for c in all_candidates],
-        "gain_exceeds_seed_spread": {
-            k: None if spread[k] is None else bool(b_err["in_sample"][k] - f_err["in_sample"][k] > spread[k])
-            for k in spread
-        },
+        # out of sample, paired over the groups, against its standard error (gain.py; was in-sample MAE
+        # against one group's half-width)
+        "gain_exceeds_seed_spread": gain_exceeds(gains),
+        "gain_exceeds_seed_spread_basis": BASIS,
+        "out_of_sample_gain": gains,
         "seed_spread_ci95": spread,
-        "seed_spread_source": spread_source if spread["rebound_pp"] is not None else None,
+        "seed_spread_source": spread_source,
         "history": history,
         "groups": [dict(g) for g in groups],
         "base_residuals": {
@@ -476,6 +475,7 @@ def run_loop(
             "alpha": alpha,
             "measurement_sd": list(measurement_sd),
             "signature_seeds": n_sig,
+            "reference_runs_per_group": n_sig,
             "verdict_method": verdict_method,
             "null": null,
             "permutations": permutations,

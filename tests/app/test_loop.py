@@ -262,8 +262,13 @@ def test_add_forces_an_effect_the_ranking_rejects(tmp_path):
     assert c["forced"] and c["selected"] and not c["helps"]
     assert rep["history"][1]["added"] == "rolling_resistance" and "rolling_friction" in rep["final_fitted"]
     assert "as asked with --add" in (tmp_path / "loop" / "report.md").read_text()
+    # its gain is that of its fixed model over the offset out of sample: none here
+    (g,) = rep["out_of_sample_gain"]
+    assert g["effect"] == "rolling_resistance" and g["basis"] == "fixed model rolling_resistance+offset"
+    assert rep["gain_exceeds_seed_spread"] == {"rebound_pp": False, "range_mm": False}
     plain = loop(tmp_path, data)  # the same runs without --add: nothing added
     assert plain["selected_effects"] == [] and plain["forced"] == []
+    assert plain["out_of_sample_gain"] == [] and not any(plain["gain_exceeds_seed_spread"].values())
 
     # bad names are refused before any run, naming the option and the choices
     def no_run(*a, **k):
@@ -546,7 +551,11 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
     )
     assert math.isnan(rep0["history"][0]["structure"]["rebound_pp"]["chi2_p"])
     assert rep0["seed_spread_ci95"]["rebound_pp"] is None and rep0["seed_spread_source"] is None
-    assert all(v is None for v in rep0["gain_exceeds_seed_spread"].values())
+    # the gain is the comparison's, out of sample: known with one check seed too (it was None)
+    assert rep0["gain_exceeds_seed_spread"] == {
+        k: rep0["out_of_sample_gain"][0][k]["gain"] > rep0["out_of_sample_gain"][0][k]["gain_se"]
+        for k in ("rebound_pp", "range_mm")
+    }
 
 
 def test_signature_values_run_both_ends_when_off_is_inside_the_range():
@@ -818,9 +827,21 @@ def test_loop_verdict_is_the_nested_comparison_and_signature_seeds_are_not_cappe
             assert lo - 1e-9 <= a <= hi + 1e-9
     on_disk = json.loads((tmp_path / "loop" / "report.json").read_text())
     assert on_disk["nested_scores"][0]["models"].keys() == ns["models"].keys()
+    # sigma per group: its aggregate class's seed sd over every run at the fit (check seed 1, reference
+    # seeds 2 and 3: 3 runs a group, 12 a class), the measurement sd in quadrature; the comparison uses it
+    nz = ns["noise"]
+    assert np.array(ns["sigma"]) == pytest.approx(np.array(nz["sigma"]), rel=1e-12)
+    assert ns["sigma_source"].startswith("per aggregate class")
+    for p in nz["per_group"].values():
+        sd = nz["classes"][p["class"]]["seed_sd"]
+        assert p["runs"] == 3 and nz["classes"][p["class"]]["runs"] == 12
+        assert p["sigma"]["rebound_pp"] == pytest.approx(math.hypot(sd["rebound_pp"], 0.08), rel=1e-12)
+        assert p["sigma"]["range_mm"] == pytest.approx(math.hypot(sd["range_mm"], 0.8), rel=1e-12)
+    assert 0.03 < nz["classes"]["15"]["seed_sd"]["rebound_pp"] < 0.3  # fake_run's 0.1 pp
     md = (tmp_path / "loop" / "report.md").read_text()
     assert "Nested comparison, step 1" in md and "Accepted: **bond_on_impact**" in md
     assert f"| offset | {ns['models']['offset']['loo_score']:.3f} |" in md
+    assert "Noise of the comparison per group" in md
     with pytest.raises(SettingError, match="--signature-seeds"):
         run_loop(data, preset("quick"), tmp_path / "x", signature_seeds=0, fn=counted, **kw)
 
@@ -833,3 +854,110 @@ def test_cli_refuses_signature_seeds_0_before_any_run(tmp_path, capsys):
     assert main(["loop", "--quick", "--signature-seeds", "0", "--out", str(tmp_path / "x")]) == 2
     assert "--signature-seeds" in capsys.readouterr().err
     assert not (tmp_path / "x" / "runs").exists()
+
+
+def test_gain_exceeds_seed_spread_is_the_out_of_sample_gain_against_its_standard_error(tmp_path):
+    """A weak bond on impact (bond zone fraction 0.9: +0.4-0.9 pp) is accepted by the nested
+    comparison, whose selection gains 1.9 +- 0.7 sigma in the rebound out of sample.  The old rule
+    (in-sample MAE difference, 0.09 pp, against one group's 95 % half-width, 0.29 pp) said the
+    rebound's gain did not exceed the seed spread; the key now says whether each output's nested
+    gain exceeds its paired standard error (``report.json`` out_of_sample_gain)."""
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+    from taichi_shotcrete.calibration.gain import BASIS
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.9}, noise=0.05)
+    rep = loop(tmp_path, data, candidates={k: CANDIDATES[k] for k in ("bond_on_impact", "air_jet")})
+    assert rep["selected_effects"] == ["bond_on_impact"]
+    b, f, sp = rep["base_error"]["in_sample"], rep["final_error"]["in_sample"], rep["seed_spread_ci95"]
+    assert not b["rebound_pp"] - f["rebound_pp"] > sp["rebound_pp"]  # the old rule: no
+    (g,) = rep["out_of_sample_gain"]
+    by = rep["nested_scores"][0]["nested"]["gain_by_output"]
+    assert g["basis"] == "nested selection" and g["rebound_pp"] == by["rebound_pp"]
+    assert g["rebound_pp"]["gain"] > 2 * g["rebound_pp"]["gain_se"] > 0
+    assert rep["gain_exceeds_seed_spread"]["rebound_pp"] is True
+    assert rep["gain_exceeds_seed_spread_basis"] == BASIS
+    assert "Out-of-sample gain over the null model" in (tmp_path / "loop" / "report.md").read_text()
+
+
+def test_signatures_have_two_reference_seeds_by_default(tmp_path):
+    """With one check seed and no --signature-seeds, every signature was paired with one reference
+    run per group at the fit, the same for every candidate (the audit's finding 9); now the
+    signature and reference runs take seeds 2 and 3 by default; 1 asked for explicitly still runs,
+    with a warning in the log, and the report names the reference runs per group."""
+    from taichi_shotcrete.calibration.candidates import CANDIDATES
+
+    tags = []
+
+    def counted(cfg, seed, arch):
+        tags.append(seed)
+        return fake_run(cfg, seed, arch)
+
+    data = make_data(tmp_path, "bond_on_impact", {"bond_zone_fraction": 0.2}, noise=0.05)
+    kw = dict(
+        points=10,
+        seeds=1,
+        check_seeds=1,
+        workers=0,
+        store=tmp_path / "runs",
+        max_effects=1,
+        measurement_sd=(0.08, 0.8),
+        candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+        recalibrate=False,
+        fn=counted,
+    )
+    logs = []
+    rep = run_loop(data, preset("quick"), tmp_path / "loop", log=logs.append, **kw)
+    assert rep["settings"]["signature_seeds"] == 2 == rep["settings"]["reference_runs_per_group"]
+    assert set(tags) == {1, 2, 3}
+    assert all(p["runs"] == 3 for p in rep["nested_scores"][0]["noise"]["per_group"].values())
+    assert not any("one reference run per group" in m for m in logs)
+    logs1 = []
+    one = run_loop(data, preset("quick"), tmp_path / "one", log=logs1.append, signature_seeds=1, **kw)
+    assert one["settings"]["reference_runs_per_group"] == 1
+    assert any("warning: --signature-seeds 1: one reference run per group" in m for m in logs1)
+
+
+def test_cli_quick_loop_runs_two_signature_seeds(tmp_path, monkeypatch):
+    """``shotcrete loop --quick`` asks for 2 signature seeds (it asked for 1: one shared reference run
+    per group); an explicit --signature-seeds is passed as given."""
+    import taichi_shotcrete.calibration.loop as loop_mod
+    from taichi_shotcrete.cli import main
+
+    got = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_loop(*a, **k):
+        got.append(k)
+        raise Stop
+
+    monkeypatch.setattr(loop_mod, "run_loop", fake_loop)
+    for extra, want in (([], 2), (["--signature-seeds", "3"], 3)):
+        with pytest.raises(Stop):
+            main(["loop", "--quick", "--out", str(tmp_path / "x"), *extra])
+        assert got[-1]["signature_seeds"] == want
+
+
+def test_cli_verdict_option(tmp_path, monkeypatch, capsys):
+    """``shotcrete loop --verdict ranking`` keeps the old rule reachable (run_loop's verdict_method;
+    default nested); another value is refused naming the option, before any run."""
+    import taichi_shotcrete.calibration.loop as loop_mod
+    from taichi_shotcrete.cli import main
+
+    got = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_loop(*a, **k):
+        got.append(k)
+        raise Stop
+
+    monkeypatch.setattr(loop_mod, "run_loop", fake_loop)
+    for extra, want in (([], "nested"), (["--verdict", "ranking"], "ranking")):
+        with pytest.raises(Stop):
+            main(["loop", "--quick", "--out", str(tmp_path / "x"), *extra])
+        assert got[-1]["verdict_method"] == want
+    assert main(["loop", "--quick", "--verdict", "best", "--out", str(tmp_path / "y")]) == 2
+    assert "--verdict" in capsys.readouterr().err and len(got) == 2
