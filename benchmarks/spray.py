@@ -12,9 +12,11 @@ What it reports (``--json``: one JSON object, also written to ``--out``):
 * ``particle_steps_per_s``: active particles x steps over the seconds spent stepping (the
   scene's ``Simulation.step`` calls), ``steps_per_s``, and the host's share (the run loop's
   snapshots, classification, bond bookkeeping between the calls);
-* the same split by phase: *relax* (the batch's relaxation before the launch), then a chunk of
-  250 steps is *flight* until the first particle has come within 2 r_max of the wall, *impact*
-  while anything still flies at it, *deposit* after;
+* the same split by phase: *compile* (the first ``step`` call: a new ``Simulation`` compiles its
+  kernels there, in every run), *relax* (the rest of the batch's relaxation before the launch;
+  its own kernels, the checks', compile at their first calls there too), then a chunk of 250
+  steps is *flight* until the first particle has come within 2 r_max of the wall, *impact* while
+  anything still flies at it, *deposit* after;
 * neighbour-list builds, intact bonds per active particle at the end, peak memory;
 * the rebound (mass, eq. 1) of each run, and the **cost of an answer**: the seeds a group needs
   for a rebound ci95 of 0.5 pp, n = (t s / 0.5)^2 from the measured seed spread s (Student's t at
@@ -63,7 +65,7 @@ class _Probe:
     """Times the scene's ``Simulation.step`` calls and sorts each chunk into a phase, from the
     positions and velocities the run loop hands to ``measure.towards_wall`` after each chunk."""
 
-    PHASES = ("relax", "flight", "impact", "deposit")
+    PHASES = ("compile", "relax", "flight", "impact", "deposit")
 
     def __init__(self, scene) -> None:
         self.scene = scene
@@ -80,8 +82,9 @@ class _Probe:
         out = self._orig(n)
         dt = time.perf_counter() - t0
         self.step_s += dt
-        if not self.scene.launched:  # the batch's relaxation, before the launch
-            ph = self.by_phase["relax"]
+        first = self.by_phase["compile"]["steps"] == 0
+        if first or not self.scene.launched:  # the first call (it compiles), the relaxation
+            ph = self.by_phase["compile" if first else "relax"]
             ph["seconds"] += dt
             ph["steps"] += n
             ph["particle_steps"] += float(n) * int(self.sim.state.count)

@@ -118,7 +118,8 @@ def test_spray_benchmark_smoke(capsys, tmp_path):
     assert 0.03 <= second["sim_time_s"] <= 0.03 + 260 * dt  # the cap at a chunk's end: no stop rule
     phase_s = sum(p["seconds"] for p in second["phases"].values())
     assert phase_s == pytest.approx(second["step_s"], rel=1e-9)
-    assert second["phases"]["relax"]["steps"] == 200 and second["phases"]["flight"]["steps"] > 0
+    relax = second["phases"]["compile"]["steps"] + second["phases"]["relax"]["steps"]
+    assert relax == 200 and second["phases"]["flight"]["steps"] > 0
     assert out["particle_steps_per_s"] > 0 and 0 < out["host_share"] < 1 and out["neighbour_builds"] > 0
     sd = float(np.std(out["rebound_pct"], ddof=1))
     assert out["seed_sd_pp"] == pytest.approx(sd)
