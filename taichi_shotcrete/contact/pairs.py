@@ -17,7 +17,7 @@ import taichi as ti
 
 from ..walls import PLANE
 from .linear import linear_force, linear_force_from, stiffness
-from .plastic import plastic_normal
+from .plastic import plastic_spring
 
 
 @ti.data_oriented
@@ -98,13 +98,9 @@ class ContactLoops:
                 F = ti.Vector([0.0, 0.0, 0.0])
                 fs = ti.Vector([0.0, 0.0, 0.0])
                 if ti.static(self.plastic):
-                    fn_l = kn * (-gap)
-                    beta_n = tb.beta[ai, aj]
-                    ratio = tb.plastic_ratio[ai, aj]
-                    if ratio > 1.0:
-                        fn_l, nbr.histp[i, k] = plastic_normal(-gap, nbr.histp[i, k], kn, ratio)
-                        if fn_l <= 0.0:  # inside the dent: the surfaces have parted
-                            beta_n = 0.0
+                    fn_l, nbr.histp[i, k], beta_n = plastic_spring(
+                        gap, nbr.histp[i, k], kn, tb.beta[ai, aj], tb.plastic_ratio[ai, aj]
+                    )
                     F, fs, _ = linear_force_from(
                         fn_l,
                         n,
@@ -182,13 +178,9 @@ class ContactLoops:
                 F = ti.Vector([0.0, 0.0, 0.0])
                 fs = ti.Vector([0.0, 0.0, 0.0])
                 if ti.static(self.plastic):
-                    fn_l = kn * (-gap)
-                    beta_n = tb.beta[ai, aw]
-                    ratio = tb.plastic_ratio[ai, aw]
-                    if ratio > 1.0:
-                        fn_l, self.histp_w[i, w] = plastic_normal(-gap, self.histp_w[i, w], kn, ratio)
-                        if fn_l <= 0.0:  # inside the dent: the surfaces have parted
-                            beta_n = 0.0
+                    fn_l, self.histp_w[i, w], beta_n = plastic_spring(
+                        gap, self.histp_w[i, w], kn, tb.beta[ai, aw], tb.plastic_ratio[ai, aw]
+                    )
                     F, fs, _ = linear_force_from(
                         fn_l,
                         n,

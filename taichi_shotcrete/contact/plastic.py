@@ -19,8 +19,8 @@ dashpot is e = 1 / sqrt(r), whatever the mass and speed, and the pieces part wit
 surfaces still overlapping by δ0 = δ_max (1 - 1/r) (a fresh paste keeps the dent).  r = 1 is
 the linear spring (δ0 = 0).  The dashpot and the Coulomb slider of ``linear.py`` act on top,
 with F_n^l in place of kn δ; inside the dent (0 < δ < δ0, F_n^l = 0) the surfaces have parted
-and neither acts (``pairs.py``).  The stiff branch sets the time step: the critical estimate uses
-k2 (``checks.critical_dt``).
+and neither acts (:func:`plastic_spring`, which both contact loops of ``pairs.py`` call).  The
+stiff branch sets the time step: the critical estimate uses k2 (``checks.critical_dt``).
 """
 
 import taichi as ti
@@ -39,3 +39,19 @@ def plastic_normal(overlap, delta0, k1, ratio):
     if fn < 0.0:
         fn = 0.0
     return fn, d0
+
+
+@ti.func
+def plastic_spring(gap, delta0, kn, beta_n, ratio):
+    """One contact's normal spring as the contact loops use it: (F_n^l [N], the new plastic
+    overlap [m], the normal damping ratio that acts).  ``ratio`` <= 1: the linear spring
+    kn (-gap), the overlap and ``beta_n`` as they are; otherwise :func:`plastic_normal`, with
+    no dashpot inside the dent (F_n^l = 0: the surfaces have parted)."""
+    fn = kn * (-gap)
+    d0 = delta0
+    beta = beta_n
+    if ratio > 1.0:
+        fn, d0 = plastic_normal(-gap, delta0, kn, ratio)
+        if fn <= 0.0:
+            beta = 0.0
+    return fn, d0, beta
