@@ -59,26 +59,38 @@ def advance(sim: ti.template(), i):
         sim.wall_acc[i] = ti.Vector([0.0, 0.0, 0.0])
         sim.walls.translate(i, dt)
     if i < st.n_used[None] and st.active[i] != 0:
-        if st.fixed[i] == 0:
-            alpha = sim.tables.local_damping[st.mat[i]]
-            if st.alpha_p[i] >= 0.0:  # a per-particle value (the scene's deposit damping)
-                alpha = st.alpha_p[i]
-            F = local_damping(st.f[i], st.v[i], alpha)
-            T = local_damping(st.t[i], st.w[i], alpha)
-            st.v[i] += F / st.m[i] * dt
-            st.w[i] += T / st.inertia[i] * dt
-        st.x[i] += st.v[i] * dt
-        p = st.x[i]
-        if (p < lo).any() or (p > hi).any():
-            st.active[i] = 0
-            sim.removed_n[None] += 1
-            sim.removed_m[None] += st.m[i]
+        if ti.static(sim.sleep):
+            if st.asleep[i] == 0:  # a sleeper stays where it is, at rest (simulation.py ``sleep``)
+                move(sim, i, dt, lo, hi, half)
         else:
-            # travel relative to the common drift since the build; tau counts the time since
-            # the build up to the start of this step
-            ref = sim.nbr.x_build[i] + sim.nbr.drift[None] * (sim.nbr.tau[None] + dt)
-            if (p - ref).norm_sqr() > half * half:
-                sim.rebuild[None] = 1
+            move(sim, i, dt, lo, hi, half)
     if i < st.n_used[None]:
         st.f[i] = ti.Vector([0.0, 0.0, 0.0])
         st.t[i] = ti.Vector([0.0, 0.0, 0.0])
+
+
+@ti.func
+def move(sim: ti.template(), i, dt, lo, hi, half):
+    """Active particle i: damped force and torque into velocities, then the new position;
+    removed when outside the domain box, a list rebuild asked for past half the skin."""
+    st = sim.state
+    if st.fixed[i] == 0:
+        alpha = sim.tables.local_damping[st.mat[i]]
+        if st.alpha_p[i] >= 0.0:  # a per-particle value (the scene's deposit damping)
+            alpha = st.alpha_p[i]
+        F = local_damping(st.f[i], st.v[i], alpha)
+        T = local_damping(st.t[i], st.w[i], alpha)
+        st.v[i] += F / st.m[i] * dt
+        st.w[i] += T / st.inertia[i] * dt
+    st.x[i] += st.v[i] * dt
+    p = st.x[i]
+    if (p < lo).any() or (p > hi).any():
+        st.active[i] = 0
+        sim.removed_n[None] += 1
+        sim.removed_m[None] += st.m[i]
+    else:
+        # travel relative to the common drift since the build; tau counts the time since
+        # the build up to the start of this step
+        ref = sim.nbr.x_build[i] + sim.nbr.drift[None] * (sim.nbr.tau[None] + dt)
+        if (p - ref).norm_sqr() > half * half:
+            sim.rebuild[None] = 1

@@ -58,6 +58,10 @@ class _Writer:
     next_time: float
 
 
+#: [m/s] ``sleep``: a sleeper touched faster than this wakes (``set_wake_speed`` changes it)
+DEFAULT_WAKE_SPEED = 0.1
+
+
 @ti.data_oriented
 class Simulation:
     """A DEM simulation of spheres and walls.
@@ -84,6 +88,11 @@ class Simulation:
             pair loop is ~20 % faster).
         plastic: compile in the plastic normal spring (``contact/plastic.py``); ``None``: when a
             pair of the table has ``plastic_ratio`` > 1 (its values may then change at run time).
+        sleep: compile in sleeping particles (``contact/sleep.py``): :meth:`put_to_sleep` stops
+            particles at rest (not integrated; contacts and bonds between two sleepers skipped;
+            a sleeper's walls and body forces not computed); one touched by an awake particle
+            faster than :meth:`set_wake_speed` wakes.  The walls' reported force then leaves
+            out the sleepers' wall contacts.
     """
 
     def __init__(
@@ -103,6 +112,7 @@ class Simulation:
         serial: bool | None = None,
         rolling: bool | None = None,
         plastic: bool | None = None,
+        sleep: bool = False,
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
@@ -129,7 +139,9 @@ class Simulation:
 
         r = self.real
         nw = max(max_walls, 1)
-        self.state = ParticleState(capacity, r)
+        self.sleep = bool(sleep)
+        self.state = ParticleState(capacity, r, sleep=self.sleep)
+        self.wake_speed = ti.field(r, ()) if self.sleep else None  # [m/s]
         self.walls = WallSet(max_walls, r)
         self.tables = PairTables(materials.max_materials, r)
         self.dt = ti.field(r, ())
@@ -153,6 +165,7 @@ class Simulation:
                 r,
                 bounded=bounded,
                 form_rules=form_rules,
+                wake_speed=self.wake_speed,
             )
             if max_bonds > 0
             else None
@@ -178,6 +191,7 @@ class Simulation:
             max_walls,
             r,
             plastic=self.plastic,
+            wake_speed=self.wake_speed,
         )
         self.checks = StateChecks(self.state, self.walls, self.tables, self.bond_store, capacity, r)
 
@@ -193,6 +207,8 @@ class Simulation:
         # written once every field is declared (DenseGrid.write_values says why)
         self.lo[None] = lo
         self.hi[None] = hi
+        if self.sleep:
+            self.wake_speed[None] = DEFAULT_WAKE_SPEED
         self.push_parameters()
 
     # ------------------------------------------------------------------ set-up
@@ -493,22 +509,37 @@ class Simulation:
     @ti.func
     def _force_one(self, i):
         """Owner i's contacts (partner's share by atomic add), walls, bonds, and every body-force
-        term's ``force(sim, i)``."""
+        term's ``force(sim, i)``; a sleeper (``sleep``) only its contacts and bonds with awake
+        particles (the loops skip the rest)."""
         if self.state.active[i] != 0:
             dt = self.dt[None]
             fi, mi = self.contact_loops.particle_forces(i, dt)
-            if ti.static(self.walls.capacity > 0):
-                fw, mw = self.contact_loops.wall_forces(i, dt)
-                fi += fw
-                mi += mw
-            if ti.static(self.max_bonds > 0):
-                fb, mb = self.bond_store.forces_of(i, dt)
-                fi += fb
-                mi += mb
-            for term in ti.static(self.body_terms):
-                fi += term.force(self, i)
+            if ti.static(self.sleep):
+                if self.state.asleep[i] == 0:
+                    fi, mi = self._own_forces(i, dt, fi, mi)
+                elif ti.static(self.max_bonds > 0):
+                    fb, mb = self.bond_store.forces_of(i, dt)
+                    fi += fb
+                    mi += mb
+            else:
+                fi, mi = self._own_forces(i, dt, fi, mi)
             self.state.f[i] += fi
             self.state.t[i] += mi
+
+    @ti.func
+    def _own_forces(self, i, dt, fi, mi):
+        """``fi``, ``mi`` plus particle i's wall contacts, bonds and body-force terms."""
+        if ti.static(self.walls.capacity > 0):
+            fw, mw = self.contact_loops.wall_forces(i, dt)
+            fi += fw
+            mi += mw
+        if ti.static(self.max_bonds > 0):
+            fb, mb = self.bond_store.forces_of(i, dt)
+            fi += fb
+            mi += mb
+        for term in ti.static(self.body_terms):
+            fi += term.force(self, i)
+        return fi, mi
 
     @ti.kernel
     def _integrate(self):
@@ -580,6 +611,44 @@ class Simulation:
         arr = self.state.fixed.to_numpy()
         arr[np.asarray(indices, dtype=np.int64)] = int(fixed)
         self.state.fixed.from_numpy(arr)
+
+    # ------------------------------------------------------------------ sleeping (``sleep``)
+    def set_wake_speed(self, speed: float) -> None:
+        """A sleeper touched by an awake particle faster than ``speed`` [m/s] wakes."""
+        self._need_sleep("set_wake_speed")
+        if not (math.isfinite(speed) and speed > 0.0):
+            raise SettingError("wake_speed", speed, "a finite speed > 0 [m/s]")
+        self.wake_speed[None] = speed
+
+    def put_to_sleep(self, indices) -> int:
+        """Stop the active particles ``indices`` (their velocities zeroed) until something wakes
+        them; returns how many sleep now."""
+        self._need_sleep("put_to_sleep")
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        flags = self.state.asleep.to_numpy()
+        flags[idx] = 1
+        flags &= self.state.active.to_numpy() != 0
+        for fld in (self.state.v, self.state.w):
+            arr = fld.to_numpy()
+            arr[flags != 0] = 0.0
+            fld.from_numpy(arr)
+        self.state.asleep.from_numpy(flags.astype(np.int32))
+        return int(flags.sum())
+
+    def asleep(self) -> np.ndarray:
+        """Which of the used slots sleep (all False without ``sleep``)."""
+        n = self.state.count
+        if not self.sleep:
+            return np.zeros(n, dtype=bool)
+        return self.state.asleep.to_numpy()[:n] != 0
+
+    def wake_all(self) -> None:
+        if self.sleep:
+            self.state.asleep.fill(0)
+
+    def _need_sleep(self, what: str) -> None:
+        if not self.sleep:
+            raise SettingError(what, None, "a Simulation built with sleep=True")
 
     # ------------------------------------------------------------------ checks and queries
     def check(self) -> None:

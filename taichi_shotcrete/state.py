@@ -15,6 +15,7 @@ m         mass                                       [kg]
 inertia   moment of inertia, 2/5 m r^2 (solid ball)  [kg m^2]
 mat       material index                             [-]
 active    1 in the simulation, 0 removed/unused      [-]
+asleep    1 at rest in a deposit, not integrated     [-]
 ========  =========================================  ========
 """
 
@@ -26,9 +27,9 @@ from .errors import SettingError
 
 @ti.data_oriented
 class ParticleState:
-    """Particle fields with room for ``capacity`` particles."""
+    """Particle fields with room for ``capacity`` particles (``asleep`` only with ``sleep``)."""
 
-    def __init__(self, capacity: int, real) -> None:
+    def __init__(self, capacity: int, real, sleep: bool = False) -> None:
         if not (isinstance(capacity, (int, np.integer)) and capacity >= 1):
             raise SettingError("capacity", capacity, "an integer >= 1 (particles)")
         self.capacity = int(capacity)
@@ -48,6 +49,8 @@ class ParticleState:
         self.bondable = ti.field(ti.i32, n)  # 0: forms no new bonds (e.g. still in the nozzle)
         self.alpha_p = ti.field(real, n)  # local damping of this particle; < 0: its material's
         self.anchored = ti.field(ti.i32, n)  # 1: bonded to a wall through intact bonds (contact/bonds.py)
+        # 1: asleep (simulation.py ``sleep``): not integrated; declared only where sleep is compiled in
+        self.asleep = ti.field(ti.i32, n) if sleep else None
         self.count = 0  # particles ever added (slots 0..count-1 used)
         self.n_used = ti.field(ti.i32, ())  # the same count, for kernels
 
@@ -91,6 +94,8 @@ class ParticleState:
         self._write(self.bondable, sl, np.ones(k, dtype=np.int32))
         self._write(self.alpha_p, sl, -np.ones(k))
         self._write(self.anchored, sl, np.zeros(k, dtype=np.int32))
+        if self.asleep is not None:
+            self._write(self.asleep, sl, np.zeros(k, dtype=np.int32))
         idx = np.arange(self.count, self.count + k)
         self.count += k
         self.n_used[None] = self.count
@@ -112,6 +117,8 @@ class ParticleState:
         self.bondable.fill(0)
         self.alpha_p.fill(-1.0)
         self.anchored.fill(0)
+        if self.asleep is not None:
+            self.asleep.fill(0)
         self.count = 0
         self.n_used[None] = 0
 

@@ -50,6 +50,7 @@ from .parallel_bond import (
     bond_stresses,
     bond_update,
 )
+from .sleep import wake_on_touch
 
 #: the table's fields that come straight from ``ParallelBond`` attributes of the same name
 TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap")
@@ -79,7 +80,10 @@ class BondStore:
         real,
         bounded: bool = False,
         form_rules: bool = False,
+        wake_speed=None,
     ) -> None:
+        self.sleep = wake_speed is not None  # sleeping compiled in (sleep.py)
+        self.wake_speed = wake_speed
         self.bounded = bool(bounded)  # rupture stretch and maximum gap compiled in
         self.form_rules = bool(form_rules)  # minimum overlap and anchoring compiled in
         self.state = state
@@ -219,6 +223,10 @@ class BondStore:
         s = 0
         while s < self.n_used[i]:
             j = self.partner[i, s]
+            if ti.static(self.sleep):  # a sleeper's bond to a sleeper or a wall: nothing changes
+                if st.asleep[i] != 0 and (j < 0 or st.asleep[j] != 0):
+                    s += 1
+                    continue
             n = ti.Vector([0.0, 0.0, 1.0])
             gap = 0.0
             arm_i = ti.Vector([0.0, 0.0, 0.0])
@@ -241,6 +249,8 @@ class BondStore:
                 arm_i = (ri + 0.5 * garm) * n
                 arm_j = arm_i - dx
                 vrel = (st.v[j] + st.w[j].cross(arm_j)) - (st.v[i] + st.w[i].cross(arm_i))
+                if ti.static(self.sleep):
+                    wake_on_touch(st, i, j, vrel, self.wake_speed[None])
                 wrel = st.w[j] - st.w[i]
                 rmin = ti.min(ri, st.r[j])
                 aj = st.mat[j]

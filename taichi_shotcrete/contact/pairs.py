@@ -18,6 +18,7 @@ import taichi as ti
 from ..walls import PLANE
 from .linear import linear_force, linear_force_from, stiffness
 from .plastic import plastic_spring
+from .sleep import wake_on_touch
 
 
 @ti.data_oriented
@@ -34,6 +35,9 @@ class ContactLoops:
             ``plastic_ratio`` > 1); its plastic overlap is kept per Verlet slot (``histp`` of
             the neighbour search) and per particle and wall (``histp_w``).
 
+        wake_speed: sleeping compiled in (``sleep.py``): the wake speed's 0-d field [m/s], or
+            None (no sleeping).  A pair of two sleepers is skipped.
+
     The neighbour lists are set with :meth:`attach` before the first step.
     """
 
@@ -49,6 +53,7 @@ class ContactLoops:
         max_walls: int,
         real,
         plastic: bool = False,
+        wake_speed=None,
     ) -> None:
         self.state = state
         self.walls = walls
@@ -60,6 +65,8 @@ class ContactLoops:
         self.hist_w = ti.Vector.field(3, real, (capacity, max(max_walls, 1)))  # shear history with each wall
         self.plastic = bool(plastic)
         self.histp_w = ti.field(real, (capacity, max(max_walls, 1))) if self.plastic else None
+        self.sleep = wake_speed is not None
+        self.wake_speed = wake_speed
         self.nbr = None
 
     def attach(self, nbr) -> None:
@@ -80,6 +87,9 @@ class ContactLoops:
         ai = st.mat[i]
         for k in range(nbr.nbr_n[i]):
             j = nbr.nbr[i, k]
+            if ti.static(self.sleep):  # two sleepers: nothing moves, nothing changes
+                if st.asleep[i] != 0 and st.asleep[j] != 0:
+                    continue
             dx = st.x[j] - xi
             rsum = ri + st.r[j]
             d2 = dx.norm_sqr()
@@ -90,6 +100,8 @@ class ContactLoops:
                 arm_i = (ri + 0.5 * gap) * n
                 arm_j = arm_i - dx
                 vrel = (st.v[j] + st.w[j].cross(arm_j)) - (st.v[i] + st.w[i].cross(arm_i))
+                if ti.static(self.sleep):
+                    wake_on_touch(st, i, j, vrel, self.wake_speed[None])
                 mj = st.m[j]
                 aj = st.mat[j]
                 kn, ks = stiffness(

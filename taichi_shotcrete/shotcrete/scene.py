@@ -112,7 +112,10 @@ class SprayScene(SceneOutputs):
             max_walls=4,
             max_bonds=40,
             dt_safety=c.dt_safety,
+            sleep=c.sleep_speed_m_s > 0.0,
         )
+        if c.sleep_speed_m_s > 0.0:
+            self.sim.set_wake_speed(c.wake_speed_m_s)
         self.sim.add_wall(Plane((g.x_pipe, 0, 0), (1, 0, 0), "nozzle", display_size=2 * r_in))
         self.sim.add_wall(Cone((g.x_pipe, 0, 0), (1, 0, 0), r_in, r_in, g.pipe_len, "nozzle"))
         self.sim.add_wall(Cone((g.x_cone, 0, 0), (1, 0, 0), r_in, g.r_out, g.cone_len, "nozzle"))
@@ -237,7 +240,7 @@ class SprayScene(SceneOutputs):
         self.sim.prepare()
         self.launch()
 
-    def _damp_deposit(self, stuck: np.ndarray, x: np.ndarray | None = None) -> None:
+    def _damp_deposit(self, stuck: np.ndarray, x: np.ndarray | None = None, snap: dict | None = None) -> None:
         """``deposit_local_damping`` > 0: PFC local damping on the particles of the deposit
         (``measure.classify``'s stuck set: held by the wall through contacts and bonds) that
         have been stuck at every check for at least ``deposit_damping_delay_s`` and lie
@@ -267,6 +270,20 @@ class SprayScene(SceneOutputs):
         full = np.full(self.sim.state.capacity, -1.0)
         full[: len(stuck)][on] = a
         self.sim.state.alpha_p.from_numpy(full.astype(runtime.np_real()))
+        if self.cfg.sleep_speed_m_s > 0.0 and snap is not None:
+            self._sleep_deposit(on, snap)
+
+    def _sleep_deposit(self, on: np.ndarray, snap: dict) -> None:
+        """``sleep_speed_m_s`` > 0: the damped deposit's particles (``on``) whose speed and
+        surface spin speed are below it sleep (``contact/sleep.py``): the cost of a long
+        spray then grows with what still moves, not with the deposit."""
+        s = self.cfg.sleep_speed_m_s
+        n = len(on)
+        v = np.linalg.norm(snap["v"][:n], axis=1)
+        w = np.linalg.norm(snap["w"][:n], axis=1) * snap["r"][:n]
+        calm = on & (v < s) & (w < s) & (snap["active"][:n] != 0)
+        if calm.any():
+            self.sim.put_to_sleep(np.flatnonzero(calm))
 
     def _update_bondable(self, snap: dict | None = None) -> None:
         """Bonds form only between particles that have left the nozzle (unless
@@ -354,7 +371,10 @@ class SprayScene(SceneOutputs):
             if bar is not None:
                 show_progress(bar, self, xs, vs, act, incoming)
             if self.feed is not None and sim.steps % (STUCK_EVERY * CHUNK) == 0:
-                self.feed.record(self, snap, measure.classify(self, snap)["stuck"])
+                stuck_feed = measure.classify(self, snap)["stuck"]
+                self.feed.record(self, snap, stuck_feed)
+                if c.sleep_speed_m_s > 0.0 and not self.feed.done:  # the deposit sleeps while it grows
+                    self._damp_deposit(stuck_feed, xs, snap)
             if sim.time < t_arrive_min or (self.feed is not None and not self.feed.done):
                 continue
             # arrived: nothing left the nozzle and still flies towards the wall (particles
@@ -364,7 +384,7 @@ class SprayScene(SceneOutputs):
             if (in_flight.any() or c.deposit_local_damping > 0.0) and sim.steps % (STUCK_EVERY * CHUNK) == 0:
                 stuck_now = measure.classify(self, snap)["stuck"]
                 in_flight &= ~stuck_now
-                self._damp_deposit(stuck_now, xs)
+                self._damp_deposit(stuck_now, xs, snap)
             # not waited for: stragglers under 0.5 % of the mass, and particles flying towards
             # the wall slower than late_speed_m_s while they are at most late_max_fraction of
             # the batch (the tail of a plug the cone held back; if still in flight at the end
@@ -403,7 +423,7 @@ class SprayScene(SceneOutputs):
                 stuck = stuck_now  # its damping was set above
             else:
                 stuck = measure.classify(self, snap)["stuck"]
-                self._damp_deposit(stuck, xs)
+                self._damp_deposit(stuck, xs, snap)
             if tracer is not None:
                 tracer.row(self.trace_row(snap, stuck, loop["arrived_at"], t0))
             key = int(stuck.sum()), float(self.mass[stuck].sum())
@@ -439,6 +459,7 @@ class SprayScene(SceneOutputs):
                 "relax": self.relax_report,
                 "mix": self.fractions,
                 "bonds": sim.bond_counts(),
+                "asleep_at_end": int(sim.asleep().sum()),
                 "continuous": self.feed.summary() if self.feed is not None else None,
                 "rebound_bracket_pct": [self.bracket.last["lo_pct"], self.bracket.last["hi_pct"]]
                 if self.bracket is not None and self.bracket.last

@@ -139,6 +139,19 @@ class SprayConfig:
         10.0,
         group=G_DAMP,
     )
+    sleep_speed_m_s: float = setting(
+        0.0,
+        "> 0: a deposit particle stuck for deposit_damping_delay_s within deposit_layer_m of "
+        "the wall and slower than this sleeps (not integrated, no forces among sleepers; "
+        "contact/sleep.py), during the feed too; 0: off",
+        "m/s",
+        0.0,
+        1.0,
+        group=G_DAMP,
+    )
+    wake_speed_m_s: float = setting(
+        0.1, "... a sleeper touched faster than this wakes", "m/s", 0.001, 10.0, group=G_DAMP
+    )
     relax_cycles: int = setting(
         2000, "relaxation cycles (the paper's about 2000)", "cycles", 0, 100000, group=G_DAMP
     )
@@ -602,6 +615,12 @@ class SprayConfig:
                 self.bond_formation,
                 " or ".join(BOND_FORMATIONS),
                 did_you_mean(str(self.bond_formation), BOND_FORMATIONS),
+            )
+        if self.sleep_speed_m_s > 0.0 and self.deposit_local_damping <= 0.0:
+            raise SettingError(
+                "sleep_speed_m_s",
+                self.sleep_speed_m_s,
+                "0 while deposit_local_damping is 0 (a sleeper is a damped deposit particle at rest)",
             )
         if self.stiffness_unit not in STIFFNESS_UNITS:
             raise SettingError("stiffness_unit", self.stiffness_unit, " or ".join(STIFFNESS_UNITS))

@@ -31,6 +31,7 @@ ADDED_SETTINGS_OFF = {
     "bond_moment_factor": -1.0,
     "dashpot_no_tension": False,
     "paste_plastic_ratio": 1.0,
+    "sleep_speed_m_s": 0.0,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
@@ -42,6 +43,7 @@ INERT_WHILE = {
     "stop_cap_s": ("stop_rule", "rest"),
     "deposit_damping_delay_s": ("deposit_local_damping", 0.0),
     "deposit_layer_m": ("deposit_local_damping", 0.0),
+    "wake_speed_m_s": ("sleep_speed_m_s", 0.0),
 }
 
 #: Settings that do nothing while the other settings are so that ``test(cfg)`` holds

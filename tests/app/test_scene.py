@@ -319,3 +319,37 @@ def test_continuous_spraying_feeds_copies_and_keeps_the_books():
     assert parts == pytest.approx(total, rel=1e-9)
     curve = f["rebound_curve"]
     assert curve and max(p["sprayed_kg"] for p in curve) <= total * (1 + 1e-9)
+
+
+def test_continuous_spraying_with_a_sleeping_deposit():
+    """sleep_speed_m_s > 0: the settled deposit sleeps while the layer grows; sleepers are at
+    rest and part of the deposit; the books still balance.  Bad pairs of settings are named."""
+    from taichi_shotcrete.shotcrete import measure
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings(
+        {
+            "spray_mode": "continuous",
+            "spray_distance_m": "0.2",
+            "batch_length_m": "0.008",
+            "relax_cycles": "300",
+            "max_time_s": "0.12",
+            "spray_mass_kg": "0.1",
+            "feed_rate_kg_s": "4",
+            "bond_strength_scale": "20",
+            "sleep_speed_m_s": "0.05",
+        }
+    )
+    sc = SprayScene(cfg, seed=3)
+    out = sc.run()
+    asleep = sc.sim.asleep()
+    assert out["asleep_at_end"] == asleep.sum() > 0
+    snap = sc.sim.state.snapshot()
+    assert np.all(snap["v"][asleep] == 0.0) and np.all(snap["w"][asleep] == 0.0)
+    assert measure.classify(sc)["stuck"][asleep].all()
+    parts = out["mass_stuck_kg"] + out["mass_rebound_kg"] + out["late_kg"] + out["in_nozzle_kg"]
+    assert parts == pytest.approx(sc.mass.sum(), rel=1e-9)
+    with pytest.raises(SettingError, match="sleep_speed_m_s.*deposit_local_damping"):
+        preset("quick").with_settings({"sleep_speed_m_s": "0.05", "deposit_local_damping": "0"})
+    with pytest.raises(SettingError, match="wake_speed_m_s"):
+        preset("quick").with_settings({"sleep_speed_m_s": "0.05", "wake_speed_m_s": "0"})
