@@ -53,8 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
         "quick",
         "workers",
         set="change a scene setting (repeatable)",
-        params="TOML [settings] applied before --set: a calibration's fitted.toml, or 'calibrated-quick' "
-        "for the package's first calibration (quick preset)",
+        params="TOML [settings] applied before --set: a calibration's fitted.toml, or a set the "
+        "package ships: 'calibrated-quick' (the first calibration, quick preset), 'pfc-faithful' "
+        "(the paper's PFC protocol), 'impact-bonds' (the rebuilt adhesion, uncalibrated)",
         seeds="replicates with different packings (default 3)",
         out="output folder (default outputs/run)",
         quick="small batch preset for tests and first tries",

@@ -138,12 +138,17 @@ def base_points(args, params) -> int:
 
 
 #: ``--params NAME``: parameter sets shipped in taichi_shotcrete/data
-PACKAGED_PARAMS = {"calibrated-quick": "calibrated_quick.toml", "pfc-faithful": "pfc_faithful.toml"}
+PACKAGED_PARAMS = {
+    "calibrated-quick": "calibrated_quick.toml",
+    "pfc-faithful": "pfc_faithful.toml",
+    "impact-bonds": "impact_bonds.toml",
+}
 
 
 def preset_with_params(args):
     """The preset, then ``--params FILE``; a name of the package's own (:data:`PACKAGED_PARAMS`:
-    ``calibrated-quick``, the first fit; ``pfc-faithful``, the paper's PFC protocol) reads
+    ``calibrated-quick``, the first fit; ``pfc-faithful``, the paper's PFC protocol;
+    ``impact-bonds``, the rebuilt adhesion, a candidate default) reads
     its file in ``taichi_shotcrete/data``."""
     from ..shotcrete.settings import preset
 

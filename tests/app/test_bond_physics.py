@@ -94,6 +94,25 @@ def test_bonds_command_json_and_the_pfc_faithful_set():
     assert rep["bonds"]["mortar-mortar"]["rupture_stretch_mm"] == pytest.approx(3000.0, rel=1e-9)
 
 
+def test_the_impact_bonds_set_has_the_itz_as_strong_as_the_paste():
+    """--params impact-bonds: every shipped set reads and validates; in this one the
+    aggregate-mortar bond holds what a mortar-mortar bond holds (the ITZ ratio 1), each bond
+    breaks at half the smaller radius, and the deposit sleeps."""
+    from types import SimpleNamespace
+
+    from taichi_shotcrete.cli.common import PACKAGED_PARAMS, preset_with_params
+
+    for name in PACKAGED_PARAMS:
+        for quick in (True, False):
+            preset_with_params(SimpleNamespace(quick=quick, params=name)).validate()
+    c = preset_with_params(SimpleNamespace(quick=True, params="impact-bonds"))
+    assert c.spray_mode == "continuous" and c.sleep_speed_m_s > 0 and c.bond_formation == "impact"
+    b = bond_report(c)["bonds"]
+    am, mm = b["aggregate-mortar"], b["mortar-mortar"]
+    assert am["energy_capacity_j"] == pytest.approx(mm["energy_capacity_j"], rel=1e-9)
+    assert am["rupture_stretch_over_rmin"] == pytest.approx(0.5) == mm["rupture_stretch_over_rmin"]
+
+
 @pytest.mark.parametrize("formation", ["impact", "generation"])
 def test_a_short_spray_with_each_formation_rule(formation):
     from taichi_shotcrete.shotcrete.scene import SprayScene
