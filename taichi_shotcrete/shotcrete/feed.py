@@ -7,7 +7,10 @@ at ``feed_rate_kg_s`` until ``spray_mass_kg`` is sprayed: copy k enters at k m_b
 the jet axis (so that copies do not repeat one packing), launched as the batch was
 (``effect_settings.launch_velocities``, with the copy's own seed).  A copy waits, chunk by chunk,
 while anything of an earlier one still lies in the stretch of pipe it enters (a plug the cone
-holds back).  Until it enters a copy is inactive and counts as still in the nozzle.
+holds back); once what lies there is at most ``feed_clear_fraction`` of a batch's mass (a few
+stones jammed against the cone, which would otherwise stop the feed for good), those particles
+are taken out of the simulation and counted as never having left the nozzle (``cleared``), and
+the copy enters.  Until it enters a copy is inactive and counts as still in the nozzle.
 
 At every stuck check the run records the cumulative sprayed, rebounded and stuck mass and the
 layer's thickness (``rebound_curve`` in the run's figures): the rebound of the first batch, on
@@ -37,6 +40,9 @@ class Feed:
         self.next = 1  # the next copy to feed
         self.fed_at = [0.0]
         self.delays = 0
+        self.clear_fraction = c.feed_clear_fraction
+        self.cleared = np.zeros(0, dtype=bool)  # particles taken out of the pipe (add_copies sizes it)
+        self.cleared_kg = 0.0
         self.curve: list[dict] = []
         rho = c.mortar_fraction * c.mortar_density + (1 - c.mortar_fraction) * c.aggregate_density
         self.bulk_density = rho * (1.0 - c.porosity)
@@ -73,6 +79,7 @@ class Feed:
         scene.left_nozzle = np.concatenate([scene.left_nozzle[:n], np.zeros(total - n, dtype=bool)])
         scene.inserted = np.zeros(total, dtype=bool)
         scene.inserted[:n] = True
+        self.cleared = np.zeros(total, dtype=bool)
         self.template_x = np.array(template_x)
         self.template_active = np.array(template_active, dtype=bool)
         # the particles are added mortar first per copy: the index order of each copy is the template's
@@ -91,8 +98,13 @@ class Feed:
             g = scene.geometry
             busy = (act[: len(scene.r)] != 0) & (snap_x[: len(scene.r), 0] < g.x_cone) & scene.inserted
             if busy.any():  # an earlier copy still fills the stretch of pipe it would enter
-                self.delays += 1
-                break
+                left = float(scene.mass[busy].sum())
+                if left > self.clear_fraction * self.batch_mass:
+                    self.delays += 1
+                    break
+                act[: len(scene.r)][busy] = 0  # a few jammed particles: taken out, never sprayed
+                self.cleared[busy] = True
+                self.cleared_kg += left
             k = self.next
             sl = slice(k * n, (k + 1) * n)
             rng = np.random.default_rng([scene.seed, 101, k])
@@ -120,11 +132,21 @@ class Feed:
 
     def state(self) -> dict:
         """What a checkpoint keeps of the feed."""
-        return {"next": self.next, "fed_at": self.fed_at, "delays": self.delays, "curve": self.curve}
+        return {
+            "next": self.next,
+            "fed_at": self.fed_at,
+            "delays": self.delays,
+            "curve": self.curve,
+            "cleared": np.flatnonzero(self.cleared).tolist(),
+            "cleared_kg": self.cleared_kg,
+        }
 
     def restore(self, st: dict) -> None:
         self.next, self.fed_at, self.delays = int(st["next"]), list(st["fed_at"]), int(st["delays"])
         self.curve = list(st["curve"])
+        self.cleared[:] = False
+        self.cleared[np.asarray(st.get("cleared", []), dtype=np.int64)] = True
+        self.cleared_kg = float(st.get("cleared_kg", 0.0))
 
     def record(self, scene, snap: dict, stuck: np.ndarray) -> None:
         """One point of the rebound curve (module docstring)."""
@@ -165,6 +187,7 @@ class Feed:
             "feed_period_s": self.period,
             "fed_at_s": self.fed_at,
             "delays": self.delays,
+            "cleared_kg": self.cleared_kg,
             "rebound_curve": self.curve,
         }
         pts = [p for p in self.curve if p["sprayed_kg"] > 0]

@@ -94,6 +94,9 @@ def split(scene, snap: dict, stuck: np.ndarray) -> dict[str, np.ndarray]:
     inserted = getattr(scene, "inserted", None)  # continuous spraying: copies not fed yet are still to come
     if inserted is not None:
         in_nozzle |= ~inserted
+    feed = getattr(scene, "feed", None)  # ... and the few particles the feed took out of the pipe
+    if feed is not None and len(feed.cleared) == len(in_nozzle):
+        in_nozzle |= feed.cleared
     return {"stuck": stuck, "rebound": ~stuck & ~in_nozzle, "in_nozzle": in_nozzle}
 
 

@@ -310,6 +310,8 @@ class SprayScene(SceneOutputs):
         n = len(self.r)
         snap = snap if snap is not None else self.sim.state.snapshot()
         left = (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
+        if self.feed is not None and len(self.feed.cleared) == n:
+            left &= ~self.feed.cleared  # taken out of the pipe by the feed: never left it
         self.left_nozzle |= left if self.inserted is None else left & self.inserted
 
     # ------------------------------------------------------------------ the run loop

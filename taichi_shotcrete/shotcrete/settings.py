@@ -209,6 +209,17 @@ class SprayConfig:
         100.0,
         group=G_NOZZLE,
     )
+    feed_clear_fraction: float = setting(
+        0.02,
+        "continuous: a copy waits while earlier copies fill the stretch of pipe it enters; once "
+        "what lies there is at most this share of a batch's mass (a few jammed stones), it is "
+        "taken out, counted as never having left the nozzle, and the copy enters; 0: wait until "
+        "the stretch is empty",
+        "",
+        0.0,
+        0.2,
+        group=G_NOZZLE,
+    )
     place_solid_fraction: float = setting(
         0.5,
         "solids' share of the pipe length the balls are placed in (random balls cannot pack at 80 %)",

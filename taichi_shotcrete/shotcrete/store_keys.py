@@ -32,6 +32,7 @@ ADDED_SETTINGS_OFF = {
     "dashpot_no_tension": False,
     "paste_plastic_ratio": 1.0,
     "sleep_speed_m_s": 0.0,
+    "feed_clear_fraction": 0.0,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
@@ -40,6 +41,7 @@ INERT_WHILE = {
     "stop_bracket_pp": ("stop_rule", "rest"),
     "feed_rate_kg_s": ("spray_mode", "batch"),
     "spray_mass_kg": ("spray_mode", "batch"),
+    "feed_clear_fraction": ("spray_mode", "batch"),
     "stop_cap_s": ("stop_rule", "rest"),
     "deposit_damping_delay_s": ("deposit_local_damping", 0.0),
     "deposit_layer_m": ("deposit_local_damping", 0.0),

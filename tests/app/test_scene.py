@@ -353,3 +353,49 @@ def test_continuous_spraying_with_a_sleeping_deposit():
         preset("quick").with_settings({"sleep_speed_m_s": "0.05", "deposit_local_damping": "0"})
     with pytest.raises(SettingError, match="wake_speed_m_s"):
         preset("quick").with_settings({"sleep_speed_m_s": "0.05", "wake_speed_m_s": "0"})
+
+
+@pytest.mark.parametrize("clear", ["0", "0.05"])
+def test_a_jammed_stone_does_not_stop_the_feed(clear):
+    """A particle held in the pipe would stop every later copy (the stretch never empties);
+    with feed_clear_fraction > 0 it is taken out, counted as never sprayed, and the feed goes
+    on; with 0 the feed waits for good."""
+    from taichi_shotcrete.shotcrete import measure
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings(
+        {
+            "spray_mode": "continuous",
+            "spray_distance_m": "0.2",
+            "batch_length_m": "0.008",
+            "relax_cycles": "300",
+            "max_time_s": "0.06",
+            "aggregate_mm": "5",
+            "spray_mass_kg": "0.05",
+            "feed_rate_kg_s": "4",
+            "feed_clear_fraction": clear,
+        }
+    )
+    sc = SprayScene(cfg, seed=3)
+    sc.relax()
+    sc.launch()
+    n = sc.feed.n_batch
+    j = int(np.argmax(sc.phase[:n] == 1))  # one stone of the first batch, held in the pipe
+    x = sc.sim.state.x.to_numpy()
+    x[j] = (sc.geometry.x_pipe + 0.01, 0.0, 0.0)
+    sc.sim.state.x.from_numpy(x)
+    v = sc.sim.state.v.to_numpy()
+    v[j] = 0.0
+    sc.sim.state.v.from_numpy(v)
+    sc.sim.fix([j])
+    out = sc.run()
+    f = out["continuous"]
+    assert f["copies"] >= 2 and sc.mass[j] < 0.05 * f["batch_kg"]
+    if clear == "0":
+        assert len(f["fed_at_s"]) == 1 and f["cleared_kg"] == 0.0
+    else:
+        assert len(f["fed_at_s"]) == f["copies"]
+        assert f["cleared_kg"] == pytest.approx(sc.mass[j], rel=1e-9) and sc.feed.cleared[j]
+        assert measure.classify(sc)["in_nozzle"][j]
+    parts = out["mass_stuck_kg"] + out["mass_rebound_kg"] + out["late_kg"] + out["in_nozzle_kg"]
+    assert parts == pytest.approx(sc.mass.sum(), rel=1e-9)
