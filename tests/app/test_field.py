@@ -29,11 +29,17 @@ def test_field_groups_read_and_validated(tmp_path):
 
 
 def test_quick_field_test_cli(tmp_path):
-    """The quick field test, 8 groups x 2 seeds, with a smaller batch (a minute or two on 2 cores)."""
+    """The quick field test on two of the field's groups (one of each aggregate class) x 2 seeds,
+    with a smaller batch (the 8 groups' reading is tested above)."""
     import csv
 
     from taichi_shotcrete.batch.field import COLUMNS
 
+    data = tmp_path / "two.csv"
+    data.write_text(
+        "group,aggregate_mm,spray_distance_m,contraction_angle_deg,spray_range_mm,rebound_pct\n"
+        "1,15,0.6,6,225,12.52\n8,5,1.0,8,223,10.56\n"
+    )
     p = subprocess.run(
         [
             sys.executable,
@@ -43,19 +49,21 @@ def test_quick_field_test_cli(tmp_path):
             "--quick",
             "--seeds",
             "2",
+            "--data",
+            str(data),
             "--set",
             "batch_length_m=0.01",
             "--out",
-            str(tmp_path),
+            str(tmp_path / "ft"),
         ],
         capture_output=True,
         text=True,
         timeout=1200,
     )
     assert p.returncode == 0, p.stderr[-3000:]
-    with open(tmp_path / "field_test.csv") as f:
+    with open(tmp_path / "ft" / "field_test.csv") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0].keys()) == COLUMNS and len(rows) == 8
+    assert list(rows[0].keys()) == COLUMNS and [r["group"] for r in rows] == ["1", "8"]
     # the issue's columns come first, in its order (a contract with users' scripts)
     assert COLUMNS[:12] == [
         "group",
@@ -80,4 +88,4 @@ def test_quick_field_test_cli(tmp_path):
         assert float(r["wall_time_s"]) > 0
         assert 0 <= float(r["rebound_pct"]) <= 100
         assert float(r["measured_rebound_pct"]) > 0 and float(r["paper_rebound_pct"]) > 0
-    assert (tmp_path / "field_test.png").stat().st_size > 10_000
+    assert (tmp_path / "ft" / "field_test.png").stat().st_size > 10_000

@@ -287,13 +287,10 @@ def test_bracket_stop_rule_holds_the_reported_rebound():
     assert out["simulated_s"] <= out["arrived_s"] + cfg.stop_cap_s + 2 * CHUNK * out["dt_s"] + 1e-9
 
 
-def test_continuous_spraying_feeds_copies_and_keeps_the_books():
-    """spray_mode = continuous: the relaxed batch fed again at feed_rate_kg_s until spray_mass_kg,
-    each copy at its time; every particle ends stuck, rebounded, late or in the nozzle (mass
-    conserved); the rebound curve's sprayed mass grows to the whole spray."""
-    from taichi_shotcrete.shotcrete.scene import SprayScene
-
-    cfg = preset("quick").with_settings(
+def _tiny_continuous(**changes):
+    """A continuous spray small enough for a test: 0.1 kg in copies of a 0.008 m batch at 4 kg/s
+    onto a wall 0.2 m away, with ``changes`` on top."""
+    return preset("quick").with_settings(
         {
             "spray_mode": "continuous",
             "spray_distance_m": "0.2",
@@ -304,7 +301,17 @@ def test_continuous_spraying_feeds_copies_and_keeps_the_books():
             "feed_rate_kg_s": "4",
             "bond_strength_scale": "20",
         }
+        | changes
     )
+
+
+def test_continuous_spraying_feeds_copies_and_keeps_the_books():
+    """spray_mode = continuous: the relaxed batch fed again at feed_rate_kg_s until spray_mass_kg,
+    each copy at its time; every particle ends stuck, rebounded, late or in the nozzle (mass
+    conserved); the rebound curve's sprayed mass grows to the whole spray."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = _tiny_continuous()
     sc = SprayScene(cfg, seed=3)
     out = sc.run()
     f = out["continuous"]
@@ -327,19 +334,7 @@ def test_continuous_spraying_with_a_sleeping_deposit():
     from taichi_shotcrete.shotcrete import measure
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
-    cfg = preset("quick").with_settings(
-        {
-            "spray_mode": "continuous",
-            "spray_distance_m": "0.2",
-            "batch_length_m": "0.008",
-            "relax_cycles": "300",
-            "max_time_s": "0.12",
-            "spray_mass_kg": "0.1",
-            "feed_rate_kg_s": "4",
-            "bond_strength_scale": "20",
-            "sleep_speed_m_s": "0.05",
-        }
-    )
+    cfg = _tiny_continuous(sleep_speed_m_s="0.05")
     sc = SprayScene(cfg, seed=3)
     out = sc.run()
     asleep = sc.sim.asleep()
@@ -363,18 +358,12 @@ def test_a_jammed_stone_does_not_stop_the_feed(clear):
     from taichi_shotcrete.shotcrete import measure
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
-    cfg = preset("quick").with_settings(
-        {
-            "spray_mode": "continuous",
-            "spray_distance_m": "0.2",
-            "batch_length_m": "0.008",
-            "relax_cycles": "300",
-            "max_time_s": "0.06",
-            "aggregate_mm": "5",
-            "spray_mass_kg": "0.05",
-            "feed_rate_kg_s": "4",
-            "feed_clear_fraction": clear,
-        }
+    cfg = _tiny_continuous(
+        max_time_s="0.06",
+        aggregate_mm="5",
+        spray_mass_kg="0.05",
+        bond_strength_scale="1",
+        feed_clear_fraction=clear,
     )
     sc = SprayScene(cfg, seed=3)
     sc.relax()
