@@ -41,11 +41,11 @@ class Feed:
         self.fed_at = [0.0]
         self.delays = 0
         self.clear_fraction = c.feed_clear_fraction
-        self.cleared = np.zeros(0, dtype=bool)  # particles taken out of the pipe (add_copies sizes it)
         self.cleared_kg = 0.0
         self.curve: list[dict] = []
         rho = c.mortar_fraction * c.mortar_density + (1 - c.mortar_fraction) * c.aggregate_density
         self.bulk_density = rho * (1.0 - c.porosity)
+        self.cleared = np.zeros(self.capacity, dtype=bool)  # particles taken out of the pipe
 
     @property
     def capacity(self) -> int:
@@ -79,7 +79,6 @@ class Feed:
         scene.left_nozzle = np.concatenate([scene.left_nozzle[:n], np.zeros(total - n, dtype=bool)])
         scene.inserted = np.zeros(total, dtype=bool)
         scene.inserted[:n] = True
-        self.cleared = np.zeros(total, dtype=bool)
         self.template_x = np.array(template_x)
         self.template_active = np.array(template_active, dtype=bool)
         # the particles are added mortar first per copy: the index order of each copy is the template's

@@ -95,8 +95,8 @@ def split(scene, snap: dict, stuck: np.ndarray) -> dict[str, np.ndarray]:
     if inserted is not None:
         in_nozzle |= ~inserted
     feed = getattr(scene, "feed", None)  # ... and the few particles the feed took out of the pipe
-    if feed is not None and len(feed.cleared) == len(in_nozzle):
-        in_nozzle |= feed.cleared
+    if feed is not None:
+        in_nozzle |= feed.cleared[: len(in_nozzle)]
     return {"stuck": stuck, "rebound": ~stuck & ~in_nozzle, "in_nozzle": in_nozzle}
 
 

@@ -281,7 +281,7 @@ class SprayScene(SceneOutputs):
         n = len(on)
         v = np.linalg.norm(snap["v"][:n], axis=1)
         w = np.linalg.norm(snap["w"][:n], axis=1) * snap["r"][:n]
-        calm = on & (v < s) & (w < s) & (snap["active"][:n] != 0)
+        calm = on & (v < s) & (w < s)  # put_to_sleep leaves out the inactive
         if calm.any():
             self.sim.put_to_sleep(np.flatnonzero(calm))
 
@@ -310,8 +310,8 @@ class SprayScene(SceneOutputs):
         n = len(self.r)
         snap = snap if snap is not None else self.sim.state.snapshot()
         left = (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
-        if self.feed is not None and len(self.feed.cleared) == n:
-            left &= ~self.feed.cleared  # taken out of the pipe by the feed: never left it
+        if self.feed is not None:
+            left &= ~self.feed.cleared[:n]  # taken out of the pipe by the feed: never left it
         self.left_nozzle |= left if self.inserted is None else left & self.inserted
 
     # ------------------------------------------------------------------ the run loop
