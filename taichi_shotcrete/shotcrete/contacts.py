@@ -10,7 +10,8 @@ simulation runs with, in this order:
    cohesion, ``friction_scale`` on every friction coefficient, ``damping_scale`` on every
    damping ratio, capped at 0.99);
 3. the nozzle: its own material ("nozzle", steel, no local damping) with the wall's linear
-   contact as scaled, and no bonds;
+   contact as scaled, and no bonds; ``nozzle_friction`` >= 0 is its friction coefficient
+   instead (paste-lubricated steel, not scaled by ``friction_scale``);
 4. the paste's damping (``paste_damping_ratio`` on the normal dashpot of every pair with mortar,
    ``aggregate_wall_damping_ratio`` on aggregate-wall, ``aggregate_damping_ratio`` on
    aggregate-aggregate, each -1 for Table 6's; ``dashpot_no_tension``
@@ -71,6 +72,8 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
     table.materials.append(Material("nozzle", NOZZLE_DENSITY, 0.0))
     for other in ("mortar", "aggregate"):
         table.set_pair(other, "nozzle", table.pair(table.index(other), table.index("wall")))
+        if c.nozzle_friction >= 0.0:  # the nozzle's own friction, not a calibration scale's
+            table.set_pair(other, "nozzle", mu=c.nozzle_friction)
     apply_paste_damping(table, c)
     apply_candidate_contacts(table, c)
     for a, b in BONDING_PAIRS:

@@ -17,6 +17,11 @@ Rules (documented choices; the paper gives none):
 * **Rebound rate** n = W1 / (W1 + W2), by mass (paper eq. 1), in percent.
 * **Spray range**: the diameter of the circle on the wall, centred on the deposit's centre of
   mass, that holds ``range_mass_fraction`` (95 %) of the deposited mass [mm].
+* **Exit velocity** (``exit`` in the figures): each particle's velocity when the run first sees
+  it past the outlet (once per chunk of 250 steps, a few mm past it at 20 m/s), as its axial
+  speed and its divergence, the angle between its velocity and the axis; the mass-weighted
+  10th, 50th and 90th percentiles over what left the nozzle.  The jet's speed is set at the
+  inlet (``speed_m_s``); what the cone lets through is measured here.
 """
 
 from __future__ import annotations
@@ -142,6 +147,42 @@ def outcome(scene, snap: dict, cls: dict) -> dict[str, np.ndarray]:
     return dict(cls, rebound=cls["rebound"] & ~late, late=late, sprayed=~cls["in_nozzle"] & ~late)
 
 
+def record_exit(exit_v: np.ndarray, new: np.ndarray, snap: dict, n: int) -> np.ndarray:
+    """``exit_v`` (n x 2: v_x and the radial speed [m/s], NaN until a particle leaves the
+    outlet) with the particles of ``new`` that are still active recorded at ``snap``."""
+    if len(exit_v) < n:
+        exit_v = np.vstack([exit_v, np.full((n - len(exit_v), 2), np.nan)])
+    sel = np.flatnonzero(new[:n] & (snap["active"][:n] != 0))
+    if len(sel):
+        x, v = snap["x"][sel], snap["v"][sel]
+        rho = np.hypot(x[:, 1], x[:, 2])
+        vr = np.where(rho > 0.0, (x[:, 1] * v[:, 1] + x[:, 2] * v[:, 2]) / np.maximum(rho, 1e-300), 0.0)
+        exit_v[sel] = np.c_[v[:, 0], vr]
+    return exit_v
+
+
+def _weighted_quantile(a: np.ndarray, w: np.ndarray, q: float) -> float:
+    order = np.argsort(a)
+    cum = np.cumsum(w[order]) / w.sum()
+    return float(a[order][min(int(np.searchsorted(cum, q)), len(a) - 1)])
+
+
+def exit_figures(exit_v: np.ndarray, m: np.ndarray) -> dict | None:
+    """The jet's exit speed [m/s] and divergence [deg] (mass-weighted 10/50/90th percentiles)
+    over the particles recorded by :func:`record_exit`; None before any left."""
+    n = min(len(exit_v), len(m))
+    ok = np.isfinite(exit_v[:n, 0])
+    if not ok.any():
+        return None
+    vx, vr, w = exit_v[:n][ok, 0], exit_v[:n][ok, 1], m[:n][ok]
+    div = np.degrees(np.arctan2(np.abs(vr), vx))
+    out = {"mass_kg": float(w.sum())}
+    for q in (10, 50, 90):
+        out[f"speed_p{q}_m_s"] = _weighted_quantile(vx, w, q / 100)
+        out[f"divergence_p{q}_deg"] = _weighted_quantile(div, w, q / 100)
+    return out
+
+
 def summarize(scene) -> dict:
     """The run's figures: rebound rate, spray range, splits by phase and size."""
     snap = scene.sim.state.snapshot()
@@ -159,6 +200,7 @@ def summarize(scene) -> dict:
         "late_kg": float(m[late].sum()),
         "removed_kg": scene.sim.removed_mass,
         "radial_profile": profile,
+        "exit": exit_figures(getattr(scene, "exit_v", np.zeros((0, 2))), m),
     }
     for ph, name in ((MORTAR, "mortar"), (AGGREGATE, "aggregate")):
         sel = (scene.phase == ph) & sprayed

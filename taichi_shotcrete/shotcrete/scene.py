@@ -131,6 +131,7 @@ class SprayScene(SceneOutputs):
             self.sim.add_particles(x[sel], self.r[sel], name)
         self.mass = self.sim.state.m.to_numpy()[: len(self.r)].astype(float)
         self.left_nozzle = np.zeros(len(self.r), dtype=bool)
+        self.exit_v = np.zeros((0, 2))  # (v_x, v_radial) as each particle left the outlet [m/s]
         self.inserted: np.ndarray | None = None  # continuous spraying: which particles have been fed
         self.mass_removed_before_launch = 0.0  # ever beyond the outlet (x > 0)
         self.relax_report: dict = {}
@@ -312,7 +313,9 @@ class SprayScene(SceneOutputs):
         left = (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
         if self.feed is not None:
             left &= ~self.feed.cleared[:n]  # taken out of the pipe by the feed: never left it
-        self.left_nozzle |= left if self.inserted is None else left & self.inserted
+        left = left if self.inserted is None else left & self.inserted
+        self.exit_v = measure.record_exit(self.exit_v, left & ~self.left_nozzle, snap, n)
+        self.left_nozzle |= left
 
     # ------------------------------------------------------------------ the run loop
     def run(

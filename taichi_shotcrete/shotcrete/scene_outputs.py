@@ -59,7 +59,7 @@ class SceneOutputs:
 
     def checkpoint_state(self) -> tuple[dict, dict]:
         """The scene's part of a checkpoint: (numpy arrays, JSON-able values)."""
-        arrays = {"left_nozzle": np.asarray(self.left_nozzle)}
+        arrays = {"left_nozzle": np.asarray(self.left_nozzle), "exit_v": np.asarray(self.exit_v)}
         if self._stuck_since is not None:  # the deposit damping's clock
             arrays["stuck_since"] = np.asarray(self._stuck_since, dtype=np.float64)
         if self.inserted is not None:  # continuous spraying: which copies have been fed
@@ -77,6 +77,8 @@ class SceneOutputs:
     def restore_checkpoint_state(self, arrays: dict, values: dict) -> None:
         """Take back what :meth:`checkpoint_state` saved."""
         self.left_nozzle = np.array(arrays["left_nozzle"], dtype=bool)
+        if "exit_v" in arrays:  # checkpoints written before the exit velocity was recorded lack it
+            self.exit_v = np.array(arrays["exit_v"], dtype=float)
         if "inserted" in arrays:
             self.inserted = np.array(arrays["inserted"], dtype=bool)
         if values.get("feed") is not None:

@@ -234,6 +234,17 @@ class SprayConfig:
         allowed="true or false",
         group=G_NOZZLE,
     )
+    nozzle_friction: float = setting(
+        -1.0,
+        "friction coefficient of mortar and aggregate on the nozzle (pipe and cone, paste-lubricated steel; "
+        "not scaled by friction_scale); -1: the wall's Table 6 friction (aggregate 0.3, mortar 0.1) x "
+        "friction_scale",
+        "",
+        -1.0,
+        1.0,
+        allowed="-1 (the wall's, scaled) or 0 .. 1",
+        group=G_NOZZLE,
+    )
     stiffness_unit: str = setting(
         "kN/m",
         "how Table 6's unit-less stiffnesses are read (config.py)",
@@ -612,6 +623,7 @@ class SprayConfig:
             "aggregate_wall_damping_ratio",
             "aggregate_damping_ratio",
             "bond_moment_factor",
+            "nozzle_friction",
         ):
             v = getattr(self, name)
             if not (v == -1.0 or v >= 0.0):  # the declared range gives the top

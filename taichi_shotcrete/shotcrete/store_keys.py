@@ -33,6 +33,7 @@ ADDED_SETTINGS_OFF = {
     "paste_plastic_ratio": 1.0,
     "sleep_speed_m_s": 0.0,
     "feed_clear_fraction": 0.0,
+    "nozzle_friction": -1.0,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
