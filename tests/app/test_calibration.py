@@ -174,9 +174,11 @@ def test_calibration_recovers_known_parameters(tmp_path):
     assert rep2["fitted"] == rep["fitted"]
 
 
+@pytest.mark.slow
 def test_quick_calibration_cli_with_real_runs(tmp_path):
     """``shotcrete calibrate --quick`` end to end on two groups with a tiny batch (real
-    spraying runs through the local pool)."""
+    spraying runs through the local pool; 60-120 s, so slow: the
+    stand-in calibrations above test calibrate() without the scene, this the command end to end)."""
     import subprocess
     import sys
 

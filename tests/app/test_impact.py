@@ -1,5 +1,6 @@
 """The single-impact bed experiment: Wilson's interval, a stone on the bare wall (no
-aggregate-wall bond, restitution 0.37: it always rebounds), a bed that is a bed, the files."""
+aggregate-wall bond, restitution 0.37: it always rebounds), the files; a bed that is a bed
+(slow: ``pytest -m slow``)."""
 
 import csv
 import math
@@ -22,10 +23,9 @@ def test_wilson_interval():
         assert 0 <= lo <= k / 20 <= hi <= 1
 
 
-def test_impacts_on_the_bare_wall_and_a_bed(tmp_path):
+def test_impacts_on_the_bare_wall(tmp_path):
     cfg = preset("quick").with_settings({"relax_cycles": "200"})
-    rows = run_impacts(cfg, [5.0], [20.0], [0.0, 10.0], 3, tmp_path, log=lambda *a: None)
-    bare, bed = rows
+    (bare,) = run_impacts(cfg, [5.0], [20.0], [0.0], 3, tmp_path, log=lambda *a: None)
     assert bare["bed_particles"] == 0 and bare["rebounds"] == 3  # nothing on the bare wall holds a stone
     # head-on onto the bare wall the stone leaves at the aggregate-wall pair's restitution,
     # e = exp(-pi beta / sqrt(1 - beta^2)) (first order in dt: within 10 % at the run's dt)
@@ -34,12 +34,20 @@ def test_impacts_on_the_bare_wall_and_a_bed(tmp_path):
     e = math.exp(-math.pi * lin.beta / math.sqrt(1 - lin.beta**2))
     assert bare["exit_normal_ratio"] == pytest.approx(e, rel=0.1)
     assert bare["exit_speed_ratio"] == pytest.approx(bare["exit_normal_ratio"], rel=0.02)  # no sideways kick
-    assert bed["bed_particles"] > 50 and 5 <= bed["bed_measured_mm"] <= 20
-    # the bed is deposit: bonded to the wall through its bonds (so bonds formed on impact reach it)
-    assert bare["bed_anchored"] == 0 and bed["bed_anchored"] >= 0.5 * bed["bed_particles"]
-    assert 0 <= bed["rebounds"] <= 3 and math.isclose(bed["p_rebound"], bed["rebounds"] / 3)
+    assert bare["bed_anchored"] == 0 and math.isclose(bare["p_rebound"], 1.0)
     with open(tmp_path / "impact.csv") as f:
-        assert len(list(csv.DictReader(f))) == 2
+        assert len(list(csv.DictReader(f))) == 1
     assert (tmp_path / "impact.png").stat().st_size > 5000
     with pytest.raises(SettingError, match="--bed-mm"):
         run_impacts(cfg, [5.0], [20.0], [-1.0], 1, tmp_path)
+
+
+@pytest.mark.slow
+def test_impacts_on_a_bed(tmp_path):
+    """A bed sprayed first (60-120 s): a bed that is a bed, bonded to the wall."""
+    cfg = preset("quick").with_settings({"relax_cycles": "200"})
+    (bed,) = run_impacts(cfg, [5.0], [20.0], [10.0], 3, tmp_path, log=lambda *a: None)
+    assert bed["bed_particles"] > 50 and 5 <= bed["bed_measured_mm"] <= 20
+    # the bed is deposit: bonded to the wall through its bonds (so bonds formed on impact reach it)
+    assert bed["bed_anchored"] >= 0.5 * bed["bed_particles"]
+    assert 0 <= bed["rebounds"] <= 3 and math.isclose(bed["p_rebound"], bed["rebounds"] / 3)
