@@ -339,6 +339,7 @@ def calibrate(
             "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()},
         },
         "loo_source": "surrogate of the held-out group at the parameters refitted without it",
+        "loo_params": {str(f["group"]): f["loo_params"] for f in fit["groups"]},
         "paper": None
         if paper is None
         else {k: paper[k] for k in ("in_sample_rebound_pp", "in_sample_range_mm")},

@@ -8,7 +8,9 @@
 2. **Structure.**  Per output, the residuals regressed on the design factors (aggregate
    size, distance, angle) with an F test, and the residuals against the seed spread
    (chi-square of r / standard error of the model mean).  The model's seed spread is the
-   only noise known; the measurement's own scatter is not in the data.
+   only noise known; the measurement's own scatter is not in the data.  Each group's sigma is
+   its aggregate class's robust seed sd over every stored run at the fit (:mod:`.noise`) with
+   the measurement sd, where two runs of a group are stored; else one pooled figure.
 3. **Signatures.**  For each candidate effect (:data:`.candidates.CANDIDATES`)
    and each of its settings, every group is run at the base fit with that setting at the
    end of its plausible range farthest from "off", and without it, with the same seeds
@@ -70,6 +72,7 @@ from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
 from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
+from .confirm import confirm_selection, confirmation_line
 from .gain import BASIS, gain_exceeds, out_of_sample_gain, seed_spread
 from .noise import fit_noise
 from .power import loop_power
@@ -81,6 +84,7 @@ from .ranking import (
     signature_entries,
     signature_jobs,
 )
+from .refit import refit_given_trials, refit_points
 from .report import _markdown, _plots
 from .residual import (
     MEASUREMENT_SD,
@@ -155,6 +159,8 @@ def run_loop(
     verdict_method: str = "nested",
     null: str = "offset",
     permutations: int = 999,
+    confirm: bool = True,
+    refit_refine: int = 2,
 ) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
@@ -180,7 +186,14 @@ def run_loop(
     accepts (nested leave-one-group-out against the ``null`` discrepancy and every generic one,
     Freedman-Lane max-T over ``permutations``; ``report.json`` "nested_scores", one per step);
     "ranking" the old rule, the first candidate of ``rank_candidates`` that "helps" (its
-    comparison is still computed and reported)."""
+    comparison is still computed and reported).
+
+    ``confirm``: once effects were added, each held-out group is run at its own fold's
+    parameters, before and after (:mod:`.confirm`); an effect whose refit does not lower that
+    simulator-measured error is dropped (``report.json`` "confirmation", "dropped_effects").
+    ``refit_refine``: rounds of sequential design of each refit (``calibrate``'s ``refine``), as
+    its few new points alone resolve the new parameters: on the stand-in a refit without them
+    sat where its surrogate was wrong (check runs 2.2 pp off; with two rounds 0.07 pp)."""
     from ..shotcrete.job import run_spray
     from .candidates import CANDIDATES
 
@@ -247,6 +260,10 @@ def run_loop(
             borrowed[:] = [se, len(selected)]
         return se
 
+    def struct(rep):  # the structure test, each group weighed by its class's noise where it is measured
+        nz = fit_noise(groups, base, rep["fitted"], check_seeds, n_sig, measurement_sd, arch, store)
+        return structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep), noise=nz)
+
     selected: list[str] = []
     nested_scores: list[dict] = []
     power = None
@@ -269,7 +286,7 @@ def run_loop(
             "added": None,
             "params": [p.name for p in params],
             "error": _errors(rep),
-            "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)),
+            "structure": struct(rep),
             "fitted": rep["fitted"],
         }
     ]
@@ -399,6 +416,7 @@ def run_loop(
             keep_surrogates=True,
             given_trials=given,
             extra_jobs=next_signatures(after),
+            refine=refit_refine if check_seeds >= seeds else 0,
             **(common | {"points": n_new}),
         )
         selected.append(name)
@@ -410,12 +428,22 @@ def run_loop(
                 "added": name,
                 "params": [p.name for p in params],
                 "error": _errors(rep),
-                "structure": structure(groups, rep, measurement_sd, seed_se=borrowed_se(rep)),
+                "structure": struct(rep),
                 "fitted": rep["fitted"],
                 "fitted_uncertainty": rep["fitted_uncertainty"],
             }
         )
-    final = history[-1]
+    confirmation = None  # the before/after measured by the simulator at each fold (confirm.py)
+    if selected and confirm:
+        kw = {"workers": workers, "dask": dask, "log": log, "fn": fn}
+        confirmation = confirm_selection(
+            groups, base, base_rep, rep, nested_scores, history, forced, check_seeds, arch, store, **kw
+        )
+        log("loop: " + confirmation_line(confirmation))
+    dropped = list(selected) if confirmation is not None and confirmation["dropped"] else []
+    if dropped:
+        selected = []
+    final = history[0] if dropped else history[-1]
     if not history[0]["structure"]["beyond_noise"]:
         verdict = "explained"
     elif not selected and not traced:
@@ -434,6 +462,8 @@ def run_loop(
         "base_error": b_err,
         "final_error": f_err,
         "selected_effects": selected,
+        "dropped_effects": dropped,
+        "confirmation": confirmation,
         "verdict": verdict,
         "traced_to": traced,
         "recalibrated": bool(recalibrate or forced),
@@ -485,24 +515,6 @@ def run_loop(
     (out_dir / "report.md").write_text(_markdown(report))
     _plots(report, base_rep, rep, groups, out_dir)
     return report
-
-
-def refit_given_trials(rep: dict, cand) -> list[dict]:
-    """The design points a refit with candidate ``cand`` takes over from the calibration
-    ``rep``: its design trials and its fit, each with the candidate off (its ``off`` values,
-    the settings' defaults).  Their runs are those the calibration made (its design runs,
-    and its check runs for the seeds the design uses), so the store holds them."""
-    off = {k: float(v) for k, v in cand.off.items() if k in cand.ranges}
-    trials = [dict(t) for t in rep["design"]["trial_settings"]] + [dict(rep["fitted"])]
-    return [t | off for t in trials]
-
-
-def refit_points(points: int, n_settings: int, n_given: int) -> int:
-    """New Sobol points of a refit that adds ``n_settings`` parameters: the base design's
-    ``points`` plus 4 per added parameter, less the ``n_given`` points taken over, but at
-    least 4 per added parameter (the given ones all lie on the face where the effect is off,
-    so only the new ones resolve it)."""
-    return max(4 * n_settings, points + 4 * n_settings - n_given)
 
 
 __all__ = ["check_added", "refit_given_trials", "refit_points", "run_loop"]

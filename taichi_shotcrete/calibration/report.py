@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .confirm import confirmation_line
 from .noise import noise_table
 from .residual import FACTORS, OUTPUTS
 
@@ -61,6 +62,14 @@ def _markdown(rep: dict) -> str:
         f"| final model | {f['in_sample']['rebound_pp']:.2f} | {f['in_sample']['range_mm']:.1f} | "
         f"{f['loo']['rebound_pp']:.2f} | {f['loo']['range_mm']:.1f} |",
         "",
+    ]
+    if rep.get("confirmation"):
+        L += [
+            confirmation_line(rep["confirmation"])
+            + (f" ({', '.join(rep['dropped_effects'])})." if rep.get("dropped_effects") else "."),
+            "",
+        ]
+    L += [
         (
             f"Seed spread (mean 95 % CI half-width of a group's mean, from the "
             f"{rep.get('seed_spread_source') or 'check runs'}): rebound {sp['rebound_pp']:.2f} pp, "

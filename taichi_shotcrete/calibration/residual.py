@@ -75,7 +75,9 @@ def replicate_seed_se(
 BORROWED_SOURCE = "check runs and the signature's runs at the fit"
 
 
-def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed_se=None, J=None) -> dict:
+def structure(
+    groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed_se=None, J=None, noise=None
+) -> dict:
     """Is there structure in the residuals beyond noise?
 
     The residual r (measured - model, per group and output) is first cleared of what
@@ -90,7 +92,11 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
     either output (the F test alone with one check seed, whose spread is not measured,
     unless ``seed_se`` gives it: the standard errors, rebound pp and range mm, of the check
     mean from replicates elsewhere, ``replicate_seed_se``).  ``J``: the sensitivities, when
-    already computed (else from ``rep``'s surrogates, if it kept them)."""
+    already computed (else from ``rep``'s surrogates, if it kept them).  ``noise``: the
+    comparison's noise (``noise.fit_noise``, when ``usable``): then each group's residual is
+    weighed by its own sigma (its aggregate class's robust seed sd with the measurement sd),
+    in the projection and the chi-square, instead of one pooled figure for all groups, which
+    one wild pair of runs can set (``sigma`` reports their root mean square)."""
     from scipy import stats
 
     n = len(groups)
@@ -100,6 +106,13 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
         for oi, (key, _, _) in enumerate(OUTPUTS)
     ]
     sig = [math.hypot(e, measurement_sd[oi]) for oi, e in enumerate(se_used)]
+    sig_g = np.tile(sig, (n, 1))  # (groups, 2): one figure for every group ...
+    source = "check runs" if seed_se is None else BORROWED_SOURCE
+    if noise is not None and noise.get("usable"):  # ... or each group's own
+        sig_g = np.asarray(noise["sigma"], dtype=float)
+        sig = list(np.sqrt((sig_g**2).mean(axis=0)))
+        se_used = list(np.sqrt(np.maximum((sig_g**2 - np.asarray(measurement_sd) ** 2).mean(axis=0), 0.0)))
+        source = noise["source"]
     rs = _stack(r)
     d = 0
     if J is None and "_surrogates" in rep:
@@ -110,20 +123,23 @@ def structure(groups: list[dict], rep: dict, measurement_sd=MEASUREMENT_SD, seed
         # calibration's weights the projection fitted the noisier output and moved the other's residual, and
         # pure
         # noise came out beyond noise in 41 % of trials at the default preset (rebound chi-square; power.py)
-        w = rank_units(sig)[0]
-        wv = np.ones(2 * n) if w is None else np.repeat(w, n)
+        ok = np.all(np.isfinite(sig_g)) and np.min(sig_g) > 0
+        wv = np.ones(2 * n)
+        if ok:
+            wv = np.concatenate([REBOUND_SCALE_PP / sig_g[:, 0], RANGE_SCALE_MM / sig_g[:, 1]])
         x, *_ = np.linalg.lstsq(J * wv[:, None], rs * wv, rcond=None)
         rs = rs - J @ x
     r_perp = np.column_stack([rs[:n] * REBOUND_SCALE_PP, rs[n:] * RANGE_SCALE_MM])
     out = {"projected_out_parameters": d}
     for oi, (_key, name, _) in enumerate(OUTPUTS):
         rr = r_perp[:, oi]
-        se = sig[oi] * np.ones(n)
+        se = sig_g[:, oi]
         res = {
-            "sigma": float(se[0]),
+            "sigma": float(sig[oi]),
+            "sigma_per_group": se.tolist(),
             "seed_se": float(se_used[oi]),
-            "seed_spread_measured": bool(np.isfinite(se[0])),
-            "seed_spread_source": "check runs" if seed_se is None else BORROWED_SOURCE,
+            "seed_spread_measured": bool(np.all(np.isfinite(se))),
+            "seed_spread_source": source,
             "residual": r[:, oi].tolist(),
             "residual_after_retuning": rr.tolist(),
             "mean": float(r[:, oi].mean()),

@@ -319,6 +319,8 @@ def test_refit_takes_over_the_base_design_and_fit(tmp_path):
         max_effects=1,
         measurement_sd=(0.08, 0.8),
         candidates={"bond_on_impact": CANDIDATES["bond_on_impact"]},
+        refit_refine=0,  # the refit's own design; its refine rounds and the confirmation are tested below
+        confirm=False,
     )
     rep = run_loop(data, preset("quick"), tmp_path / "loop", **kw)
     assert rep["selected_effects"] == ["bond_on_impact"]
@@ -472,9 +474,26 @@ def test_one_check_seed_borrows_the_spread_from_the_signature_runs(tmp_path):
         ]
         want.append(math.sqrt(np.mean(v)))
     assert want[0] > 0.01 and want[1] > 0.1
-    assert st["rebound_pp"]["sigma"] == pytest.approx(math.hypot(want[0], 0.08), rel=1e-9)
-    assert st["range_mm"]["sigma"] == pytest.approx(math.hypot(want[1], 0.8), rel=1e-9)
-    assert st["rebound_pp"]["seed_spread_source"].startswith("check runs and")
+    # the structure test weighs each group by its class's robust sd of the same runs (noise.py), not by
+    # the pooled figure, which is still what the report's seed spread below is made of
+    from taichi_shotcrete.calibration.noise import class_noise
+
+    runs = {
+        g["group"]: np.array(
+            [
+                [
+                    fake_run(group_config(preset("quick"), g).with_settings(fitted).as_dict(), s, "cpu")[k]
+                    for k in ("rebound_pct", "spray_range_mm")
+                ]
+                for s in (1, 2)
+            ]
+        )
+        for g in data
+    }
+    sig = np.array(class_noise(data, runs, 1, (0.08, 0.8))["sigma"])
+    assert st["rebound_pp"]["sigma_per_group"] == pytest.approx(sig[:, 0], rel=1e-9)
+    assert st["range_mm"]["sigma_per_group"] == pytest.approx(sig[:, 1], rel=1e-9)
+    assert st["rebound_pp"]["seed_spread_source"] == "per aggregate class, every run at the fit"
     assert np.isfinite(st["rebound_pp"]["chi2_p"])
     assert any("seed spread from the check and signature runs" in m for m in logs)
     # the report's seed spread (what a gain must exceed) comes from the same replicates: the 95 %
@@ -961,3 +980,45 @@ def test_cli_verdict_option(tmp_path, monkeypatch, capsys):
         assert got[-1]["verdict_method"] == want
     assert main(["loop", "--quick", "--verdict", "best", "--out", str(tmp_path / "y")]) == 2
     assert "--verdict" in capsys.readouterr().err and len(got) == 2
+
+
+def test_the_simulator_confirms_a_refit_or_drops_its_effect(tmp_path):
+    """Issue 28 item 3: each held-out group run at its own fold's parameters, before and after.
+    A planted rolling resistance, refitted with two rounds of sequential design (the default),
+    is confirmed (the simulator's LOO error falls); refitted without them the fit sits where the
+    surrogate is wrong (its check runs 2.2 pp off, though the surrogate's LOO said 0.07 pp), the
+    simulator's LOO error rises, and the effect is dropped: the verdict is then the base
+    model's. An effect asked for with --add is kept and the report says it did not help."""
+    data = make_data(tmp_path, "rolling_resistance", {"rolling_friction": 0.2}, noise=0.05)
+    rep = loop(tmp_path, data)
+    c = rep["confirmation"]
+    assert rep["selected_effects"] == ["rolling_resistance"] and rep["dropped_effects"] == []
+    assert c["improved"] and c["gain"] > 3 * c["gain_se"] > 0
+    assert c["after"]["loo_mae"]["rebound_pp"] < 0.2 and c["after"]["loo_mae"]["range_mm"] < 2.0
+    assert c["before"]["loo_mae"]["range_mm"] > 10.0  # the base cannot make the size pattern of the range
+    assert c["runs"] == 2 * len(DESIGN) * 3
+    # the errors are those of runs at each fold's own parameters (seeds 1..3), not of the fit's
+    g = DESIGN[0]
+    fold = json.loads((tmp_path / "loop" / "base" / "report.json").read_text())["loo_params"][str(g["group"])]
+    from taichi_shotcrete.batch.field import fitted_config
+
+    runs = [fake_run(fitted_config(preset("quick"), g, fold).as_dict(), s, "cpu") for s in (1, 2, 3)]
+    want = np.mean([r["rebound_pct"] for r in runs]) - data[0]["rebound_pct"]
+    assert c["before"]["errors"][0][0] == pytest.approx(want, rel=1e-12)
+    assert "Simulator-measured leave-one-group-out error" in (tmp_path / "loop" / "report.md").read_text()
+
+    (tmp_path / "b").mkdir()
+    bad = loop(tmp_path / "b", data, refit_refine=0)
+    cb = bad["confirmation"]
+    assert bad["history"][-1]["error"]["in_sample"]["rebound_pp"] > 1.0  # the refit's own check runs
+    assert bad["history"][-1]["error"]["loo"]["rebound_pp"] < 0.2  # ... which its surrogate does not see
+    assert not cb["improved"] and cb["dropped"] and cb["gain"] < 0
+    assert bad["selected_effects"] == [] and bad["dropped_effects"] == ["rolling_resistance"]
+    assert bad["verdict"] == "unexplained" and bad["final_error"] == bad["base_error"]
+    assert "dropped (rolling_resistance)" in (tmp_path / "b" / "loop" / "report.md").read_text()
+
+    (tmp_path / "f").mkdir()
+    forced = loop(tmp_path / "f", data, refit_refine=0, add=["rolling_resistance"])
+    cf = forced["confirmation"]
+    assert not cf["improved"] and not cf["dropped"] and cf["kept_as_forced"]
+    assert forced["selected_effects"] == ["rolling_resistance"]

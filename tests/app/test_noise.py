@@ -136,3 +136,39 @@ def test_a_class_without_replicates_takes_every_groups_estimate():
     assert nz["classes"]["15"]["seed_sd"]["rebound_pp"] == pytest.approx(allg[0], rel=1e-12)
     s = nz["per_group"]["5"]["sigma"]["rebound_pp"]
     assert s == pytest.approx(math.hypot(allg[0] / math.sqrt(2), 0.3), rel=1e-12)  # two check seeds
+
+
+def test_the_structure_test_weighs_each_group_by_its_class_noise(tmp_path):
+    """The audit's pairs again, with a residual that is an offset (+1.2 pp on every group, small
+    scatter): one pooled sigma (1.83 pp, set by group 4's wild pair) calls it noise (chi-square p
+    near 1); each group at its class's sigma (0.41-0.45 pp) finds it, while the F test on the
+    factors, which no sigma enters, is the same both ways."""
+    from taichi_shotcrete.calibration.noise import fit_noise
+    from taichi_shotcrete.calibration.residual import structure
+
+    base, store = _audit_store(tmp_path)
+    rng = np.random.default_rng(11)
+    rows = [
+        {
+            "rebound_pct": g["rebound_pct"] - 1.2 + 0.2 * e[0],
+            "spray_range_mm": g["spray_range_mm"] + 5.0 * e[1],
+        }
+        for g, e in zip(DESIGN, rng.normal(size=(len(DESIGN), 2)))
+    ]
+    rep = {"design": {"check_seeds": 1}, "fitted": FIT, "groups": rows}
+    se = replicate_seed_se(DESIGN, base, rep, 1, "cpu", store)
+    old = structure(DESIGN, rep, seed_se=se)
+    nz = fit_noise(DESIGN, base, FIT, 1, 1, (0.3, 3.0), "cpu", store)
+    new = structure(DESIGN, rep, seed_se=se, noise=nz)
+    assert old["rebound_pp"]["sigma"] == pytest.approx(math.hypot(1.80, 0.3), abs=0.01)
+    assert old["rebound_pp"]["chi2_p"] > 0.5 and not old["rebound_pp"]["beyond_noise"]
+    assert new["rebound_pp"]["sigma_per_group"] == pytest.approx([s[0] for s in nz["sigma"]], rel=1e-12)
+    assert max(new["rebound_pp"]["sigma_per_group"]) < 0.5
+    assert new["rebound_pp"]["chi2_p"] < 1e-6 and new["rebound_pp"]["beyond_noise"]
+    assert new["rebound_pp"]["seed_spread_source"] == nz["source"]
+    for k in ("rebound_pp", "range_mm"):
+        assert new[k]["factor_p"] == pytest.approx(old[k]["factor_p"], rel=1e-12)
+    # without two runs of a group the noise is not usable and the pooled figure stays
+    nz1 = fit_noise(DESIGN, base, FIT, 1, 0, (0.3, 3.0), "cpu", store)
+    assert not nz1["usable"]
+    assert structure(DESIGN, rep, seed_se=se, noise=nz1)["rebound_pp"]["chi2"] == old["rebound_pp"]["chi2"]
