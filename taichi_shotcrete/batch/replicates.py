@@ -119,6 +119,10 @@ def _seed_output(output: dict | None, seed: int) -> dict | None:
     return for_seed(output, seed)
 
 
+#: the jet's exit figures a summary carries (``exit_<key>`` with its ci95 over seeds)
+EXIT_FIGURES = ("speed_p10_m_s", "speed_p50_m_s", "speed_p90_m_s", "divergence_p50_deg", "divergence_p90_deg")
+
+
 def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
     out: dict = {"seeds": len(runs), "particles": int(np.mean([r["particles"] for r in runs]))}
     for key in FIGURES:
@@ -130,6 +134,10 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
     out["in_nozzle_kg"] = float(np.mean([r["in_nozzle_kg"] for r in runs]))
     out["late_kg"] = float(np.mean([r.get("late_kg", 0.0) for r in runs]))
     out["aggregate_size_is"] = cfg.aggregate_size_is
+    exits = [r.get("exit") for r in runs]
+    if exits and all(e is not None for e in exits):  # the jet as it left the outlet (measure.exit_figures)
+        for key in EXIT_FIGURES:
+            out[f"exit_{key}"], out[f"exit_{key}_ci95"] = ci95([e[key] for e in exits])
     out["rebound_curve"] = {  # continuous spraying: each seed's rebound and layer against the sprayed mass
         str(r["seed"]): r["continuous"]["rebound_curve"] for r in runs if r.get("continuous")
     } or None

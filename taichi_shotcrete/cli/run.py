@@ -92,6 +92,16 @@ def cmd_run(args) -> int:
         _run_markdown(cfg, summ),
         [Path(out, "frames", "final.png"), Path(out, "trace.png"), Path(out, "rebound_curve.png")],
     )
+    if summ.get("exit_speed_p50_m_s") is not None:
+        e = {k: summ[f"exit_{k}"] for k in ("speed_p10_m_s", "speed_p50_m_s", "speed_p90_m_s")}
+        print(
+            f"  the jet at the outlet (by mass, mean over seeds): speed {e['speed_p50_m_s']:.1f} m/s median "
+            f"({e['speed_p10_m_s']:.1f}-{e['speed_p90_m_s']:.1f}, 10th-90th percentile; launched at "
+            f"{cfg.speed_m_s:g}), divergence {summ['exit_divergence_p50_deg']:.1f} deg median, "
+            f"{summ['exit_divergence_p90_deg']:.1f} deg 90th percentile",
+            file=sys.stderr,
+            flush=True,
+        )
     if summ["in_nozzle_kg"] > 0 or summ["late_kg"] > 0:
         print(
             f"  not in the sprayed mass (mean a run): {summ['in_nozzle_kg']:.4f} kg never left the nozzle, "

@@ -38,6 +38,11 @@ def test_cli_run_quick(tmp_path):
     text = report.read_text()
     assert "--set spray_distance_m=0.2" in text and "model revision" in text
     assert f"{s['rebound_pct']:.2f}" in text
+    # the jet as it left the outlet: a median speed at most the launch speed's 20 m/s (plus 10 %: a
+    # particle pushed from behind may leave faster) and above a tenth of it, stated on stderr
+    assert 2.0 < s["exit_speed_p50_m_s"] <= 22.0 and s["exit_speed_p10_m_s"] <= s["exit_speed_p50_m_s"]
+    assert 0.0 <= s["exit_divergence_p50_deg"] <= s["exit_divergence_p90_deg"] < 90.0
+    assert "the jet at the outlet" in p.stderr
     for k in (
         "rebound_pct",
         "rebound_pct_ci95",
