@@ -6,9 +6,11 @@ at ``feed_rate_kg_s`` until ``spray_mass_kg`` is sprayed: copy k enters at k m_b
 ``feed_rate_kg_s``, its particles at the relaxed batch's positions turned by a random angle about
 the jet axis (so that copies do not repeat one packing), launched as the batch was
 (``effect_settings.launch_velocities``, with the copy's own seed).  A copy waits, chunk by chunk,
-while anything of an earlier one still lies in the stretch of pipe it enters (a plug the cone
-holds back); once what lies there is at most ``feed_clear_fraction`` of a batch's mass (a few
-stones jammed against the cone, which would otherwise stop the feed for good), those particles
+while anything of an earlier one still lies in the stretch of pipe it enters (``feed_wait =
+pipe``; what the cone holds back is then hit at the launch speed) or anywhere in the nozzle
+(``nozzle``: pipe and cone); once what lies there is at most ``feed_clear_fraction`` of a
+batch's mass (a few stones jammed against the cone, which would otherwise stop the feed for
+good), those particles
 are taken out of the simulation and counted as never having left the nozzle (``cleared``), and
 the copy enters.  Until it enters a copy is inactive and counts as still in the nozzle.
 
@@ -95,8 +97,9 @@ class Feed:
             snap_x = sim.state.x.to_numpy()
             act = sim.state.active.to_numpy()
             g = scene.geometry
-            busy = (act[: len(scene.r)] != 0) & (snap_x[: len(scene.r), 0] < g.x_cone) & scene.inserted
-            if busy.any():  # an earlier copy still fills the stretch of pipe it would enter
+            end = g.x_cone if scene.cfg.feed_wait == "pipe" else 0.0  # the pipe, or pipe and cone
+            busy = (act[: len(scene.r)] != 0) & (snap_x[: len(scene.r), 0] < end) & scene.inserted
+            if busy.any():  # an earlier copy still fills the stretch it would enter
                 left = float(scene.mass[busy].sum())
                 if left > self.clear_fraction * self.batch_mass:
                     self.delays += 1

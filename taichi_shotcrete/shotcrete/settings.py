@@ -220,6 +220,14 @@ class SprayConfig:
         0.2,
         group=G_NOZZLE,
     )
+    feed_wait: str = setting(
+        "pipe",
+        "continuous: where an earlier copy makes the next one wait: 'pipe', the stretch of pipe the copy "
+        "enters (a plug the cone holds is then hit at the launch speed), or 'nozzle', the whole nozzle "
+        "(pipe and cone: the copy enters once the earlier ones have left the outlet)",
+        allowed="pipe or nozzle",
+        group=G_NOZZLE,
+    )
     place_solid_fraction: float = setting(
         0.5,
         "solids' share of the pipe length the balls are placed in (random balls cannot pack at 80 %)",
@@ -630,6 +638,8 @@ class SprayConfig:
                 raise SettingError(name, v, _allowed(next(f for f in fields(self) if f.name == name)))
         if self.spray_mode not in ("batch", "continuous"):
             raise SettingError("spray_mode", self.spray_mode, "batch or continuous")
+        if self.feed_wait not in ("pipe", "nozzle"):
+            raise SettingError("feed_wait", self.feed_wait, "pipe or nozzle")
         if self.stop_rule not in ("rest", "bracket"):
             raise SettingError("stop_rule", self.stop_rule, "rest or bracket")
         if self.bond_formation not in BOND_FORMATIONS:

@@ -34,6 +34,7 @@ ADDED_SETTINGS_OFF = {
     "sleep_speed_m_s": 0.0,
     "feed_clear_fraction": 0.0,
     "nozzle_friction": -1.0,
+    "feed_wait": "pipe",
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
@@ -43,6 +44,7 @@ INERT_WHILE = {
     "feed_rate_kg_s": ("spray_mode", "batch"),
     "spray_mass_kg": ("spray_mode", "batch"),
     "feed_clear_fraction": ("spray_mode", "batch"),
+    "feed_wait": ("spray_mode", "batch"),
     "stop_cap_s": ("stop_rule", "rest"),
     "deposit_damping_delay_s": ("deposit_local_damping", 0.0),
     "deposit_layer_m": ("deposit_local_damping", 0.0),

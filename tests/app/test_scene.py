@@ -388,3 +388,40 @@ def test_a_jammed_stone_does_not_stop_the_feed(clear):
         assert measure.classify(sc)["in_nozzle"][j]
     parts = out["mass_stuck_kg"] + out["mass_rebound_kg"] + out["late_kg"] + out["in_nozzle_kg"]
     assert parts == pytest.approx(sc.mass.sum(), rel=1e-9)
+
+
+@pytest.mark.parametrize("wait", ["pipe", "nozzle"])
+def test_feed_wait_says_which_stretch_a_copy_waits_for(wait):
+    """A stone held in the cone: a copy waits for the pipe only (feed_wait = pipe: it enters and
+    meets the stone in the cone) or for the whole nozzle (nozzle: with feed_clear_fraction 0 it
+    waits for good)."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = _tiny_continuous(
+        max_time_s="0.04",
+        aggregate_mm="5",
+        spray_mass_kg="0.05",
+        bond_strength_scale="1",
+        feed_clear_fraction="0",
+        feed_wait=wait,
+    )
+    sc = SprayScene(cfg, seed=3)
+    sc.relax()
+    sc.launch()
+    n, g = sc.feed.n_batch, sc.geometry
+    j = int(np.argmax(sc.phase[:n] == 1))
+    x = sc.sim.state.x.to_numpy()
+    x[j] = (g.x_cone + 0.5 * g.cone_len, 0.0, 0.0)  # on the axis, half way down the cone
+    sc.sim.state.x.from_numpy(x)
+    v = sc.sim.state.v.to_numpy()
+    v[j] = 0.0
+    sc.sim.state.v.from_numpy(v)
+    sc.sim.fix([j])
+    f = sc.run()["continuous"]
+    assert f["copies"] >= 2 and f["cleared_kg"] == 0.0
+    if wait == "pipe":
+        assert len(f["fed_at_s"]) == f["copies"]
+    else:
+        assert len(f["fed_at_s"]) == 1 and f["delays"] > 0
+    with pytest.raises(SettingError, match="feed_wait"):
+        preset("quick").with_settings({"feed_wait": "cone"})
