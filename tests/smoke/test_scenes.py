@@ -128,3 +128,21 @@ def test_adhesion_steps_script(tmp_path):
     assert "| 2 | bonds form on impact" in (out / "steps.md").read_text()
     bad = _script("adhesion_steps.py", "--steps", "9", tmp_path=tmp_path)
     assert bad.returncode != 0 and "--steps" in bad.stderr
+
+
+def test_nozzle_exit_script(tmp_path):
+    """One tiny batch per nozzle friction: the exit table and plot, and the frictionless nozzle's
+    jet is not slower than the rough one's; a bad --vary is named before any run."""
+    tiny = ["--set", "batch_length_m=0.01", "--set", "relax_cycles=200"]
+    p = _script(
+        "nozzle_exit.py", "--vary", "nozzle_friction=0,0.6", "--time-ms", "20", *tiny, tmp_path=tmp_path
+    )
+    assert p.returncode == 0, p.stderr[-3000:]
+    doc = json.loads((tmp_path / "outputs" / "nozzle_exit" / "exit.json").read_text())
+    free, rough = doc["rows"]
+    assert doc["vary"] == "nozzle_friction" and [free["value"], rough["value"]] == ["0", "0.6"]
+    assert free["speed_p50_m_s"] >= rough["speed_p50_m_s"] and 0.5 < free["left_share"] <= 1.0
+    assert "| nozzle_friction |" in p.stdout
+    assert (tmp_path / "outputs" / "nozzle_exit" / "exit.png").stat().st_size > 5000
+    bad = _script("nozzle_exit.py", "--vary", "nozzle_friction=2", tmp_path=tmp_path)
+    assert bad.returncode != 0 and "nozzle_friction" in bad.stderr
