@@ -188,9 +188,8 @@ def run_loop(
     "ranking" the old rule, the first candidate of ``rank_candidates`` that "helps" (its
     comparison is still computed and reported).
 
-    ``confirm``: once effects were added, each held-out group is run at its own fold's
-    parameters, before and after (:mod:`.confirm`); an effect whose refit does not lower that
-    simulator-measured error is dropped (``report.json`` "confirmation", "dropped_effects").
+    ``confirm``: each held-out group run at its fold's parameters before and after an addition
+    (:mod:`.confirm`); an effect whose refit does not lower that error is dropped.
     ``refit_refine``: rounds of sequential design of each refit (``calibrate``'s ``refine``), as
     its few new points alone resolve the new parameters: on the stand-in a refit without them
     sat where its surrogate was wrong (check runs 2.2 pp off; with two rounds 0.07 pp)."""
@@ -336,7 +335,8 @@ def run_loop(
         noise = fit_noise(groups, base, rep["fitted"], check_seeds, n_sig, measurement_sd, arch, store)
         sig = noise["sigma"] if noise["usable"] else st_sigma
         args = (groups, base_rows, J, signatures, bounds, sig, null, permutations, alpha)
-        nested = loop_comparison(*args, sigma_source=noise["source"] if noise["usable"] else None)
+        src = noise["source"] if noise["usable"] else None  # the design needs it usable (design.py)
+        nested = loop_comparison(*args, sigma_source=src, design=(noise, measurement_sd, check_seeds))
         nested["noise"] = noise
         nested["step"] = len(selected) + 1
         nested_scores.append(nested)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .confirm import confirmation_line
+from .design import design_lines
 from .noise import noise_table
 from .residual import FACTORS, OUTPUTS
 
@@ -38,6 +39,8 @@ def _nested_tables(rep: dict) -> list[str]:
             )
         if ns.get("noise"):
             L += noise_table(ns["noise"])
+        if ns.get("design"):
+            L += design_lines(ns["design"])
     return L
 
 

@@ -1006,6 +1006,12 @@ def test_the_simulator_confirms_a_refit_or_drops_its_effect(tmp_path):
     want = np.mean([r["rebound_pct"] for r in runs]) - data[0]["rebound_pct"]
     assert c["before"]["errors"][0][0] == pytest.approx(want, rel=1e-12)
     assert "Simulator-measured leave-one-group-out error" in (tmp_path / "loop" / "report.md").read_text()
+    # where more runs would discriminate (design.py): the planted effect is the null's nearest rival
+    d = rep["nested_scores"][0]["design"]
+    assert d["rival"] == "rolling_resistance" and d["null"] == "offset"
+    assert d["lambda_now"] < d["lambda_after"] <= d["lambda_bound"] and len(d["runs"]) == 16
+    md = (tmp_path / "loop" / "report.md").read_text()
+    assert "Where more runs would tell offset from its nearest rival" in md
 
     (tmp_path / "b").mkdir()
     bad = loop(tmp_path / "b", data, refit_refine=0)
