@@ -426,14 +426,12 @@ def with_null(name: str, nested: dict) -> str:
 
 
 def loop_comparison(
-    groups, base_rows, J, signatures, bounds, sigma, null, permutations, alpha, sigma_source=None, design=None
+    groups, base_rows, J, signatures, bounds, sigma, null, permutations, alpha, sigma_source=None
 ) -> dict:
     """The comparison of one step of ``loop.run_loop``: the residual against the base fit's check
     runs, J converted from the calibration's stacked units to pp and mm, in units of ``sigma``
     (rebound pp, range mm, or one such pair per group: ``noise.class_noise``; the calibration's
-    1 pp and 10 mm where it is not measured, said in ``sigma_source``).  ``design``: (noise,
-    measurement sd, check seeds) adds "design", where more runs would tell the null from its
-    nearest rival (:mod:`.design`)."""
+    1 pp and 10 mm where it is not measured, said in ``sigma_source``)."""
     n = len(groups)
     r = np.array(
         [
@@ -460,10 +458,6 @@ def loop_comparison(
     rep["sigma_source"] = (
         (sigma_source or "the structure test's sigma") if known else "not measured: the calibration's units"
     )
-    if design is not None and known:
-        from .design import discriminating_design
-
-        rep["design"] = discriminating_design(groups, base_rows, Jp, signatures, bounds, rep, *design)
     return rep
 
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from .compare import Comparison
 from .residual import FACTORS
+from .surrogate import RANGE_SCALE_MM, REBOUND_SCALE_PP
 
 
 def model_difference(groups, base_rows, J, signatures, bounds, sigma, null, rival) -> np.ndarray:
@@ -81,14 +82,15 @@ def discriminating_design(
     groups, base_rows, J, signatures, bounds, nested, noise, measurement_sd, check_seeds, extra_runs=16
 ) -> dict | None:
     """The design of the module docstring for one step of the loop: ``noise`` is the step's
-    (``noise.fit_noise``), ``nested`` its comparison (``compare.loop_comparison``); J in pp and mm.
-    None without a candidate or without usable noise."""
+    (``noise.fit_noise``), ``nested`` its comparison (``compare.loop_comparison``); J in the
+    calibration's stacked units, as the loop has it.  None without a candidate or usable noise."""
     cands = [c for c in (signatures or {}) if c in nested["models"]]
     if not cands or not noise.get("usable"):
         return None
     null = nested["null_model"]
     rival = max(cands, key=lambda c: nested["models"][_with(c, null)]["gain_over_null"])
     sigma = np.asarray(noise["sigma"], float)
+    J = np.asarray(J) * np.repeat([REBOUND_SCALE_PP, RANGE_SCALE_MM], len(groups))[:, None]
     diff = model_difference(groups, base_rows, J, signatures, bounds, sigma, _null_key(null), rival)
     sd = np.array(
         [
@@ -128,11 +130,13 @@ def design_lines(d: dict) -> list[str]:
         f"{d['lambda_now']:.2f} now; {d['lambda_after']:.2f} after the runs below; at most "
         f"{d['lambda_bound']:.2f} with any number of seeds, the measurement's sd being what is left):",
         "",
-        "| run | group | its seeds | noncentrality gained | total |",
+        "| added run | to group | its seeds then | noncentrality gained | total |",
         "|---|---|---|---|---|",
     ]
     for i, st in enumerate(d["runs"], 1):
-        L.append(f"| {i} | {st['group']} | {st['seeds']} | {st['lambda_gain']:.3f} | {st['lambda']:.2f} |")
+        L.append(
+            f"| {i}. | group {st['group']} | {st['seeds']} | {st['lambda_gain']:.3f} | {st['lambda']:.2f} |"
+        )
     if not d["runs"]:
         L.append("| - | - | - | 0 (the two models predict the same: no run tells them apart) | - |")
     return L

@@ -31,11 +31,9 @@
    measured: at the default preset a range scatters by 98 mm, and in the calibration's
    units its noise would outweigh the rebound's 1.8 pp five to one).  Each candidate's
    score is the leave-one-group-out MAE of this fit (a setting whose "off" is an end of its
-   range keeps a_s >= 0: the opposite of its signature is nothing it can do); its gain is the base model's LOO
-   error (J dp only) minus its own; a penalty of ``penalty`` x (base error) per extra
-   parameter is subtracted; its p value is the share
-   of 400 random permutations of its signatures over the groups that gain at least as
-   much (a structured signature must beat the same numbers in random places).
+   range keeps a_s >= 0); its gain is the base model's LOO error (J dp only) minus its own,
+   less ``penalty`` x (base error) per extra parameter; its p value is the share of 400
+   permutations of its signatures over the groups that gain at least as much.
    The ranking is reported; since issue 28 it no longer decides (its permutation test cannot
    credit an offset, it has no generic competitor, its choice is not nested).  The
    **nested comparison** (:mod:`.compare`) does: every model, base, a generic discrepancy
@@ -73,6 +71,7 @@ from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
 from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
 from .confirm import confirm_selection, confirmation_line
+from .design import discriminating_design
 from .gain import BASIS, gain_exceeds, out_of_sample_gain, seed_spread
 from .noise import fit_noise
 from .power import loop_power
@@ -335,8 +334,9 @@ def run_loop(
         noise = fit_noise(groups, base, rep["fitted"], check_seeds, n_sig, measurement_sd, arch, store)
         sig = noise["sigma"] if noise["usable"] else st_sigma
         args = (groups, base_rows, J, signatures, bounds, sig, null, permutations, alpha)
-        src = noise["source"] if noise["usable"] else None  # the design needs it usable (design.py)
-        nested = loop_comparison(*args, sigma_source=src, design=(noise, measurement_sd, check_seeds))
+        nested = loop_comparison(*args, sigma_source=noise["source"] if noise["usable"] else None)
+        dargs = (nested, noise, measurement_sd, check_seeds)  # where more runs would tell (design.py)
+        nested["design"] = discriminating_design(groups, base_rows, J, signatures, bounds, *dargs)
         nested["noise"] = noise
         nested["step"] = len(selected) + 1
         nested_scores.append(nested)
