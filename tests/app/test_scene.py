@@ -350,6 +350,19 @@ def test_continuous_spraying_with_a_sleeping_deposit():
         preset("quick").with_settings({"sleep_speed_m_s": "0.05", "wake_speed_m_s": "0"})
 
 
+def _hold_a_stone(sc, x_axis: float) -> int:
+    """Fix the first batch's first stone at rest on the axis at ``x_axis``; its index."""
+    j = int(np.argmax(sc.phase[: sc.feed.n_batch] == 1))
+    x = sc.sim.state.x.to_numpy()
+    x[j] = (x_axis, 0.0, 0.0)
+    sc.sim.state.x.from_numpy(x)
+    v = sc.sim.state.v.to_numpy()
+    v[j] = 0.0
+    sc.sim.state.v.from_numpy(v)
+    sc.sim.fix([j])
+    return j
+
+
 @pytest.mark.parametrize("clear", ["0", "0.05"])
 def test_a_jammed_stone_does_not_stop_the_feed(clear):
     """A particle held in the pipe would stop every later copy (the stretch never empties);
@@ -368,15 +381,7 @@ def test_a_jammed_stone_does_not_stop_the_feed(clear):
     sc = SprayScene(cfg, seed=3)
     sc.relax()
     sc.launch()
-    n = sc.feed.n_batch
-    j = int(np.argmax(sc.phase[:n] == 1))  # one stone of the first batch, held in the pipe
-    x = sc.sim.state.x.to_numpy()
-    x[j] = (sc.geometry.x_pipe + 0.01, 0.0, 0.0)
-    sc.sim.state.x.from_numpy(x)
-    v = sc.sim.state.v.to_numpy()
-    v[j] = 0.0
-    sc.sim.state.v.from_numpy(v)
-    sc.sim.fix([j])
+    j = _hold_a_stone(sc, sc.geometry.x_pipe + 0.01)  # one stone of the first batch, held in the pipe
     out = sc.run()
     f = out["continuous"]
     assert f["copies"] >= 2 and sc.mass[j] < 0.05 * f["batch_kg"]
@@ -408,15 +413,7 @@ def test_feed_wait_says_which_stretch_a_copy_waits_for(wait):
     sc = SprayScene(cfg, seed=3)
     sc.relax()
     sc.launch()
-    n, g = sc.feed.n_batch, sc.geometry
-    j = int(np.argmax(sc.phase[:n] == 1))
-    x = sc.sim.state.x.to_numpy()
-    x[j] = (g.x_cone + 0.5 * g.cone_len, 0.0, 0.0)  # on the axis, half way down the cone
-    sc.sim.state.x.from_numpy(x)
-    v = sc.sim.state.v.to_numpy()
-    v[j] = 0.0
-    sc.sim.state.v.from_numpy(v)
-    sc.sim.fix([j])
+    _hold_a_stone(sc, sc.geometry.x_cone + 0.5 * sc.geometry.cone_len)  # half way down the cone
     f = sc.run()["continuous"]
     assert f["copies"] >= 2 and f["cleared_kg"] == 0.0
     if wait == "pipe":
