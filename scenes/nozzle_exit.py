@@ -86,7 +86,13 @@ def main(argv=None) -> int:
         runs = [exit_of_one(cfg, s, 1e-3 * args.time_ms) for s in range(1, args.seeds + 1)]
         med, h = ci95([r.get("speed_p50_m_s", np.nan) for r in runs])
         row = {"value": v, "speed_p50_m_s": med, "speed_p50_m_s_ci95": h}
-        for k in ("speed_p10_m_s", "speed_p90_m_s", "divergence_p50_deg", "divergence_p90_deg"):
+        for k in (
+            "speed_p10_m_s",
+            "speed_p90_m_s",
+            "divergence_p10_deg",
+            "divergence_p50_deg",
+            "divergence_p90_deg",
+        ):
             row[k] = _mean(runs, k)
         for k in ("left_share", "half_left_ms"):
             row[k] = _mean(runs, k)
@@ -137,19 +143,15 @@ def _plot(doc: dict, path: Path) -> None:
     rows = doc["rows"]
     x = np.arange(len(rows))
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
-    for a, (k, unit) in zip(ax, (("speed", "m/s"), ("divergence", "deg"))):
-        suf = "_m_s" if k == "speed" else "_deg"
+    for a, (k, suf, unit) in zip(ax, (("speed", "_m_s", "m/s"), ("divergence", "_deg", "deg"))):
         mid = np.array([r[f"{k}_p50{suf}"] for r in rows])
-        lo = mid - np.array([r[f"{k}_p10{suf}"] if k == "speed" else 0.0 for r in rows])
+        lo = mid - np.array([r[f"{k}_p10{suf}"] for r in rows])
         hi = np.array([r[f"{k}_p90{suf}"] for r in rows]) - mid
         a.errorbar(x, mid, yerr=[lo, hi], fmt="o", capsize=4)
         a.set_xticks(x, [r["value"] for r in rows])
         a.set_xlabel(doc["vary"])
-        a.set_ylabel(
-            f"exit {k} [{unit}] (median, bars: 10th-90th percentile)"
-            if k == "speed"
-            else f"exit {k} [{unit}] (median to 90th percentile)"
-        )
+        a.set_ylabel(f"exit {k} [{unit}]")
+        a.set_title("median; bars: 10th to 90th percentile", fontsize=9)
         if k == "speed":
             a.axhline(doc["speed_m_s"], color="grey", ls="--", lw=1, label="launch speed")
             a.legend()
