@@ -138,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
         "out",
         "quick",
         "param",
+        "space",
         "points",
         out="output folder (default outputs/calibrate)",
         quick="quick preset and a small design (minutes)",

@@ -33,6 +33,16 @@ OPTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
         ("--param",),
         {"action": "append", "metavar": "NAME=LO:HI[:log|lin]", "help": "base parameters to fit"},
     ),
+    "space": (
+        ("--space",),
+        {
+            "choices": ("scales", "physical"),
+            "default": None,
+            "help": "the parameters to fit: scales (bond strength and friction factors, the default) or "
+            "physical (the paste's and the stones' own properties with prior ranges, docs/calibration.md); "
+            "--param then replaces or adds a parameter by name",
+        },
+    ),
     "points": (
         ("--points",),
         {"type": int, "default": None, "help": "design points of the base calibration"},
@@ -80,7 +90,7 @@ OPTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
 #: the option groups: a batch of runs, the Taichi runtime, a base calibration (loop, proof)
 BATCH = ("workers", "dask")
 RUNTIME = ("arch", "threads", "precision")
-BASE_FIT = ("data", "param", "points", "store", "params", "set")
+BASE_FIT = ("data", "param", "space", "points", "store", "params", "set")
 
 
 def add_options(p: argparse.ArgumentParser, *names: str, **help_or_kw) -> None:
@@ -120,15 +130,22 @@ def base_config(args):
 
 
 def fit_params(args) -> list:
-    """``--param`` specs (each setting once), or the calibration's default parameters."""
-    from ..calibration.surrogate import DEFAULT_PARAMS, parse_param
+    """``--param`` specs (each setting once), or the parameters of ``--space`` (scales by
+    default) with ``--param`` replacing or adding a parameter by name."""
+    from ..calibration.space import space_params
+    from ..calibration.surrogate import parse_param
     from ..errors import SettingError
 
-    params = [parse_param(t) for t in args.param] if args.param else list(DEFAULT_PARAMS)
-    names = [p.name for p in params]
+    given = [parse_param(t) for t in (args.param or [])]
+    names = [p.name for p in given]
     if len(set(names)) != len(names):
         raise SettingError("--param", ", ".join(names), "each setting once")
-    return params
+    space = getattr(args, "space", None)
+    if given and space is None:
+        return given
+    params = space_params(space or "scales")
+    by_name = {p.name: p for p in given}
+    return [by_name.pop(p.name, p) for p in params] + list(by_name.values())
 
 
 def base_points(args, params) -> int:

@@ -12,11 +12,12 @@ simulation runs with, in this order:
 3. the nozzle: its own material ("nozzle", steel, no local damping) with the wall's linear
    contact as scaled, and no bonds; ``nozzle_friction`` >= 0 is its friction coefficient
    instead (paste-lubricated steel, not scaled by ``friction_scale``);
-4. the paste's damping (``paste_damping_ratio`` on the normal dashpot of every pair with mortar,
+4. the paste's damping and friction (``paste_damping_ratio`` on the normal dashpot of every pair with mortar,
    ``aggregate_wall_damping_ratio`` on aggregate-wall, ``aggregate_damping_ratio`` on
    aggregate-aggregate, each -1 for Table 6's; ``dashpot_no_tension``
    on every pair) and plasticity (``paste_plastic_ratio``: the plastic spring on every pair with
-   mortar), the nozzle left as it is;
+   mortar; ``paste_friction`` and ``aggregate_friction``, each -1 for Table 6's x
+   ``friction_scale``), the nozzle left as it is;
 5. the candidate effects' contact settings (rolling resistance, the cushion's wall ratios, the
    ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
 6. the bonds' bounds (``bond_rupture_stretch`` s: k̄n = σ̄_c / (s R̄_m), R̄_m the mean mortar
@@ -75,6 +76,7 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
         if c.nozzle_friction >= 0.0:  # the nozzle's own friction, not a calibration scale's
             table.set_pair(other, "nozzle", mu=c.nozzle_friction)
     apply_paste_damping(table, c)
+    apply_friction(table, c)
     apply_candidate_contacts(table, c)
     for a, b in BONDING_PAIRS:
         if table.bond(table.index(a), table.index(b)) is None:
@@ -154,3 +156,14 @@ def apply_paste_damping(table: MaterialTable, c: SprayConfig) -> None:
                 ia, ib = table.index(a), table.index(b)
                 if table.has_pair(ia, ib):
                     table.set_pair(a, b, dataclasses.replace(table.pair(ia, ib), dp_no_tension=True))
+
+
+def apply_friction(table: MaterialTable, c: SprayConfig) -> None:
+    """``paste_friction`` on every pair with mortar (particles and the target wall) and
+    ``aggregate_friction`` on aggregate-aggregate and aggregate-wall, each -1 for Table 6's x
+    ``friction_scale`` (not scaled when given), in place; the nozzle keeps its own."""
+    mu = {pair: c.paste_friction for pair in PASTE_PAIRS}
+    mu[("aggregate", "aggregate")] = mu[("aggregate", "wall")] = c.aggregate_friction
+    for (a, b), m in mu.items():
+        if m >= 0 and table.has_pair(table.index(a), table.index(b)):
+            table.set_pair(a, b, mu=m)

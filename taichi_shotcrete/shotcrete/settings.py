@@ -333,6 +333,26 @@ class SprayConfig:
         allowed="-1 (Table 6) or 0 .. 0.99",
         group=G_BOND,
     )
+    paste_friction: float = setting(
+        -1.0,
+        "friction coefficient of every pair with mortar (mortar-mortar, aggregate-mortar, mortar-wall; not "
+        "the nozzle), not scaled by friction_scale; -1: Table 6's (0.1-0.2) x friction_scale",
+        "",
+        -1.0,
+        1.0,
+        allowed="-1 (Table 6) or 0 .. 1",
+        group=G_BOND,
+    )
+    aggregate_friction: float = setting(
+        -1.0,
+        "friction coefficient of stone on stone and stone on the target wall (not the nozzle), not scaled by "
+        "friction_scale; -1: Table 6's 0.3 x friction_scale",
+        "",
+        -1.0,
+        1.0,
+        allowed="-1 (Table 6) or 0 .. 1",
+        group=G_BOND,
+    )
     aggregate_damping_ratio: float = setting(
         -1.0,
         "normal critical damping ratio of stone on stone (aggregate-aggregate; Table 6's 0.3: restitution "
@@ -632,6 +652,8 @@ class SprayConfig:
             "aggregate_damping_ratio",
             "bond_moment_factor",
             "nozzle_friction",
+            "paste_friction",
+            "aggregate_friction",
         ):
             v = getattr(self, name)
             if not (v == -1.0 or v >= 0.0):  # the declared range gives the top

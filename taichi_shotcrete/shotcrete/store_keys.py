@@ -35,6 +35,8 @@ ADDED_SETTINGS_OFF = {
     "feed_clear_fraction": 0.0,
     "nozzle_friction": -1.0,
     "feed_wait": "pipe",
+    "paste_friction": -1.0,
+    "aggregate_friction": -1.0,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
