@@ -307,7 +307,8 @@ class SprayScene(SceneOutputs):
         self.sim.state.bondable.from_numpy(flag)
 
     def track(self, snap: dict | None = None) -> None:
-        """Remember which particles have left the nozzle (called every chunk of steps)."""
+        """Remember which particles have left the nozzle, and their velocity as they did
+        (``exit_v``, ``measure.record_exit``; called every chunk of steps)."""
         n = len(self.r)
         snap = snap if snap is not None else self.sim.state.snapshot()
         left = (snap["x"][:n, 0] > 0.0) | (snap["active"][:n] == 0)
