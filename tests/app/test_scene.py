@@ -257,7 +257,8 @@ def test_bond_zone_fraction_gates_bonding_by_distance_to_the_wall():
         x = np.zeros((sc.sim.state.capacity, 3))
         x[:4, 0] = [-0.05, 0.1, 0.35, 0.55]  # in the nozzle, early flight, mid flight, near the wall
         x[4:n, 0] = -0.1
-        sc._update_bondable({"x": x, "active": np.ones(sc.sim.state.capacity, dtype=np.int32)})
+        cap = sc.sim.state.capacity
+        sc._update_bondable({"x": x, "v": np.zeros((cap, 3)), "active": np.ones(cap, dtype=np.int32)})
         assert sc.sim.state.bondable.to_numpy()[:4].tolist() == want, f
     with pytest.raises(SettingError, match="bond_zone_fraction"):
         preset("quick").with_settings({"bond_zone_fraction": "0"})
