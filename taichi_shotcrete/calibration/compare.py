@@ -425,25 +425,30 @@ def with_null(name: str, nested: dict) -> str:
     return name if nested["null_model"] == "base" else f"{name}+{nested['null_model']}"
 
 
-def loop_comparison(
-    groups, base_rows, J, signatures, bounds, sigma, null, permutations, alpha, sigma_source=None
-) -> dict:
-    """The comparison of one step of ``loop.run_loop``: the residual against the base fit's check
-    runs, J converted from the calibration's stacked units to pp and mm, in units of ``sigma``
-    (rebound pp, range mm, or one such pair per group: ``noise.class_noise``; the calibration's
-    1 pp and 10 mm where it is not measured, said in ``sigma_source``)."""
-    n = len(groups)
+def loop_inputs(groups, base_rows, J):
+    """What a loop step compares: the residual (groups, 2: pp, mm) against the base fit's check
+    runs, the design factors, and J converted from the calibration's stacked units to pp and mm."""
     r = np.array(
         [
             [g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
             for g, b in zip(groups, base_rows)
         ]
     )
+    F = [[g[f] for f in FACTORS] for g in groups]
+    Jp = np.asarray(J) * np.repeat([REBOUND_SCALE_PP, RANGE_SCALE_MM], len(groups))[:, None]
+    return r, F, Jp
+
+
+def loop_comparison(
+    groups, base_rows, J, signatures, bounds, sigma, null, permutations, alpha, sigma_source=None
+) -> dict:
+    """The comparison of one step of ``loop.run_loop`` (its inputs from :func:`loop_inputs`), in
+    units of ``sigma`` (rebound pp, range mm, or one such pair per group: ``noise.class_noise``;
+    the calibration's 1 pp and 10 mm where it is not measured, said in ``sigma_source``)."""
+    r, F, Jp = loop_inputs(groups, base_rows, J)
     s = np.asarray(sigma, dtype=float)
     known = bool(np.all(np.isfinite(s)) and np.min(s) > 0)
     sig = s if known else [REBOUND_SCALE_PP, RANGE_SCALE_MM]
-    Jp = np.asarray(J) * np.repeat([REBOUND_SCALE_PP, RANGE_SCALE_MM], n)[:, None]
-    F = [[g[f] for f in FACTORS] for g in groups]
     rep = compare_models(
         r,
         sig,

@@ -23,27 +23,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compare import Comparison
-from .residual import FACTORS
-from .surrogate import RANGE_SCALE_MM, REBOUND_SCALE_PP
+from .compare import _DISC_NAME, Comparison, loop_inputs, with_null
 
 
 def model_difference(groups, base_rows, J, signatures, bounds, sigma, null, rival) -> np.ndarray:
-    """(groups, 2) rival's fitted values minus the null model's, pp and mm (module docstring)."""
-    r = np.array(
-        [
-            [g["rebound_pct"] - b["rebound_pct"], g["spray_range_mm"] - b["spray_range_mm"]]
-            for g, b in zip(groups, base_rows)
-        ]
-    )
-    F = [[g[f] for f in FACTORS] for g in groups]
-    cmp = Comparison(F, sigma, J, signatures, bounds, null)
+    """(groups, 2) rival's fitted values minus the null model's, pp and mm (module docstring); J
+    in the calibration's stacked units (``compare.loop_inputs``), or None."""
+    r, F, Jp = loop_inputs(groups, base_rows, np.zeros((2 * len(groups), 0)) if J is None else J)
+    cmp = Comparison(F, sigma, Jp, signatures, bounds, null)
     R = cmp.units(r)
     pred = {}
-    for name in (cmp.null, _with(rival, cmp.null)):
+    for name in (cmp.null, with_null(rival, {"null_model": cmp.null})):
         A = cmp.models[name][0]  # weighted by 1 / sigma
         pred[name] = (A @ cmp.fit(name, R)[0]) / cmp.w
-    d = pred[_with(rival, cmp.null)] - pred[cmp.null]
+    d = pred[with_null(rival, {"null_model": cmp.null})] - pred[cmp.null]
     n = cmp.n
     return np.column_stack([d[:n], d[n:]])
 
@@ -88,10 +81,10 @@ def discriminating_design(
     if not cands or not noise.get("usable"):
         return None
     null = nested["null_model"]
-    rival = max(cands, key=lambda c: nested["models"][_with(c, null)]["gain_over_null"])
+    rival = max(cands, key=lambda c: nested["models"][with_null(c, nested)]["gain_over_null"])
     sigma = np.asarray(noise["sigma"], float)
-    J = np.asarray(J) * np.repeat([REBOUND_SCALE_PP, RANGE_SCALE_MM], len(groups))[:, None]
-    diff = model_difference(groups, base_rows, J, signatures, bounds, sigma, _null_key(null), rival)
+    null_key = {v: k for k, v in _DISC_NAME.items()}[null]  # the model's name -> its null argument
+    diff = model_difference(groups, base_rows, J, signatures, bounds, sigma, null_key, rival)
     sd = np.array(
         [
             [noise["per_group"][str(g["group"])]["seed_sd"][k] for k in ("rebound_pp", "range_mm")]
@@ -107,19 +100,6 @@ def discriminating_design(
         "difference": diff.tolist(),
         "method": "greedy on the noncentrality of null vs rival, sum D^2 / (seed_sd^2 / C + msd^2)",
     }
-
-
-def _with(candidate: str, null_name: str) -> str:
-    """The comparison's name of the candidate's model beside the null discrepancy."""
-    return candidate if null_name == "base" else f"{candidate}+{null_name}"
-
-
-def _null_key(null_name: str) -> str:
-    """The comparison's null model name ('offset', 'offset+linear', 'base') -> its ``null`` argument."""
-    from .compare import _DISC_NAME
-
-    inv = {v: k for k, v in _DISC_NAME.items()}
-    return inv[null_name]
 
 
 def design_lines(d: dict) -> list[str]:
