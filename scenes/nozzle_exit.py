@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     doc = {"vary": key, "seeds": args.seeds, "time_ms": args.time_ms, "speed_m_s": base.speed_m_s}
     doc["rows"] = rows
     (out / "exit.json").write_text(json.dumps(doc, indent=1))
-    text = _markdown(doc, args)
+    text = _markdown(doc)
     (out / "exit.md").write_text(text)
     _plot(doc, out / "exit.png")
     print(text)
@@ -114,7 +114,7 @@ def _mean(runs: list[dict], k: str) -> float:
     return float(np.mean([r[k] if r.get(k) is not None else np.nan for r in runs]))
 
 
-def _markdown(doc: dict, args) -> str:
+def _markdown(doc: dict) -> str:
     ci = lambda h: "n/a" if not np.isfinite(h) else f"{h:.1f}"
     L = [
         f"One batch launched at {doc['speed_m_s']:g} m/s in the pipe, {doc['time_ms']:g} ms simulated, "

@@ -351,17 +351,24 @@ def test_continuous_spraying_with_a_sleeping_deposit():
         preset("quick").with_settings({"sleep_speed_m_s": "0.05", "wake_speed_m_s": "0"})
 
 
-def _hold_a_stone(sc, x_axis: float) -> int:
-    """Fix the first batch's first stone at rest on the axis at ``x_axis``; its index."""
+def _spray_with_a_held_stone(where, **changes):
+    """A tiny continuous spray of 5 mm mix (0.05 kg, weak bonds) with the first batch's first stone
+    fixed at rest on the axis at x = ``where(geometry)``: (scene, the stone's index, the run's figures)."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = _tiny_continuous(aggregate_mm="5", spray_mass_kg="0.05", bond_strength_scale="1", **changes)
+    sc = SprayScene(cfg, seed=3)
+    sc.relax()
+    sc.launch()
     j = int(np.argmax(sc.phase[: sc.feed.n_batch] == 1))
     x = sc.sim.state.x.to_numpy()
-    x[j] = (x_axis, 0.0, 0.0)
+    x[j] = (where(sc.geometry), 0.0, 0.0)
     sc.sim.state.x.from_numpy(x)
     v = sc.sim.state.v.to_numpy()
     v[j] = 0.0
     sc.sim.state.v.from_numpy(v)
     sc.sim.fix([j])
-    return j
+    return sc, j, sc.run()
 
 
 @pytest.mark.parametrize("clear", ["0", "0.05"])
@@ -370,20 +377,11 @@ def test_a_jammed_stone_does_not_stop_the_feed(clear):
     with feed_clear_fraction > 0 it is taken out, counted as never sprayed, and the feed goes
     on; with 0 the feed waits for good."""
     from taichi_shotcrete.shotcrete import measure
-    from taichi_shotcrete.shotcrete.scene import SprayScene
 
-    cfg = _tiny_continuous(
-        max_time_s="0.06",
-        aggregate_mm="5",
-        spray_mass_kg="0.05",
-        bond_strength_scale="1",
-        feed_clear_fraction=clear,
+    # one stone of the first batch, held in the pipe
+    sc, j, out = _spray_with_a_held_stone(
+        lambda g: g.x_pipe + 0.01, max_time_s="0.06", feed_clear_fraction=clear
     )
-    sc = SprayScene(cfg, seed=3)
-    sc.relax()
-    sc.launch()
-    j = _hold_a_stone(sc, sc.geometry.x_pipe + 0.01)  # one stone of the first batch, held in the pipe
-    out = sc.run()
     f = out["continuous"]
     assert f["copies"] >= 2 and sc.mass[j] < 0.05 * f["batch_kg"]
     if clear == "0":
@@ -401,21 +399,11 @@ def test_feed_wait_says_which_stretch_a_copy_waits_for(wait):
     """A stone held in the cone: a copy waits for the pipe only (feed_wait = pipe: it enters and
     meets the stone in the cone) or for the whole nozzle (nozzle: with feed_clear_fraction 0 it
     waits for good)."""
-    from taichi_shotcrete.shotcrete.scene import SprayScene
-
-    cfg = _tiny_continuous(
-        max_time_s="0.04",
-        aggregate_mm="5",
-        spray_mass_kg="0.05",
-        bond_strength_scale="1",
-        feed_clear_fraction="0",
-        feed_wait=wait,
+    half_way_down_the_cone = lambda g: g.x_cone + 0.5 * g.cone_len
+    _, _, out = _spray_with_a_held_stone(
+        half_way_down_the_cone, max_time_s="0.04", feed_clear_fraction="0", feed_wait=wait
     )
-    sc = SprayScene(cfg, seed=3)
-    sc.relax()
-    sc.launch()
-    _hold_a_stone(sc, sc.geometry.x_cone + 0.5 * sc.geometry.cone_len)  # half way down the cone
-    f = sc.run()["continuous"]
+    f = out["continuous"]
     assert f["copies"] >= 2 and f["cleared_kg"] == 0.0
     if wait == "pipe":
         assert len(f["fed_at_s"]) == f["copies"]
