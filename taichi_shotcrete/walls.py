@@ -7,11 +7,22 @@ translation velocity) and infinite mass, so m_c = m_ball.
 
 * :class:`Plane`: point p0 and unit normal n pointing to the side where particles live.
   Signed distance s = (x - p0) . n.  One-sided: a particle that has crossed it is pushed back.
+  With ``radius`` > 0 the plane is a disc of that radius about p0 (a pipe's end plate): a
+  centre whose foot on the plane lies farther from p0 is not in contact.
 * :class:`Cone`: the inside of a truncated cone (frustum) along a unit axis e from ``apex``
   point a (s = 0, radius r0) to s = length (radius r1); r0 = r1 is a pipe.  Particles live
   inside; the contact point is the closest point of the generator segment in the (s, rho)
   half plane, so the rim edges at both ends are contacts too.  A converging nozzle has
-  r1 < r0, and its *half* angle is atan((r0 - r1) / length).
+  r1 < r0, and its *half* angle is atan((r0 - r1) / length).  With ``thickness`` t > 0 the
+  cone is a solid shell instead: the points within t/2 of the generator moved out by t/2
+  along its outward normal, so the inner face stays where it was, the outer face lies t
+  farther out and the rims are rounded; it acts from both sides (a ball outside bounces off
+  its outer face).
+
+Reach: a centre more than its own radius behind a surface (one-sided plane or cone) is not
+in contact (``contact/pairs.py``): a one-sided surface pushes back what has just crossed it,
+it does not pull a particle in from afar (until 2026-12-24 it did, with a force k_n times the
+distance: a ball flying back past a nozzle was shot into it at km/s).
 """
 
 import math
@@ -24,6 +35,7 @@ from .errors import SettingError
 
 PLANE = 0
 CONE = 1
+FAR = 1.0e30  # surface() distance of a point a wall does not reach [m]
 
 
 def _unit(v, name: str) -> np.ndarray:
@@ -44,6 +56,7 @@ class Plane:
         material: wall material name.
         velocity: translation velocity [m/s] (the plane moves with it).
         display_size: edge of the square drawn for output [m].
+        radius: > 0: the plane is a disc of this radius about ``point`` [m]; 0: infinite.
     """
 
     point: tuple = (0.0, 0.0, 0.0)
@@ -51,9 +64,12 @@ class Plane:
     material: str = "wall"
     velocity: tuple = (0.0, 0.0, 0.0)
     display_size: float = 1.0
+    radius: float = 0.0
 
     def __post_init__(self) -> None:
         self.normal = tuple(_unit(self.normal, "plane.normal"))
+        if not (self.radius >= 0 and math.isfinite(self.radius)):
+            raise SettingError("plane.radius", self.radius, "a finite value >= 0 [m] (0: infinite)")
 
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """A square of ``display_size`` as (points (4, 3), triangles (2, 3))."""
@@ -80,6 +96,8 @@ class Cone:
         r1: radius at s = length [m].
         length: axial length [m].
         material: wall material name.
+        thickness: > 0: a two-sided solid shell of this thickness outside the inner face [m]
+            (module docstring); 0: the one-sided inner surface.
     """
 
     apex: tuple = (0.0, 0.0, 0.0)
@@ -88,6 +106,7 @@ class Cone:
     r1: float = 0.025
     length: float = 0.05
     material: str = "wall"
+    thickness: float = 0.0
 
     def __post_init__(self) -> None:
         self.axis = tuple(_unit(self.axis, "cone.axis"))
@@ -95,6 +114,8 @@ class Cone:
             v = getattr(self, k)
             if not (v > 0 and math.isfinite(v)):
                 raise SettingError(f"cone.{k}", v, "a finite value > 0 [m]")
+        if not (self.thickness >= 0 and math.isfinite(self.thickness)):
+            raise SettingError("cone.thickness", self.thickness, "a finite value >= 0 [m] (0: one-sided)")
 
     @property
     def half_angle_deg(self) -> float:
@@ -137,6 +158,8 @@ class WallSet:
         self.r0 = ti.field(real, c)
         self.r1 = ti.field(real, c)
         self.length = ti.field(real, c)
+        self.thick = ti.field(real, c)  # cone: shell thickness (0: one-sided)
+        self.disc = ti.field(real, c)  # plane: disc radius (0: infinite)
         self.count = ti.field(ti.i32, ())
         self.walls: list = []
 
@@ -150,6 +173,8 @@ class WallSet:
             self.p[k] = wall.point
             self.n[k] = wall.normal
             self.vel[k] = wall.velocity
+            self.disc[k] = wall.radius
+            self.thick[k] = 0.0
         elif isinstance(wall, Cone):
             self.kind[k] = CONE
             self.p[k] = wall.apex
@@ -158,6 +183,8 @@ class WallSet:
             self.r0[k] = wall.r0
             self.r1[k] = wall.r1
             self.length[k] = wall.length
+            self.thick[k] = wall.thickness
+            self.disc[k] = 0.0
         else:
             raise SettingError("wall", type(wall).__name__, "a Plane or a Cone")
         self.walls.append(wall)
@@ -180,6 +207,10 @@ class WallSet:
             sd = (x - self.p[w]).dot(pn)
             nrm = -pn
             q = x - sd * pn
+            if self.disc[w] > 0.0:
+                rel = x - self.p[w]
+                if rel.norm_sqr() - sd * sd > self.disc[w] ** 2:
+                    sd = FAR  # beside the disc: no contact
         else:
             e = self.n[w]
             rel = x - self.p[w]
@@ -198,27 +229,37 @@ class WallSet:
             r0 = self.r0[w]
             r1 = self.r1[w]
             ln = self.length[w]
-            # closest point of the generator segment (0, r0)-(ln, r1) in the (s, rho) plane
             ds = ln
             dr = r1 - r0
-            t_par = ((s - 0.0) * ds + (rho - r0) * dr) / (ds * ds + dr * dr)
+            half = 0.5 * self.thick[w]
+            # the generator segment (0, r0)-(ln, r1) in the (s, rho) plane; a shell's mid
+            # surface is moved out by half its thickness along the outward normal (-dr, ds)/L
+            g_len = ti.sqrt(ds * ds + dr * dr)
+            s0 = -dr / g_len * half
+            q0 = r0 + ds / g_len * half
+            t_par = ((s - s0) * ds + (rho - q0) * dr) / (ds * ds + dr * dr)
             t_par = ti.min(ti.max(t_par, 0.0), 1.0)
-            qs = t_par * ds
-            qr = r0 + t_par * dr
+            qs = s0 + t_par * ds
+            qr = q0 + t_par * dr
             q = self.p[w] + qs * e + qr * rhat
             dist = ti.sqrt((s - qs) ** 2 + (rho - qr) ** 2)
-            # One-sided lateral surface: a centre that crossed it between the two ends is
-            # pushed back inside; beyond the ends only the rim edges act, from any side.
-            r_here = r0 + ti.min(ti.max(s / ln, 0.0), 1.0) * dr
-            inside = (s < 0.0) or (s > ln) or (rho <= r_here)
             if dist > 0.0:
                 nrm = (q - x) / dist
             else:
                 nrm = rhat
-            sd = dist
-            if not inside:
-                sd = -dist
-                nrm = -nrm
+            if half > 0.0:
+                # two-sided shell: the distance to its faces, the contact point on the face
+                sd = dist - half
+                q = q - half * nrm
+            else:
+                # One-sided lateral surface: a centre that crossed it between the two ends is
+                # pushed back inside; beyond the ends only the rim edges act, from any side.
+                r_here = r0 + ti.min(ti.max(s / ln, 0.0), 1.0) * dr
+                inside = (s < 0.0) or (s > ln) or (rho <= r_here)
+                sd = dist
+                if not inside:
+                    sd = -dist
+                    nrm = -nrm
         return sd, nrm, q
 
     @ti.func

@@ -98,7 +98,9 @@ class Feed:
             act = sim.state.active.to_numpy()
             g = scene.geometry
             end = g.x_cone if scene.cfg.feed_wait == "pipe" else 0.0  # the pipe, or pipe and cone
+            # what has left the nozzle and flown back beside it is not in the pipe
             busy = (act[: len(scene.r)] != 0) & (snap_x[: len(scene.r), 0] < end) & scene.inserted
+            busy &= ~scene.left_nozzle
             if busy.any():  # an earlier copy still fills the stretch it would enter
                 left = float(scene.mass[busy].sum())
                 if left > self.clear_fraction * self.batch_mass:

@@ -25,6 +25,10 @@ import numpy as np
 from .settings import SprayConfig
 
 MARGIN_M = 0.02  # free pipe length before and after the placed batch [m]
+#: the nozzle's wall (pipe and cone, a shell: walls.py ``Cone.thickness``) [m]; a steel or rubber
+#: wet-mix nozzle's wall is a few millimetres.  Inside, the pipe and cone are where they were;
+#: outside, a ball that rebounded back past the outlet bounces off the nozzle.
+NOZZLE_WALL_M = 0.005
 
 
 @dataclass(frozen=True)

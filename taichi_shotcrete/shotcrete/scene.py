@@ -40,7 +40,7 @@ from . import measure
 from .contacts import scene_contact_table
 from .effect_settings import air_jet_on, launch_velocities, make_air_jet
 from .feed import Feed
-from .geometry import SprayGeometry
+from .geometry import NOZZLE_WALL_M, SprayGeometry
 from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, solid_fractions
 from .progress import progress_bar, show_progress
 from .scene_outputs import SceneOutputs
@@ -116,9 +116,14 @@ class SprayScene(SceneOutputs):
         )
         if c.sleep_speed_m_s > 0.0:
             self.sim.set_wake_speed(c.wake_speed_m_s)
-        self.sim.add_wall(Plane((g.x_pipe, 0, 0), (1, 0, 0), "nozzle", display_size=2 * r_in))
-        self.sim.add_wall(Cone((g.x_pipe, 0, 0), (1, 0, 0), r_in, r_in, g.pipe_len, "nozzle"))
-        self.sim.add_wall(Cone((g.x_cone, 0, 0), (1, 0, 0), r_in, g.r_out, g.cone_len, "nozzle"))
+        # the nozzle is a shell NOZZLE_WALL_M thick (geometry.py): a ball flying back past it
+        # bounces off its outside; the back plate is a disc that closes the pipe
+        t = NOZZLE_WALL_M
+        self.sim.add_wall(
+            Plane((g.x_pipe, 0, 0), (1, 0, 0), "nozzle", display_size=2 * r_in, radius=r_in + t)
+        )
+        self.sim.add_wall(Cone((g.x_pipe, 0, 0), (1, 0, 0), r_in, r_in, g.pipe_len, "nozzle", thickness=t))
+        self.sim.add_wall(Cone((g.x_cone, 0, 0), (1, 0, 0), r_in, g.r_out, g.cone_len, "nozzle", thickness=t))
         self.wall_index = self.sim.add_wall(
             Plane(tuple(g.wall_point), tuple(g.wall_normal), "wall", display_size=1.0)
         )
@@ -398,7 +403,8 @@ class SprayScene(SceneOutputs):
             # mass is waited for: it is the spray.  (Between the stuck checks every 8 chunks
             # the slow set may hold parts of the deposit that move towards the wall, so it is
             # overestimated: the run waits.)
-            nozzle = act & (xs[:, 0] <= 0.0)
+            nozzle = act & (xs[:, 0] <= 0.0)  # not what flew back past the nozzle (outside it)
+            nozzle[: len(self.left_nozzle)] &= ~self.left_nozzle
             if loop["arrived_at"] is None and arrived(
                 self.mass[: len(in_flight)], in_flight, vs[:, 0], c, nozzle
             ):

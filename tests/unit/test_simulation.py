@@ -59,14 +59,18 @@ def _falling(term, n=20, steps=400, dt=1e-5):
 
 def test_a_kernel_term_steps_per_phase_and_equals_the_compiled_term():
     """A term with ``apply`` makes every step a launch per phase (no fused launch); the
-    result is the fused path's with the same force as a compiled ``force(sim, i)``, to the
-    last bit on one thread (the same arithmetic in the same order), and a free particle falls
-    as the leapfrog's closed form says: z_n = z_0 + n dt (v_0 + (n + 1) g dt / 2)."""
+    result is the fused path's with the same force as a compiled ``force(sim, i)``, to
+    rounding (the same arithmetic in the same order; LLVM may contract multiply-adds
+    differently in the two kernels: 1 of 60 coordinates differed by 1.4e-17 on an AMD EPYC),
+    and a free particle falls as the leapfrog's closed form says: z_n = z_0 + n dt (v_0 +
+    (n + 1) g dt / 2)."""
     a = _falling(Gravity(G))
     b = _falling(KernelGravity())
     assert a.kernel_terms == [] and len(b.kernel_terms) == 1
     for k in ("x", "v", "w"):
-        np.testing.assert_array_equal(getattr(a.state, k).to_numpy(), getattr(b.state, k).to_numpy())
+        np.testing.assert_allclose(
+            getattr(a.state, k).to_numpy(), getattr(b.state, k).to_numpy(), rtol=1e-13, atol=1e-15
+        )
     sim = Simulation(_table(), BOX, capacity=1, dt=1e-5)
     sim.add_force(KernelGravity())
     sim.add_particles([[0.0, 0.0, 0.0]], 2e-3, "ball", v=[[0.0, 0.0, 0.3]])
