@@ -77,3 +77,51 @@ def test_friction_in_the_nozzle_slows_the_jet():
     assert free["mass_kg"] > 0.5 * rough["mass_kg"] > 0
     assert free["speed_p50_m_s"] <= 20.0 * 1.05
     assert rough["speed_p50_m_s"] < free["speed_p50_m_s"] - 1.0
+
+
+def test_a_ball_that_flies_back_past_the_nozzle_bounces_off_its_outside():
+    """A stone that rebounded back past the outlet: beside the pipe it falls under gravity alone
+    (before model revision 2 the pipe's one-sided surface pulled it in with k_n times its
+    distance and shot it into the pipe at km/s); flying at the pipe's outside at 5 m/s it
+    bounces off the 5 mm shell no faster; behind the back plate (a disc) it falls freely."""
+    from taichi_shotcrete.shotcrete.geometry import NOZZLE_WALL_M
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings(
+        {"spray_distance_m": "0.15", "batch_length_m": "0.01", "relax_cycles": "200"}
+    )
+    sc = SprayScene(cfg, seed=3)
+    sc.relax()
+    sc.launch()
+    g = sc.geometry
+    j = int(np.argmax(sc.phase == 1))  # a stone
+    r = float(sc.r[j])
+    act = np.zeros(sc.sim.state.capacity, dtype=np.int32)
+    act[j] = 1
+    sc.sim.state.active.from_numpy(act)  # the stone alone
+    x_mid = 0.5 * (g.x_pipe + g.x_cone)
+    outer = g.r_in + NOZZLE_WALL_M
+    cases = {
+        "beside the pipe": ((x_mid, 0.0, outer + 0.1), (0.0, 0.0, 0.0)),
+        "onto the outside": ((x_mid, 0.0, outer + r + 1e-3), (0.0, 0.0, -5.0)),
+        "behind the plate": ((g.x_pipe - 0.02, 0.0, 0.5 * g.r_in), (0.0, 0.0, 0.0)),
+    }
+    for name, (x0, v0) in cases.items():
+        x = sc.sim.state.x.to_numpy()
+        v = sc.sim.state.v.to_numpy()
+        x[j], v[j] = x0, v0
+        sc.sim.state.x.from_numpy(x)
+        sc.sim.state.v.from_numpy(v)
+        sc.sim.state.w.fill(0.0)
+        sc.sim.rebuild[None] = 1
+        dt = float(sc.sim.dt[None])
+        n = int(2e-3 / dt)  # 2 ms
+        sc.sim.step(n)
+        s = sc.sim.state.snapshot()
+        vj, xj = s["v"][j], s["x"][j]
+        if name == "onto the outside":
+            assert vj[2] > 0.5 and np.linalg.norm(vj) < 5.0 + 9.8 * n * dt + 1e-6, name  # damped bounce
+            assert np.hypot(xj[1], xj[2]) > outer + r - 1e-3, name
+        else:  # free fall
+            assert vj[:2] == pytest.approx([0.0, 0.0], abs=1e-12), name
+            assert vj[2] == pytest.approx(-9.8 * n * dt, rel=1e-6), name
