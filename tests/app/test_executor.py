@@ -127,10 +127,11 @@ def test_model_revision_separates_stored_runs(tmp_path, monkeypatch):
     run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
     run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
     assert calls == [3]  # stored, skipped
-    monkeypatch.setattr(store_keys, "MODEL_REVISION", 2)
+    newer = store_keys.MODEL_REVISION + 1
+    monkeypatch.setattr(store_keys, "MODEL_REVISION", newer)
     assert job.key != k1
     res = run_jobs([job], tmp_path, workers=0, fn=fn, log=lambda *a: None)
-    assert calls == [3, 3] and res[0]["model_revision"] == 2
+    assert calls == [3, 3] and res[0]["model_revision"] == newer
 
 
 def test_added_setting_off_keeps_the_key():
