@@ -32,12 +32,20 @@ def table():
     return t
 
 
-def run(walls, x, v, steps):
+@pytest.fixture(scope="module")
+def sim():
+    """One simulation for every case (walls are run-time values: compiled once)."""
+    return Simulation(table(), BOX, capacity=1, dt=DT, max_walls=2)
+
+
+def run(sim, walls, x, v, steps):
     """One ball from x at velocity v among ``walls``; returns the positions and velocities every step."""
-    sim = Simulation(table(), BOX, capacity=1, dt=DT)
+    sim.walls.clear()
     for w in walls:
         sim.add_wall(w)
+    sim.state.clear()
     sim.add_particles([x], R, "ball", v=[v])
+    sim.contact_loops.hist_w.fill(0.0)
     xs, vs = [], []
     for _ in range(steps):
         sim.step(1)
@@ -51,55 +59,55 @@ def pipe(thickness):
     return ts.Cone((-0.1, 0, 0), (1, 0, 0), PIPE_R, PIPE_R, 0.2, "wall", thickness=thickness)
 
 
-def test_a_ball_far_outside_a_one_sided_pipe_or_behind_a_plane_feels_nothing():
+def test_a_ball_far_outside_a_one_sided_pipe_or_behind_a_plane_feels_nothing(sim):
     # 0.1 m outside the pipe's surface, and 0.1 m behind a plane: at rest, no force
     for wall, x in (
         (pipe(0.0), (0.0, 0.0, PIPE_R + 0.1)),
         (ts.Plane((0, 0, 0), (0, 0, 1), "wall"), (0, 0, -0.1)),
     ):
-        xs, vs = run([wall], x, (0.0, 0.0, 0.0), 5)
+        xs, vs = run(sim, [wall], x, (0.0, 0.0, 0.0), 5)
         assert np.abs(vs).max() == 0.0, wall
         np.testing.assert_array_equal(xs[-1], x)
 
 
-def test_a_ball_just_across_a_one_sided_surface_is_still_pushed_back():
+def test_a_ball_just_across_a_one_sided_surface_is_still_pushed_back(sim):
     # half a radius across the pipe's surface: pushed back inside, as before, leaving with
     # the spring's energy, speed 1.5 R sqrt(k / m)
-    xs, vs = run([pipe(0.0)], (0.0, 0.0, PIPE_R + 0.5 * R), (0.0, 0.0, 0.0), 300)
+    xs, vs = run(sim, [pipe(0.0)], (0.0, 0.0, PIPE_R + 0.5 * R), (0.0, 0.0, 0.0), 300)
     assert xs[-1][2] < PIPE_R - R
     assert vs[-1][2] == pytest.approx(-1.5 * R * math.sqrt(KN / M), rel=1e-3)
 
 
 @pytest.mark.parametrize("inside", [True, False])
-def test_a_ball_bounces_elastically_off_either_face_of_the_shell(inside):
+def test_a_ball_bounces_elastically_off_either_face_of_the_shell(sim, inside):
     # towards the inner face from inside, or onto the outer face from outside, radially
     if inside:
         z0, v, touch = PIPE_R - R - 1e-4, V, PIPE_R - R
     else:
         z0, v, touch = PIPE_R + SHELL + R + 1e-4, -V, PIPE_R + SHELL + R
-    xs, vs = run([pipe(SHELL)], (0.0, 0.0, z0), (0.0, 0.0, v), 800)
+    xs, vs = run(sim, [pipe(SHELL)], (0.0, 0.0, z0), (0.0, 0.0, v), 800)
     deepest = xs[:, 2].max() - touch if inside else touch - xs[:, 2].min()
     assert deepest == pytest.approx(DEPTH, rel=0.02)
     assert vs[-1][2] == pytest.approx(-v, rel=1e-3)  # elastic, reversed
     assert np.abs(vs[-1][:2]).max() < 1e-9
 
 
-def test_the_shells_inner_face_is_the_one_sided_surface():
+def test_the_shells_inner_face_is_the_one_sided_surface(sim):
     # away from the rims a ball inside meets the shell as it meets the one-sided pipe, step for step
     x0, v0 = (0.0, 0.0, PIPE_R - R - 1e-4), (0.0, 0.0, V)
-    a, _ = run([pipe(0.0)], x0, v0, 600)
-    b, _ = run([pipe(SHELL)], x0, v0, 600)
+    a, _ = run(sim, [pipe(0.0)], x0, v0, 600)
+    b, _ = run(sim, [pipe(SHELL)], x0, v0, 600)
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
 
 
-def test_a_disc_acts_on_its_face_not_beside_it():
+def test_a_disc_acts_on_its_face_not_beside_it(sim):
     disc = ts.Plane((0, 0, 0), (0, 0, 1), "wall", radius=0.04)
     # on the disc: an elastic bounce
-    xs, vs = run([disc], (0.0, 0.0, R + 1e-4), (0.0, 0.0, -V), 800)
+    xs, vs = run(sim, [disc], (0.0, 0.0, R + 1e-4), (0.0, 0.0, -V), 800)
     assert R - xs[:, 2].min() == pytest.approx(DEPTH, rel=0.02)
     assert vs[-1][2] == pytest.approx(V, rel=1e-3)
     # beside it (the foot 0.05 m from the centre), touching its plane: nothing
-    xs, vs = run([disc], (0.05, 0.0, R - 1e-4), (0.0, 0.0, -V), 400)
+    xs, vs = run(sim, [disc], (0.05, 0.0, R - 1e-4), (0.0, 0.0, -V), 400)
     assert vs[-1][2] == -V
 
 
