@@ -39,6 +39,7 @@ def cmd_run(args) -> int:
         json.dump(
             cfg.as_dict()
             | {"preset": "quick" if args.quick else "default", "seeds": args.seeds}
+            | {"frames": bool(args.frames), "trace": bool(args.trace)}
             | stored(output),
             f,
             indent=1,

@@ -17,11 +17,14 @@ class TraceWriter:
     """A CSV of figures over time, one row a call, flushed as written (a killed run leaves its
     rows so far).  Floats are written with 9 significant digits (a time step is ~1e-7 s)."""
 
-    def __init__(self, path: str, columns: tuple[str, ...]) -> None:
+    def __init__(self, path: str, columns: tuple[str, ...], append: bool = False) -> None:
+        """``append``: go on with the rows of an existing CSV (a resumed run), else start anew."""
         os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        self.f = open(path, "w", newline="")  # noqa: SIM115 - closed by close(), the run's end
+        go_on = append and os.path.isfile(path) and os.path.getsize(path) > 0
+        self.f = open(path, "a" if go_on else "w", newline="")  # noqa: SIM115 - closed by close()
         self.w = csv.writer(self.f)
-        self.w.writerow(columns)
+        if not go_on:
+            self.w.writerow(columns)
         self.f.flush()
 
     def row(self, values) -> None:

@@ -361,7 +361,7 @@ class SprayScene(SceneOutputs):
         damped = False  # rest_local_damping switched on (after the arrival and settle_s)
         if frames_dir:
             os.makedirs(frames_dir, exist_ok=True)
-        tracer = TraceWriter(trace_csv, TRACE_COLUMNS) if trace_csv else None
+        tracer = TraceWriter(trace_csv, TRACE_COLUMNS, append=resumed is not None) if trace_csv else None
         while sim.time < c.max_time_s:
             if output is not None:  # a chunk boundary: checkpoints are taken here
                 output.chunk(self, dict(loop))

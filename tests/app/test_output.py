@@ -275,6 +275,8 @@ def test_killed_run_resumes_to_the_same_figures(spray, tmp_path):
         str(VTU_EVERY),
         "--checkpoint-every",
         str(CKPT_EVERY),
+        "--frames",
+        "--trace",
         "--out",
         str(d),
     )
@@ -289,6 +291,9 @@ def test_killed_run_resumes_to_the_same_figures(spray, tmp_path):
     assert not (d / "summary.json").exists()
     for e in read_pvd(d / "vtu" / "spray.pvd"):  # the half-written series is readable
         pv.read(e["file"])
+    frames_before = sorted(f.name for f in (d / "frames").glob("frame_*.png"))
+    trace = d / "trace" / "seed_1.csv"
+    rows_before = trace.read_text().splitlines() if trace.exists() else []
     q = subprocess.run(
         _cli("run", "--resume", str(d)), capture_output=True, text=True, timeout=600, check=False
     )
@@ -306,3 +311,12 @@ def test_killed_run_resumes_to_the_same_figures(spray, tmp_path):
     assert times == [t for t, _, _ in spray["outputs"].series.frames]
     for e in entries:
         pv.read(e["file"])
+    # --frames and --trace go on: the frames drawn before the kill are kept and continued, the
+    # trace keeps its rows and its one header, its times increasing
+    frames_after = sorted(f.name for f in (d / "frames").glob("frame_*.png"))
+    assert frames_before and frames_after[: len(frames_before)] == frames_before
+    assert (d / "frames" / "final.png").exists() and (d / "trace.png").exists()
+    rows = trace.read_text().splitlines()
+    assert rows[: len(rows_before)] == rows_before and rows.count(rows[0]) == 1
+    t = [float(r.split(",")[0]) for r in rows[1:]]
+    assert len(t) > len(rows_before) - 1 and all(b > a for a, b in zip(t, t[1:]))
