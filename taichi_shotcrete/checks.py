@@ -207,7 +207,7 @@ class StateChecks:
                         self.n_contacts[0] += 1
                 for w in range(self.walls.count[None]):
                     sd, n, q = self.walls.surface(w, st.x[i])
-                    if sd - st.r[i] < 0.0 and sd > -st.r[i]:  # the walls' reach (walls.py)
+                    if self.walls.reaches(sd, st.r[i]):
                         aw = self.walls.mat[w]
                         kn, ks = stiffness(
                             tb.kn[ai, aw],

@@ -159,6 +159,9 @@ class WallSet:
         self.r1 = ti.field(real, c)
         self.length = ti.field(real, c)
         self.thick = ti.field(real, c)  # cone: shell thickness (0: one-sided)
+        # cone: the shell's mid generator's offset from the inner one, (s, rho) [m] (add())
+        self.off_s = ti.field(real, c)
+        self.off_r = ti.field(real, c)
         self.disc = ti.field(real, c)  # plane: disc radius (0: infinite)
         self.count = ti.field(ti.i32, ())
         self.walls: list = []
@@ -175,6 +178,8 @@ class WallSet:
             self.vel[k] = wall.velocity
             self.disc[k] = wall.radius
             self.thick[k] = 0.0
+            self.off_s[k] = 0.0
+            self.off_r[k] = 0.0
         elif isinstance(wall, Cone):
             self.kind[k] = CONE
             self.p[k] = wall.apex
@@ -184,6 +189,11 @@ class WallSet:
             self.r1[k] = wall.r1
             self.length[k] = wall.length
             self.thick[k] = wall.thickness
+            # half the thickness along the generator's outward normal (-dr, ds) / L
+            dr, half = wall.r1 - wall.r0, 0.5 * wall.thickness
+            g_len = math.hypot(wall.length, dr)
+            self.off_s[k] = -dr / g_len * half
+            self.off_r[k] = wall.length / g_len * half
             self.disc[k] = 0.0
         else:
             raise SettingError("wall", type(wall).__name__, "a Plane or a Cone")
@@ -204,13 +214,12 @@ class WallSet:
         q = x
         if self.kind[w] == PLANE:  # PLANE: cheap; callers may pre-test plane_distance()
             pn = self.n[w]
-            sd = (x - self.p[w]).dot(pn)
+            rel = x - self.p[w]
+            sd = rel.dot(pn)
             nrm = -pn
             q = x - sd * pn
-            if self.disc[w] > 0.0:
-                rel = x - self.p[w]
-                if rel.norm_sqr() - sd * sd > self.disc[w] ** 2:
-                    sd = FAR  # beside the disc: no contact
+            if self.disc[w] > 0.0 and rel.norm_sqr() - sd * sd > self.disc[w] ** 2:
+                sd = FAR  # beside the disc: no contact
         else:
             e = self.n[w]
             rel = x - self.p[w]
@@ -233,10 +242,9 @@ class WallSet:
             dr = r1 - r0
             half = 0.5 * self.thick[w]
             # the generator segment (0, r0)-(ln, r1) in the (s, rho) plane; a shell's mid
-            # surface is moved out by half its thickness along the outward normal (-dr, ds)/L
-            g_len = ti.sqrt(ds * ds + dr * dr)
-            s0 = -dr / g_len * half
-            q0 = r0 + ds / g_len * half
+            # surface is moved out by half its thickness along the outward normal (off_s, off_r)
+            s0 = self.off_s[w]
+            q0 = r0 + self.off_r[w]
             t_par = ((s - s0) * ds + (rho - q0) * dr) / (ds * ds + dr * dr)
             t_par = ti.min(ti.max(t_par, 0.0), 1.0)
             qs = s0 + t_par * ds
@@ -261,6 +269,13 @@ class WallSet:
                     sd = -dist
                     nrm = -nrm
         return sd, nrm, q
+
+    @ti.func
+    def reaches(self, sd, r):
+        """Whether a ball of radius r whose centre lies at ``surface``'s distance sd is in
+        contact: it overlaps (sd < r) and its centre is at most r behind the surface (the
+        reach, module docstring)."""
+        return sd < r and sd > -r
 
     @ti.func
     def plane_distance(self, w, x):

@@ -72,8 +72,8 @@ def apply_resume(args) -> None:
     args.view = bool(args.view or o.get("view", False))
     args.view_every = float(o.get("view_every_s", args.view_every))
     # frames and the trace go on where the killed run left them (its checkpoint holds the counters)
-    args.frames = bool(getattr(args, "frames", False) or st.get("frames", False))
-    args.trace = bool(getattr(args, "trace", False) or st.get("trace", False))
+    args.frames = bool(args.frames or st.get("frames", False))
+    args.trace = bool(args.trace or st.get("trace", False))
 
 
 def run_options(args, out: str) -> dict:

@@ -179,7 +179,7 @@ class ContactLoops:
                 continue
             sd, n, q = walls.surface(w, st.x[i])
             gap = sd - st.r[i]
-            if gap < 0.0 and sd > -st.r[i]:  # the walls.py reach: not from afar
+            if walls.reaches(sd, st.r[i]):
                 ai = st.mat[i]
                 aw = walls.mat[w]
                 arm = (st.r[i] + 0.5 * gap) * n
