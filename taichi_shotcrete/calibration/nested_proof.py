@@ -30,7 +30,8 @@ def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     c = z * z / n
     mid = (p + c / 2) / (1 + c)
     half = z * math.sqrt(p * (1 - p) / n + c / (4 * n)) / (1 + c)
-    return (max(0.0, mid - half), min(1.0, mid + half))
+    # exact at the ends (rounding left the upper bound of n / n at 1 - 1e-16, below the share)
+    return (0.0 if k == 0 else max(0.0, mid - half), 1.0 if k == n else min(1.0, mid + half))
 
 
 def strongest(bounds: dict) -> dict:
@@ -144,4 +145,44 @@ def proof_table(rep: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["foreign_pattern", "nested_proof", "proof_table", "strongest", "wilson"]
+def field_table(rep: dict) -> str:
+    """One comparison (:func:`.compare.compare_models`' report, with ``structure`` where known) as
+    markdown: every model's leave-one-group-out score and its gain over the null with the gain's
+    standard error, the nested selection, the family-wise p of each candidate and the verdict."""
+    st = rep.get("structure")
+    L = []
+    if st is not None:
+        L.append(f"Residual beyond noise (structure test): {'yes' if st['beyond_noise'] else 'no'}.")
+        L.append("")
+    L += [
+        f"Scores: {rep['score']}; null model: {rep['null_model']}.",
+        "",
+        "| model | LOO score [σ] | gain over the null [σ] | its se | rebound gain | range gain |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, m in rep["models"].items():
+        gb = m["gain_by_output"]
+        L.append(
+            f"| {name} | {m['loo_score']:.3f} | {m['gain_over_null']:+.3f} | {m['gain_se']:.3f} | "
+            f"{gb['rebound_pp']['gain']:+.3f} ± {gb['rebound_pp']['gain_se']:.3f} | "
+            f"{gb['range_mm']['gain']:+.3f} ± {gb['range_mm']['gain_se']:.3f} |"
+        )
+    n = rep["nested"]
+    L += [
+        "",
+        f"Nested selection: score {n['selection_score']:.3f} σ against the null's {n['null_score']:.3f} σ, "
+        f"gain {n['gain']:+.3f} ± {n['gain_se']:.3f} σ; full data's choice {rep['choice'] or 'none'}, "
+        f"chosen in {n['choice_stability']:.0%} of the folds ({', '.join(n['fold_choices'])}); "
+        f"best generic discrepancy {n['best_generic_score']:.3f} σ.",
+        "",
+        "Family-wise p (" + rep["familywise"]["scheme"] + f", {rep['familywise']['permutations']} "
+        "rearrangements): "
+        + ", ".join(f"{c} {p:.3f}" for c, p in rep["familywise"]["adjusted_p"].items())
+        + ".",
+        "",
+        f"Verdict: {rep['accepted'] or 'nothing added'}; {rep['summary']}.",
+    ]
+    return "\n".join(L) + "\n"
+
+
+__all__ = ["field_table", "foreign_pattern", "nested_proof", "proof_table", "strongest", "wilson"]

@@ -130,9 +130,14 @@ def synthesize(
     return rows
 
 
+NO_EFFECT = ("none", "offset", "discrepancy")  # cases whose data no candidate made: traced right to none
+
 DEFAULT_CASES = (
     ("none", {}),
+    ("offset", {}),  # the "none" runs plus a constant per output (the field residual's shape)
+    ("discrepancy", {}),  # ... plus a pattern no candidate and no discrepancy of the null can make
     ("air_jet", {"air_jet_speed_m_s": 60.0}),
+    ("air_jet", {"air_jet_speed_m_s": 30.0}),
     ("cushion", {"cushion_wall_bond_scale": 0.2}),
     ("cushion", {"cushion_wall_bond_scale": 0.5}),
     ("rolling_resistance", {"rolling_friction": 0.3}),
@@ -155,13 +160,16 @@ def synthetic_proof(
     cases=DEFAULT_CASES,
     points: int = 8,
     check_seeds: int = 2,
-    signature_seeds: int = 1,
+    signature_seeds: int = 2,
     synth_seeds=(1001, 1002),
     noise_pp: float = 0.3,
     noise_draws: int = 3,
     penalty: float = 0.1,
     alpha: float = 0.05,
     measurement_sd=None,
+    offset=None,
+    stand_in_datasets: int = 200,
+    field_measurement_sd=(0.3, 3.0),
     workers: int = 2,
     dask=None,
     arch: str = "cpu",
@@ -177,22 +185,35 @@ def synthetic_proof(
     The base model is calibrated once to ``groups`` (the field data); every synthetic data
     set is then made at that fit with one case's settings, from one simulator seed of
     ``synth_seeds`` (packings the calibration never saw), plus ``noise_draws`` draws of
-    Gaussian noise (``noise_pp`` on the rebound, 10 x that in mm on the range).  Each data
-    set gets the structure test (its data's sd, ``measurement_sd`` = None: what it is by
-    construction, one run's seed sd from the check runs and the added noise) and the
-    ranking against the base fit's check runs, the
-    candidates' signatures and the base parameters' sensitivities, all computed once (the
+    Gaussian noise (``noise_pp`` on the rebound, 10 x that in mm on the range).  The cases
+    ``offset`` and ``discrepancy`` take the ``none`` case's runs and add ``offset`` (pp, mm; default
+    3 x the data's sd) and, for ``discrepancy``, a pattern of 3 sd that no candidate and no
+    discrepancy of the null can make (:func:`.nested_proof.foreign_pattern`): nothing is to be
+    added for either.  Each data set gets the structure test (its data's sd, ``measurement_sd`` =
+    None: what it is by construction, one run's seed sd from the check runs and the added noise)
+    and the comparison against the base fit's check runs, the candidates' signatures (paired
+    over ``signature_seeds`` seeds) and the base parameters' sensitivities, all computed once (the
     calibration's design runs do not depend on the data).  What is left out: refitting the
-    base parameters to each synthetic set (the ranking's J projection stands in for it), so
-    this measures the tracing, not the recalibration.  The effect traced is the one the loop
-    would add: with ``verdict_method`` "nested" (default) the nested comparison's
+    base parameters to each synthetic set (J, re-tuning linearised, is refitted in every fold
+    instead), so this measures the tracing, not the recalibration.  The effect traced is the one
+    the loop would add: with ``verdict_method`` "nested" (default) the nested comparison's
     (:func:`.compare.loop_comparison`, ``permutations``), with "ranking" the first ranked
-    candidate that "helps"; both only where the structure test finds structure.  Writes
-    ``out_dir``/confusion.csv, confusion.md, confusion.png and proof.json; returns the report."""
+    candidate that "helps"; both only where the structure test finds structure.
+
+    Two more results from the same runs: ``stand_in``, the closed-form proof
+    (:func:`.nested_proof.nested_proof`) on the measured signatures, sensitivities and sd with
+    ``stand_in_datasets`` independent data sets a case (intervals the few simulator seeds cannot
+    give), and ``field``, the comparison of the data ``groups`` themselves at this fit (the loop's
+    first step; σ per aggregate class from every run at the fit, ``field_measurement_sd``).
+    Writes ``out_dir``/confusion.csv, confusion.md, confusion.png, stand_in.md, field.md and
+    proof.json; returns the report."""
     import csv
 
     from ..shotcrete.job import run_spray
     from .candidates import CANDIDATES
+    from .compare import Comparison, loop_inputs
+    from .nested_proof import field_table, foreign_pattern, nested_proof, proof_table, wilson
+    from .noise import fit_noise
 
     fn = fn or run_spray
     out_dir = Path(out_dir)
@@ -236,6 +257,11 @@ def synthetic_proof(
             f"synthetic proof: data sd {measurement_sd[0]:.2f} pp, {measurement_sd[1]:.1f} mm (one run + "
             "noise)"
         )
+    _, F, Jp = loop_inputs(groups, rep["groups"], J)
+    cmp = Comparison(F, measurement_sd, Jp, signatures, bounds, "offset")
+    off = np.asarray(offset if offset is not None else 3.0 * np.asarray(measurement_sd), dtype=float)
+    planted = {"offset": np.tile(off, (len(groups), 1))}
+    planted["discrepancy"] = planted["offset"] + foreign_pattern(cmp, size=3.0)
     rng = np.random.default_rng(2026)
     trials = []
     for case, st in cases:
@@ -244,20 +270,21 @@ def synthetic_proof(
                 groups,
                 fit_base,
                 out_dir / "data" / f"{case}_{_label(st)}_seed{sd}.csv",
-                effect=case,
+                effect=None if case in NO_EFFECT else case,
                 settings=st,
                 seeds=1,
                 first_seed=sd,
                 **common,
             )
+            add = planted.get(case, np.zeros((len(groups), 2)))
             for d in range(noise_draws):
                 data = [
                     dict(g)
                     | {
-                        "rebound_pct": r["rebound_pct"] + rng.normal(0, noise_pp),
-                        "spray_range_mm": r["spray_range_mm"] + rng.normal(0, 10 * noise_pp),
+                        "rebound_pct": r["rebound_pct"] + a[0] + rng.normal(0, noise_pp),
+                        "spray_range_mm": r["spray_range_mm"] + a[1] + rng.normal(0, 10 * noise_pp),
                     }
-                    for g, r in zip(groups, clean)
+                    for g, r, a in zip(groups, clean, add)
                 ]
                 st_res = structure(data, rep, measurement_sd)
                 ranked = rank_candidates(
@@ -313,43 +340,81 @@ def synthetic_proof(
     names = ["none"] + list(CANDIDATES)
     rows = []
     for case, st in cases:
-        sel = [t["selected"] for t in trials if t["true"] == case and t["settings"] == st]
-        rows.append(
+        mine = [t for t in trials if t["true"] == case and t["settings"] == st]
+        sel = [t["selected"] for t in mine]
+        want = "none" if case in NO_EFFECT else case
+        k = sel.count(want)
+        row = (
             {"true": case, "strength": _label(st), "trials": len(sel)}
             | {n: sel.count(n) for n in names}
-            | {"correct_share": sel.count(case) / len(sel) if sel else float("nan")}
+            | {"correct_share": k / len(sel) if sel else float("nan")}
         )
+        row["beyond_noise"] = sum(bool(t["beyond_noise"]) for t in mine)  # the structure test's gate
+        row["correct_ci95_lo"], row["correct_ci95_hi"] = wilson(k, len(sel))
+        if case in NO_EFFECT:
+            row["false_effect_share"] = (len(sel) - k) / len(sel) if sel else float("nan")
+        rows.append(row)
     with open(out_dir / "confusion.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
         w.writeheader()
         w.writerows(rows)
     detected = {}
     for (case, _), row in zip(cases, rows):
-        if case != "none" and row["correct_share"] >= 0.5:
+        if case not in NO_EFFECT and row["correct_share"] >= 0.5:
             detected.setdefault(case, []).append(row["strength"])
+    log(f"synthetic proof: the closed-form stand-in, {stand_in_datasets} data sets a case")
+    stand_in = nested_proof(
+        F,
+        measurement_sd,
+        signatures,
+        bounds,
+        J=Jp,
+        datasets=stand_in_datasets,
+        permutations=min(permutations, 199),
+        strengths=(1.0, 0.5),
+        offset=tuple(off),
+        alpha=alpha,
+    )
+    (out_dir / "stand_in.md").write_text(proof_table(stand_in))
+    msd = field_measurement_sd
+    noise = fit_noise(groups, base, rep["fitted"], check_seeds, signature_seeds, msd, arch, store)
+    nz = noise if noise["usable"] else None
+    fst = structure(groups, rep, msd, noise=nz)
+    fsig = noise["sigma"] if nz else [fst[k]["sigma"] for _, k, _ in OUTPUTS]
+    field = loop_comparison(groups, rep["groups"], J, signatures, bounds, fsig, "offset", permutations, alpha)
+    field["structure"] = fst
+    field["noise"] = noise
+    (out_dir / "field.md").write_text(field_table(field))
     report = {
         "base_fitted": rep["fitted"],
         "measurement_sd": list(measurement_sd),
+        "planted_offset": off.tolist(),
+        "planted_discrepancy": planted["discrepancy"].tolist(),
         "cases": [{"effect": c, "settings": st} for c, st in cases],
         "synth_seeds": list(synth_seeds),
+        "signature_seeds": signature_seeds,
         "noise_pp": noise_pp,
         "noise_draws": noise_draws,
         "verdict_method": verdict_method,
         "confusion": rows,
         "detected_in_half_or_more": detected,
+        "stand_in": stand_in,
+        "field": field,
         "trials": trials,
         "left_out": "the base parameters are not refitted to each synthetic set (J projection instead)",
     }
     (out_dir / "proof.json").write_text(json.dumps(report, indent=1, default=float))
     lines = [
-        "| true effect | strength | trials | " + " | ".join(names) + " | correct |",
-        "|---|---|---|" + "---|" * len(names) + "---|",
+        "| true effect | strength | trials | beyond noise | "
+        + " | ".join(names)
+        + " | traced right | 95 % interval |",
+        "|---|---|---|---|" + "---|" * len(names) + "---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['true']} | {r['strength']} | {r['trials']} | "
+            f"| {r['true']} | {r['strength']} | {r['trials']} | {r['beyond_noise']} | "
             + " | ".join(str(r[n]) for n in names)
-            + f" | {r['correct_share']:.0%} |"
+            + f" | {r['correct_share']:.0%} | {r['correct_ci95_lo']:.0%}-{r['correct_ci95_hi']:.0%} |"
         )
     (out_dir / "confusion.md").write_text("\n".join(lines) + "\n")
     _confusion_plot(rows, names, out_dir / "confusion.png")

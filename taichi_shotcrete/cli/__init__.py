@@ -328,6 +328,24 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument(
         "--noise-draws", type=int, default=3, help="noise draws per synthetic data set (default 3)"
     )
+    pr.add_argument(
+        "--signature-seeds",
+        type=int,
+        default=2,
+        help="seeds of each candidate's signature runs and their pairs without it (default 2)",
+    )
+    pr.add_argument(
+        "--offset",
+        default=None,
+        metavar="PP,MM",
+        help="the cases offset and discrepancy: a constant added to every group (default 3 x the data's sd)",
+    )
+    pr.add_argument(
+        "--stand-in-datasets",
+        type=int,
+        default=200,
+        help="data sets a case of the closed-form stand-in on the measured signatures (default 200)",
+    )
     add_options(pr, "publish", *BATCH, *RUNTIME)
     pr.set_defaults(func=cmd_proof)
     return p

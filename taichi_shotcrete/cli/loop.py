@@ -183,6 +183,17 @@ def cmd_proof(args) -> int:
         raise SettingError("--noise", args.noise, "a value >= 0 [pp]")
     if args.noise_draws < 1:
         raise SettingError("--noise-draws", args.noise_draws, "an integer >= 1")
+    if args.signature_seeds < 1:
+        raise SettingError("--signature-seeds", args.signature_seeds, "an integer >= 1")
+    if args.stand_in_datasets < 10:
+        raise SettingError("--stand-in-datasets", args.stand_in_datasets, "an integer >= 10")
+    offset = None
+    if args.offset is not None:
+        try:
+            offset = tuple(float(v) for v in args.offset.split(","))
+            assert len(offset) == 2
+        except (ValueError, AssertionError):
+            raise SettingError("--offset", args.offset, "PP,MM: two numbers, e.g. 12,120") from None
     base = base_config(args)
     out = args.out or os.path.join("outputs", "proof")
     points = base_points(args, params)
@@ -193,7 +204,9 @@ def cmd_proof(args) -> int:
         params=params,
         points=points,
         check_seeds=args.check_seeds or (2 if args.quick else 3),
-        signature_seeds=1,
+        signature_seeds=args.signature_seeds,
+        offset=offset,
+        stand_in_datasets=args.stand_in_datasets,
         synth_seeds=seeds,
         noise_pp=args.noise,
         noise_draws=args.noise_draws,
@@ -204,6 +217,10 @@ def cmd_proof(args) -> int:
         store=args.store,
     )
     print(Path(out, "confusion.md").read_text(), file=args.out_stream)
+    print("the closed-form stand-in on the measured signatures and sd:", file=args.out_stream)
+    print(Path(out, "stand_in.md").read_text(), file=args.out_stream)
+    print("the field data at this fit:", file=args.out_stream)
+    print(Path(out, "field.md").read_text(), file=args.out_stream)
     det = rep["detected_in_half_or_more"]
     print(
         "detected in half the trials or more: "
@@ -211,13 +228,19 @@ def cmd_proof(args) -> int:
         file=args.out_stream,
     )
     print(
-        f"written: {os.path.join(out, 'confusion.csv')}, confusion.md, confusion.png, proof.json",
+        f"written: {os.path.join(out, 'confusion.csv')}, confusion.md, confusion.png, stand_in.md, field.md, "
+        "proof.json",
         file=args.out_stream,
     )
     publish(
         args,
         f"proof-{preset_name(args)}",
-        Path(out, "confusion.md").read_text(),
+        "## Synthetic data made by the simulator\n\n"
+        + Path(out, "confusion.md").read_text()
+        + "\n## The closed-form stand-in on the measured signatures and sd\n\n"
+        + Path(out, "stand_in.md").read_text()
+        + "\n## The field data at this fit\n\n"
+        + Path(out, "field.md").read_text(),
         [Path(out, "confusion.png")],
     )
     return 0

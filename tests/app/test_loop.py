@@ -194,9 +194,14 @@ def test_rank_only_traces_without_recalibrating(tmp_path):
 
 
 def test_synthetic_proof_confusion_table(tmp_path):
-    """The confusion table: each effect's data traced to it, plain data to none."""
+    """The confusion table: each effect's data traced to it, plain data to none, and so are the
+    data with an offset (3 sd per output) or a discrepancy no candidate can make added; the
+    closed-form stand-in on the measured signatures and the field data's comparison come along
+    from the same runs."""
     cases = (
         ("none", {}),
+        ("offset", {}),
+        ("discrepancy", {}),
         ("air_jet", {"air_jet_speed_m_s": 60.0}),
         ("cushion", {"cushion_wall_bond_scale": 0.2}),
         ("rolling_resistance", {"rolling_friction": 0.3}),
@@ -222,7 +227,22 @@ def test_synthetic_proof_confusion_table(tmp_path):
     assert rep["verdict_method"] == "nested" and all("nested" in t for t in rep["trials"])
     assert all(r["trials"] == 4 for r in rows.values())
     for name, r in rows.items():
-        assert r[name] >= 3, (name, r)  # at least 3 of 4 trials traced to the true effect (or to none)
+        want = "none" if name in ("offset", "discrepancy") else name
+        assert r[want] >= 3, (name, r)  # at least 3 of 4 trials traced to the true effect (or to none)
+        assert r["correct_ci95_lo"] <= r["correct_share"] <= r["correct_ci95_hi"]
+    assert rep["planted_offset"] == pytest.approx([0.3, 3.0])  # 3 x the data's sd
+    assert all(0 <= r["beyond_noise"] <= r["trials"] for r in rows.values())
+    assert rows["air_jet"]["beyond_noise"] == 4  # a planted effect stands out of the noise
+    assert rows["offset"]["false_effect_share"] <= 0.25 and "false_effect_share" not in rows["air_jet"]
+    stand = {r["true"]: r for r in rep["stand_in"]["rows"]}
+    assert stand["noise"]["datasets"] == 200 and stand["noise"]["false_effect_share"] <= 0.05
+    assert {"air_jet", "cushion", "rolling_resistance", "angle_coupling"} <= set(stand)
+    field = rep["field"]
+    assert {"base", "offset", "offset+linear", "air_jet"} <= set(field["models"])
+    assert "beyond_noise" in field["structure"] and field["noise"]["usable"]
+    text = (tmp_path / "proof" / "field.md").read_text()
+    assert "| offset+linear |" in text and "Verdict:" in text
+    assert "| noise |" in (tmp_path / "proof" / "stand_in.md").read_text()
     assert rep["detected_in_half_or_more"].keys() == {
         "air_jet",
         "cushion",
@@ -230,7 +250,7 @@ def test_synthetic_proof_confusion_table(tmp_path):
         "angle_coupling",
     }
     lines = (tmp_path / "proof" / "confusion.csv").read_text().splitlines()
-    assert lines[0].startswith("true,strength,trials,none,air_jet") and len(lines) == 6
+    assert lines[0].startswith("true,strength,trials,none,air_jet") and len(lines) == 8
     assert (tmp_path / "proof" / "confusion.png").stat().st_size > 10_000
 
 
