@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ..errors import SettingError
+
 
 @dataclass(frozen=True)
 class Candidate:
@@ -109,3 +111,23 @@ CANDIDATES: dict[str, Candidate] = {
         fixed={"angle_ref_deg": 6.0},
     ),
 }
+
+
+def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
+    """The effects of ``--add`` (``names``, in order), refused before any run unless each is one
+    of ``candidates``, named once, and the loop recalibrates."""
+    from ..materials import did_you_mean
+
+    if len(set(names)) != len(names):
+        raise SettingError("--add", ",".join(names), "one or more candidate names, each once")
+    for n in names:
+        if n not in candidates:
+            raise SettingError(
+                "--add",
+                n,
+                "one of the candidates tried: " + ", ".join(candidates),
+                did_you_mean(n, candidates),
+            )
+    if names and not recalibrate:
+        raise SettingError("--add", ",".join(names), "not with --rank-only (an added effect is recalibrated)")
+    return list(names)

@@ -33,14 +33,11 @@
    score is the leave-one-group-out MAE of this fit (a setting whose "off" is an end of its
    range keeps a_s >= 0); its gain is the base model's LOO error (J dp only) minus its own,
    less ``penalty`` x (base error) per extra parameter; its p value is the share of 400
-   permutations of its signatures over the groups that gain at least as much.
-   The ranking is reported; since issue 28 it no longer decides (its permutation test cannot
-   credit an offset, it has no generic competitor, its choice is not nested).  The
-   **nested comparison** (:mod:`.compare`) does: every model, base, a generic discrepancy
-   (per-output offset, offset + linear in the factors) and each candidate with it, scored by
-   leave-one-group-out in sigma units with the choice of effect refitted without the held-out
-   group, against the offset-only model (paired standard error) and a Freedman-Lane max-T
-   test across candidates (``report.json`` "nested_scores").
+   permutations of its signatures over the groups that gain at least as much.  Reported, not
+   deciding since issue 28: the **nested comparison** (:mod:`.compare`, ``report.json``
+   "nested_scores") decides: base, a generic discrepancy (offset, offset + linear) and each
+   candidate with it, leave-one-group-out in sigma units with the choice of effect refitted
+   without the held-out group, against the offset-only model and a Freedman-Lane max-T test.
 5. **Add the accepted** candidate (``verdict_method`` "nested"; with "ranking" the best whose
    penalised gain is > 0 and p < ``alpha``): recalibrate
    with the base parameters and the candidate's settings (their plausible ranges as
@@ -69,9 +66,11 @@ from ..batch.executor import current_ledger, ledger_cost, record_runs
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .calibrate import calibrate
+from .candidates import check_added
 from .compare import METHOD, amplitude_bounds, loop_comparison, with_null
 from .confirm import confirm_selection, confirmation_line
 from .design import discriminating_design
+from .discriminate import discriminate
 from .gain import BASIS, gain_exceeds, out_of_sample_gain, seed_spread
 from .noise import fit_noise
 from .power import loop_power
@@ -97,26 +96,6 @@ from .surrogate import DEFAULT_PARAMS, Param
 
 VERDICT_METHODS = ("nested", "ranking")
 REFERENCE_SEEDS_MIN = 2  # the default's floor of signature (and reference) seeds
-
-
-def check_added(names: list[str], candidates: dict, recalibrate: bool = True) -> list[str]:
-    """The effects of ``--add`` (``names``, in order), refused before any run unless each is one
-    of ``candidates``, named once, and the loop recalibrates."""
-    from ..materials import did_you_mean
-
-    if len(set(names)) != len(names):
-        raise SettingError("--add", ",".join(names), "one or more candidate names, each once")
-    for n in names:
-        if n not in candidates:
-            raise SettingError(
-                "--add",
-                n,
-                "one of the candidates tried: " + ", ".join(candidates),
-                did_you_mean(n, candidates),
-            )
-    if names and not recalibrate:
-        raise SettingError("--add", ",".join(names), "not with --rank-only (an added effect is recalibrated)")
-    return list(names)
 
 
 def _counting_runs(f):
@@ -160,6 +139,7 @@ def run_loop(
     permutations: int = 999,
     confirm: bool = True,
     refit_refine: int = 2,
+    discriminating_runs: int = 0,
 ) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
@@ -191,12 +171,16 @@ def run_loop(
     (:mod:`.confirm`); an effect whose refit does not lower that error is dropped.
     ``refit_refine``: rounds of sequential design of each refit (``calibrate``'s ``refine``), as
     its few new points alone resolve the new parameters: on the stand-in a refit without them
-    sat where its surrogate was wrong (check runs 2.2 pp off; with two rounds 0.07 pp)."""
+    sat where its surrogate was wrong (check runs 2.2 pp off; with two rounds 0.07 pp).
+    ``discriminating_runs``: N > 0 makes the N runs the step's design places where the null and its
+    nearest rival differ most, and compares again on them (:mod:`.discriminate`)."""
     from ..shotcrete.job import run_spray
     from .candidates import CANDIDATES
 
     t_start = time.perf_counter()
     fn = fn or run_spray
+    if discriminating_runs < 0:
+        raise SettingError("--discriminate", discriminating_runs, "an integer >= 0 (0: plan only)")
     if signature_seeds is not None and signature_seeds < 1:
         raise SettingError("--signature-seeds", signature_seeds, "an integer >= 1")
     if verdict_method not in VERDICT_METHODS:
@@ -336,7 +320,14 @@ def run_loop(
         args = (groups, base_rows, J, signatures, bounds, sig, null, permutations, alpha)
         nested = loop_comparison(*args, sigma_source=noise["source"] if noise["usable"] else None)
         dargs = (nested, noise, measurement_sd, check_seeds)  # where more runs would tell (design.py)
-        nested["design"] = discriminating_design(groups, base_rows, J, signatures, bounds, *dargs)
+        d0 = discriminating_design(
+            groups, base_rows, J, signatures, bounds, *dargs, discriminating_runs or 16
+        )
+        if discriminating_runs > 0 and d0 and d0["runs"]:  # make the planned runs, compare on them
+            sargs = (groups, base, rep["fitted"], nested | {"design": d0}, J, signatures, bounds, n_sig)
+            nested = discriminate(*sargs, measurement_sd, permutations, alpha, **common)
+            noise = nested["noise"]
+        nested["design"] = d0
         nested["noise"] = noise
         nested["step"] = len(selected) + 1
         nested_scores.append(nested)
@@ -509,6 +500,7 @@ def run_loop(
             "verdict_method": verdict_method,
             "null": null,
             "permutations": permutations,
+            "discriminating_runs": discriminating_runs,
         },
     }
     (out_dir / "report.json").write_text(json.dumps(report, indent=1, default=float))

@@ -10,6 +10,7 @@ import numpy as np
 
 from .confirm import confirmation_line
 from .design import design_lines
+from .discriminate import discriminate_lines
 from .noise import noise_table
 from .residual import FACTORS, OUTPUTS
 
@@ -41,6 +42,8 @@ def _nested_tables(rep: dict) -> list[str]:
             L += noise_table(ns["noise"])
         if ns.get("design"):
             L += design_lines(ns["design"])
+        if ns.get("discriminating_runs"):
+            L += discriminate_lines(ns["discriminating_runs"])
     return L
 
 

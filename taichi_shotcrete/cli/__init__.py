@@ -268,6 +268,15 @@ def build_parser() -> argparse.ArgumentParser:
         "DIR/power.md; default 0: off)",
     )
     lp.add_argument(
+        "--discriminate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="make the N runs each step's design places where the null model and its nearest rival "
+        "differ most (seeds after the check and reference seeds), and compare again on them; the "
+        "comparison after the runs decides (default 0: the design is a plan only)",
+    )
+    lp.add_argument(
         "--measurement-sd",
         default="0.3,3",
         metavar="PP,MM",

@@ -106,6 +106,7 @@ def cmd_loop(args) -> int:
         prefetch=not args.no_prefetch,
         add=forced,
         power_trials=args.power_trials,
+        discriminating_runs=args.discriminate,
     )
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]

@@ -1048,3 +1048,54 @@ def test_the_simulator_confirms_a_refit_or_drops_its_effect(tmp_path):
     cf = forced["confirmation"]
     assert not cf["improved"] and not cf["dropped"] and cf["kept_as_forced"]
     assert forced["selected_effects"] == ["rolling_resistance"]
+
+
+@pytest.mark.parametrize(
+    "opt,value",
+    [("--offset", "12"), ("--offset", "a,b"), ("--signature-seeds", "0"), ("--stand-in-datasets", "3")],
+)
+def test_cli_proof_refuses_bad_options_before_any_run(tmp_path, capsys, opt, value):
+    """``shotcrete proof``'s new options are checked, naming the option, before any run."""
+    from taichi_shotcrete.cli import main
+
+    assert main(["proof", "--quick", opt, value, "--out", str(tmp_path / "x")]) == 2
+    assert opt in capsys.readouterr().err
+    assert not (tmp_path / "x" / "runs").exists()
+
+
+def test_discriminating_runs_are_made_where_the_design_placed_them_and_decide(tmp_path):
+    """Issue 28 item 4, ``--discriminate N``: the N runs the design plans are made at the base fit
+    with seeds after the check and reference seeds; each group's check value becomes the mean of
+    its check runs and the new ones, its sigma shrinks with its runs, and the comparison made again
+    on them decides. The comparison before is the one a loop without the runs makes."""
+    data = make_data(tmp_path, "rolling_resistance", {"rolling_friction": 0.02}, noise=0.05)
+    plain = loop(tmp_path, data, recalibrate=False)
+    rep = loop(tmp_path, data, recalibrate=False, discriminating_runs=8)
+    ns, ns0 = rep["nested_scores"][0], plain["nested_scores"][0]
+    dr = ns["discriminating_runs"]
+    assert dr["runs"] == 8 and dr["first_seed"] == 3 + 3 + 1  # check seeds 3, reference seeds 3
+    assert dr["before"]["nested_gain"] == pytest.approx(ns0["nested"]["gain"], rel=1e-12)
+    assert dr["before"]["accepted"] == ns0["accepted"]
+    assert ns["design"]["runs"] == dr["planned"] and len(dr["planned"]) == 8
+    seeds = dr["seeds_per_group"]
+    assert sum(seeds.values()) == 8 * 3 + 8 and seeds == {
+        str(g["group"]): c for g, c in zip(DESIGN, ns["design"]["seeds"])
+    }
+    fitted = rep["history"][0]["fitted"]
+    from taichi_shotcrete.batch.field import fitted_config
+
+    for g, row in zip(DESIGN, dr["check_values"]):  # the mean of seeds 1..3 and the added 7..
+        cfg = fitted_config(preset("quick"), g, fitted).as_dict()
+        n = seeds[str(g["group"])]
+        sd = list(range(1, 4)) + list(range(7, 7 + n - 3))
+        want = np.mean([fake_run(cfg, s, "cpu")["rebound_pct"] for s in sd])
+        assert row["rebound_pct"] == pytest.approx(want, rel=1e-12) and row["runs"] == n
+    pg = ns["noise"]["per_group"]
+    for k, v in pg.items():  # sigma = sqrt(class sd^2 / runs + measurement sd^2), runs the group's own
+        s, n = v["seed_sd"]["rebound_pp"], seeds[k]
+        assert v["sigma"]["rebound_pp"] == pytest.approx(math.sqrt(s**2 / n + 0.08**2), rel=1e-12)
+        assert v["check_runs"] == n
+    assert ns["accepted"] == dr["after"]["accepted"] and rep["settings"]["discriminating_runs"] == 8
+    assert "Discriminating runs: 8" in (tmp_path / "loop" / "report.md").read_text()
+    with pytest.raises(SettingError, match="--discriminate"):
+        loop(tmp_path / "x", data, discriminating_runs=-1)
