@@ -55,6 +55,12 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--threads", type=int, default=1, help="CPU threads (default 1: one core)")
     p.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "gpu", "vulkan"])
+    p.add_argument(
+        "--params",
+        default=None,
+        metavar="NAME|FILE",
+        help="a parameter set applied before --set, as shotcrete run --params (e.g. impact-bonds)",
+    )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a scene setting")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", default=None, help="also write the JSON object to this file")
@@ -175,9 +181,8 @@ def answer_cost(rebounds: list, core_s: float) -> dict:
 def main(argv=None) -> dict:
     args = parser().parse_args(argv)
     from taichi_shotcrete import runtime
-    from taichi_shotcrete.cli.common import parse_sets
+    from taichi_shotcrete.cli.common import parse_sets, preset_with_params
     from taichi_shotcrete.errors import SettingError
-    from taichi_shotcrete.shotcrete import preset
 
     if args.seeds < 1:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
@@ -187,7 +192,8 @@ def main(argv=None) -> dict:
     if args.sim_time_s > 0:  # the rest rule checked only after settle_s = 5 s: never before the cap
         sets |= {"stop_rule": "rest", "settle_s": 5.0, "max_time_s": args.sim_time_s}
     sets |= dict(parse_sets(args.set))
-    cfg = preset(args.preset).with_settings(sets)  # bad settings are named before any work
+    base = preset_with_params(argparse.Namespace(quick=args.preset == "quick", params=args.params))
+    cfg = base.with_settings(sets)  # bad settings are named before any work
     runtime.init(arch=args.arch, threads=args.threads)
     runs = []
     for seed in range(1, args.seeds + 1):
@@ -218,6 +224,7 @@ def main(argv=None) -> dict:
         "seeds": args.seeds,
         "threads": args.threads,
         "arch": args.arch,
+        "params": args.params,
         "settings": [f"{k}={v}" for k, v in parse_sets(args.set).items()],
         "particles": runs[0]["particles"],
         "steps": int(np.mean([r["steps"] for r in timed])),

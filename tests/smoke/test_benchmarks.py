@@ -130,5 +130,8 @@ def test_spray_benchmark_smoke(capsys, tmp_path):
         need = math.ceil((t.ppf(0.975, 1) * sd / 0.5) ** 2)
         assert out["seeds_for_ci95_0p5"] == need
         assert out["core_s_for_ci95_0p5"] == pytest.approx(need * out["run_wall_s"])
+    assert out["params"] is None
     with pytest.raises(SettingError, match="--sim-time-s"):
         spray.main(["--sim-time-s", "9"])
+    with pytest.raises(SettingError, match="--params"):
+        spray.main(["--params", str(tmp_path / "none.toml")])
