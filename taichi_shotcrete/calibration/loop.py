@@ -140,6 +140,7 @@ def run_loop(
     confirm: bool = True,
     refit_refine: int = 2,
     discriminating_runs: int = 0,
+    measurement_sd_estimate: dict | None = None,
 ) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
@@ -495,6 +496,7 @@ def run_loop(
             "penalty": penalty,
             "alpha": alpha,
             "measurement_sd": list(measurement_sd),
+            "measurement_sd_estimate": measurement_sd_estimate,  # --measurement-sd interactions
             "signature_seeds": n_sig,
             "reference_runs_per_group": n_sig,
             "verdict_method": verdict_method,

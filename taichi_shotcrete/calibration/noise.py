@@ -32,7 +32,7 @@ import numpy as np
 
 from ..batch.executor import Job, stored_result
 from ..batch.field import fitted_config
-from .residual import OUTPUTS
+from .residual import FACTORS, OUTPUTS
 
 MAD_NORMAL = 0.6744897501960817  # median of |Z|, Z standard normal
 FLOOR_SHARE = 0.1  # the robust sd is at least this share of the classical pooled sd of its class
@@ -173,4 +173,47 @@ def noise_table(noise: dict) -> list[str]:
     return L
 
 
-__all__ = ["class_noise", "fit_noise", "noise_table", "robust_sd", "runs_at_fit"]
+def interaction_sd(groups: list[dict]) -> dict:
+    """The measurement sd estimated from the data themselves (``--measurement-sd interactions``),
+    on a full two-level factorial in the design factors (every combination of each factor's two
+    levels once: the field's 2^3): each interaction contrast c = sum(x y) / sqrt(n), x the product
+    of the +-1 codes of two or more factors, is N(0, sd^2) when the true interactions are zero, so
+    sd^2 = mean c^2 over the interactions (4 of the 2^3's 7 contrasts), with k degrees of freedom
+    and the chi-square 95 % interval.  An upper bound of the noise where real interactions exist
+    (``../shared/LOOP-AUDIT.md`` 2.4: 0.60 pp, 9.9 mm on the field data).  Refused, naming the
+    option, on any other design."""
+    from scipy import stats
+
+    from ..errors import SettingError
+
+    F = np.array([[float(g[f]) for f in FACTORS] for g in groups])
+    lo, hi = F.min(axis=0), F.max(axis=0)
+    two = np.all((F == lo) | (F == hi)) and np.all(hi > lo)
+    X = np.where(F == hi, 1.0, -1.0)
+    full = two and len({tuple(x) for x in X}) == len(groups) == 2 ** len(FACTORS)
+    if not full:
+        raise SettingError(
+            "--measurement-sd",
+            "interactions",
+            f"a design that is a full two-level factorial in {', '.join(FACTORS)} "
+            f"({2 ** len(FACTORS)} groups, each combination once); else PP,MM",
+        )
+    n = len(groups)
+    C = [
+        np.prod(X[:, list(c)], axis=1)
+        for k in range(2, len(FACTORS) + 1)
+        for c in itertools.combinations(range(len(FACTORS)), k)
+    ]
+    out = {"method": "interaction contrasts of the two-level factorial (true interactions taken as zero)"}
+    dof = len(C)
+    for key, name, _ in OUTPUTS:
+        y = np.array([float(g[key]) for g in groups])
+        c = np.array([x @ y / math.sqrt(n) for x in C])
+        sd = float(math.sqrt((c**2).mean()))
+        ci = [float(sd * math.sqrt(dof / stats.chi2.ppf(q, dof))) for q in (0.975, 0.025)]
+        out[name] = {"sd": sd, "ci95": ci, "contrasts": c.tolist()}
+    out["dof"] = dof
+    return out
+
+
+__all__ = ["class_noise", "fit_noise", "interaction_sd", "noise_table", "robust_sd", "runs_at_fit"]

@@ -279,8 +279,9 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument(
         "--measurement-sd",
         default="0.3,3",
-        metavar="PP,MM",
-        help="assumed sd of a measured rebound [pp] and range [mm] (default 0.3,3)",
+        metavar="PP,MM|interactions",
+        help="sd of a measured rebound [pp] and range [mm]: assumed (default 0.3,3), or interactions: "
+        "estimated from the data's interaction contrasts (a full two-level factorial design, as the field's)",
     )
     add_options(lp, "publish", *BATCH, *RUNTIME)
     lp.set_defaults(func=cmd_loop)

@@ -67,13 +67,30 @@ def cmd_loop(args) -> int:
         )
     groups = read_groups(args.data)
     params = fit_params(args)
-    try:
-        msd = tuple(float(v) for v in args.measurement_sd.split(","))
-        assert len(msd) == 2 and min(msd) >= 0
-    except (ValueError, AssertionError):
-        raise SettingError(
-            "--measurement-sd", args.measurement_sd, "PP,MM: two values >= 0, e.g. 0.3,3"
-        ) from None
+    msd_estimate = None
+    if args.measurement_sd == "interactions":  # from the data's own interaction contrasts
+        from ..calibration.noise import interaction_sd
+
+        msd_estimate = interaction_sd(groups)
+        msd = (msd_estimate["rebound_pp"]["sd"], msd_estimate["range_mm"]["sd"])
+        log(
+            f"loop: measurement sd from the data's {msd_estimate['dof']} interaction contrasts: "
+            + "; ".join(
+                f"{msd_estimate[k]['sd']:.2f} {u} (95 % {msd_estimate[k]['ci95'][0]:.2f}-"
+                f"{msd_estimate[k]['ci95'][1]:.2f})"
+                for k, u in (("rebound_pp", "pp"), ("range_mm", "mm"))
+            )
+        )
+    else:
+        try:
+            msd = tuple(float(v) for v in args.measurement_sd.split(","))
+            assert len(msd) == 2 and min(msd) >= 0
+        except (ValueError, AssertionError):
+            raise SettingError(
+                "--measurement-sd",
+                args.measurement_sd,
+                "PP,MM: two values >= 0, e.g. 0.3,3, or interactions (estimated from the data)",
+            ) from None
     if args.max_effects is not None and args.max_effects < 0:
         raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
     candidates = _candidates(args.candidates)
@@ -107,6 +124,7 @@ def cmd_loop(args) -> int:
         add=forced,
         power_trials=args.power_trials,
         discriminating_runs=args.discriminate,
+        measurement_sd_estimate=msd_estimate,
     )
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]

@@ -6,6 +6,7 @@ reported as unexplained.  (The same code runs the real simulator in ``shotcrete 
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -1099,3 +1100,18 @@ def test_discriminating_runs_are_made_where_the_design_placed_them_and_decide(tm
     assert "Discriminating runs: 8" in (tmp_path / "loop" / "report.md").read_text()
     with pytest.raises(SettingError, match="--discriminate"):
         loop(tmp_path / "x", data, discriminating_runs=-1)
+
+
+def test_cli_measurement_sd_interactions_needs_a_factorial(tmp_path, capsys):
+    """``loop --measurement-sd interactions`` on a design that is not a full two-level factorial is
+    refused, naming the option, before any run; a bad PP,MM too."""
+    from taichi_shotcrete.cli import main
+
+    src = (Path(__file__).resolve().parents[2] / "taichi_shotcrete" / "data" / "field_tests.csv").read_text()
+    six = tmp_path / "six.csv"
+    six.write_text("\n".join(src.strip().splitlines()[:7]) + "\n")
+    for v in ("interactions", "0.3"):
+        args = ["loop", "--quick", "--data", str(six), "--measurement-sd", v, "--out", str(tmp_path / "x")]
+        assert main(args) == 2
+        assert "--measurement-sd" in capsys.readouterr().err
+    assert not (tmp_path / "x" / "runs").exists()

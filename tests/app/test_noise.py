@@ -172,3 +172,39 @@ def test_the_structure_test_weighs_each_group_by_its_class_noise(tmp_path):
     nz1 = fit_noise(DESIGN, base, FIT, 1, 0, (0.3, 3.0), "cpu", store)
     assert not nz1["usable"]
     assert structure(DESIGN, rep, seed_se=se, noise=nz1)["rebound_pp"]["chi2"] == old["rebound_pp"]["chi2"]
+
+
+def test_measurement_sd_from_the_interaction_contrasts():
+    """``--measurement-sd interactions``: on the field data the four interaction contrasts of the
+    2^3 give 0.60 pp and 9.9 mm (the audit's figures, ``../shared/LOOP-AUDIT.md`` 2.4); on data
+    made of main effects plus noise of sd 1 the estimate of sd^2 is unbiased, and main effects
+    alone give zero; a design that is not a full two-level factorial is refused by name."""
+    from taichi_shotcrete.batch.field import read_groups
+    from taichi_shotcrete.calibration.noise import interaction_sd
+    from taichi_shotcrete.errors import SettingError
+
+    field = read_groups()
+    est = interaction_sd(field)
+    assert est["dof"] == 4
+    assert est["rebound_pp"]["sd"] == pytest.approx(0.5955, abs=1e-4)
+    assert est["range_mm"]["sd"] == pytest.approx(9.868, abs=1e-3)
+    lo, hi = est["rebound_pp"]["ci95"]
+    assert lo < est["rebound_pp"]["sd"] < hi
+    rng = np.random.default_rng(3)
+    F = np.array(
+        [[g[k] for k in ("aggregate_mm", "spray_distance_m", "contraction_angle_deg")] for g in field]
+    )
+    main = 2.0 * F[:, 0] - 30.0 * F[:, 1] + 1.5 * F[:, 2]
+    assert interaction_sd([g | {"rebound_pct": m} for g, m in zip(field, main)])["rebound_pp"]["sd"] < 1e-9
+    s2 = [
+        interaction_sd([g | {"rebound_pct": m + e} for g, m, e in zip(field, main, rng.normal(size=8))])[
+            "rebound_pp"
+        ]["sd"]
+        ** 2
+        for _ in range(2000)
+    ]
+    assert np.mean(s2) == pytest.approx(1.0, abs=0.06)  # se of the mean: sqrt(2 / 4 / 2000) = 0.016
+    with pytest.raises(SettingError, match="--measurement-sd"):
+        interaction_sd(field[:6])
+    with pytest.raises(SettingError, match="--measurement-sd"):
+        interaction_sd([g | {"spray_distance_m": 0.8} if g["group"] == 1 else g for g in field])
