@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import base_config, dask_client, fit_params, log, preset_name, publish
+from .common import base_config, dask_client, fit_params, log, preset_name, publish, say_params
 
 
 def cmd_calibrate(args) -> int:
@@ -27,6 +27,7 @@ def cmd_calibrate(args) -> int:
     if check < 2:
         print("shotcrete calibrate: --check-seeds 1 gives no confidence interval", file=sys.stderr)
     base = base_config(args)
+    say_params(args)
     out = args.out or os.path.join("outputs", "calibrate")
     dask = dask_client(args)
     rep = calibrate(
@@ -106,6 +107,7 @@ def cmd_sweep(args) -> int:
     from ..batch.sweep import CLASSES, run_sweep
 
     base = base_config(args)
+    say_params(args)
     out = args.out or os.path.join("outputs", f"sweep_{args.study}")
     classes = [c.strip() for c in args.classes.split(",")] if args.classes else list(CLASSES)
     for c in classes:

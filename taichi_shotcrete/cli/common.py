@@ -16,7 +16,12 @@ OPTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
     ),
     "params": (
         ("--params",),
-        {"default": None, "help": "calibrated settings, e.g. outputs/calibrate/fitted.toml"},
+        {
+            "default": None,
+            "help": "parameter set: a TOML [settings] file (e.g. outputs/calibrate/fitted.toml) or a "
+            "packaged name: paper (Table 6 as published, the default), calibrated-quick, pfc-faithful, "
+            "impact-bonds",
+        },
     ),
     "quick": (("--quick",), {"action": "store_true", "help": "small batch preset"}),
     "out": (("--out",), {"default": None, "help": "output folder"}),
@@ -156,6 +161,7 @@ def base_points(args, params) -> int:
 
 #: ``--params NAME``: parameter sets shipped in taichi_shotcrete/data
 PACKAGED_PARAMS = {
+    "paper": None,  # Table 6 as published: the code's own defaults, no file
     "calibrated-quick": "calibrated_quick.toml",
     "pfc-faithful": "pfc_faithful.toml",
     "impact-bonds": "impact_bonds.toml",
@@ -175,11 +181,30 @@ def preset_with_params(args):
 
         path = args.params
         if path in PACKAGED_PARAMS:
+            if PACKAGED_PARAMS[path] is None:
+                return cfg
             from ..config import package_data
 
             path = package_data(PACKAGED_PARAMS[path])
         cfg = cfg.with_settings(read_params_file(path))
     return cfg
+
+
+def params_label(args) -> str:
+    """Which parameters a command runs with, in words (its first line and its summary say it)."""
+    name = getattr(args, "params", None)
+    if not name or PACKAGED_PARAMS.get(name, "") is None:
+        return "Table 6 as published (--params paper: the code's defaults)"
+    if name in PACKAGED_PARAMS:
+        return f"{name} (taichi_shotcrete/data/{PACKAGED_PARAMS[name]})"
+    return f"{name} (a parameter file)"
+
+
+def say_params(args) -> None:
+    """Print :func:`params_label` to stderr, with the ``--set`` changes on top of it."""
+    sets = parse_sets(getattr(args, "set", None))
+    extra = f"; --set {', '.join(f'{k}={v}' for k, v in sets.items())}" if sets else ""
+    print(f"  parameters: {params_label(args)}{extra}", file=sys.stderr, flush=True)
 
 
 def dask_client(args):

@@ -15,6 +15,7 @@ from .common import (
     preset_name,
     preset_with_params,
     publish,
+    say_params,
 )
 
 
@@ -96,6 +97,7 @@ def cmd_loop(args) -> int:
     candidates = _candidates(args.candidates)
     forced = _added(args, candidates)
     base = base_config(args)
+    say_params(args)
     out = args.out or os.path.join("outputs", "loop")
     points = base_points(args, params)
     rep = run_loop(
@@ -160,6 +162,7 @@ def cmd_synth(args) -> int:
         raise SettingError("--seeds", args.seeds, "an integer >= 1")
     design = read_groups(args.design, measured=False)
     base = preset_with_params(args)
+    say_params(args)
     sets = parse_sets(args.set)
     base.with_settings(sets)  # every --set is a valid scene setting, before any run
     rows = synthesize(
@@ -214,6 +217,7 @@ def cmd_proof(args) -> int:
         except (ValueError, AssertionError):
             raise SettingError("--offset", args.offset, "PP,MM: two numbers, e.g. 12,120") from None
     base = base_config(args)
+    say_params(args)
     out = args.out or os.path.join("outputs", "proof")
     points = base_points(args, params)
     rep = synthetic_proof(

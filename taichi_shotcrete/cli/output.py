@@ -64,6 +64,7 @@ def apply_resume(args) -> None:
     args.resume_cfg = SprayConfig.from_dict(st).validate()
     args.quick = st.get("preset") == "quick"
     args.seeds = int(st.get("seeds", args.seeds))
+    args.params = st.get("params", args.params)  # what the killed run said it ran with
     args.out = str(d)
     o = st.get("output") or {}
     args.vtu = bool(o.get("vtu", False))

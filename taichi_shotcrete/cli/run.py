@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from .common import base_config, dask_client, plus_minus, preset_name, publish
+from .common import base_config, dask_client, params_label, plus_minus, preset_name, publish, say_params
 
 
 def cmd_run(args) -> int:
@@ -38,7 +38,7 @@ def cmd_run(args) -> int:
     with open(os.path.join(out, "settings.json"), "w") as f:
         json.dump(
             cfg.as_dict()
-            | {"preset": "quick" if args.quick else "default", "seeds": args.seeds}
+            | {"preset": "quick" if args.quick else "default", "seeds": args.seeds, "params": args.params}
             | {"frames": bool(args.frames), "trace": bool(args.trace)}
             | stored(output),
             f,
@@ -50,6 +50,7 @@ def cmd_run(args) -> int:
         file=sys.stderr,
         flush=True,
     )
+    say_params(args)
     runs = run_seeds(
         cfg,
         args.seeds,
@@ -72,7 +73,7 @@ def cmd_run(args) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-    summ = summarize(runs, cfg)
+    summ = summarize(runs, cfg) | {"parameters": params_label(args)}
     curves = {r["seed"]: r["continuous"]["rebound_curve"] for r in runs if r.get("continuous")}
     if curves:  # continuous spraying: rebound and layer against the sprayed mass
         from ..output.trace import plot_rebound_curves
@@ -132,6 +133,7 @@ def cmd_field_test(args) -> int:
         file=sys.stderr,
         flush=True,
     )
+    say_params(args)
     rows = run_field_test(
         base,
         args.seeds,

@@ -73,14 +73,36 @@ def test_cli_run_quick(tmp_path):
             "batch_length_m=0.012",
             "--out",
             str(tmp_path),
+            "--params",
+            "paper",
         ],
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert "runs done 1/2" in p.stderr  # the executor's progress line
+    # --params paper is Table 6 as published, the defaults: the same runs, all found stored
     assert p2.returncode == 0 and "runs done" not in p2.stderr
-    assert json.loads((tmp_path / "summary.json").read_text())["rebound_pct"] == s["rebound_pct"]
+    s2 = json.loads((tmp_path / "summary.json").read_text())
+    assert s2["rebound_pct"] == s["rebound_pct"]
+    label = "parameters: Table 6 as published"
+    assert label in p.stderr and label in p2.stderr and s2["parameters"].startswith("Table 6 as published")
+    assert "--set spray_distance_m=0.2, batch_length_m=0.012" in p.stderr
+
+
+def test_params_label_names_the_parameter_set():
+    from argparse import Namespace
+
+    from taichi_shotcrete.cli.common import params_label, preset_with_params
+
+    assert params_label(Namespace(params=None)) == params_label(Namespace(params="paper"))
+    assert params_label(Namespace(params="impact-bonds")).endswith(
+        "(taichi_shotcrete/data/impact_bonds.toml)"
+    )
+    assert params_label(Namespace(params="x/fitted.toml")) == "x/fitted.toml (a parameter file)"
+    paper = preset_with_params(Namespace(quick=True, params="paper"))
+    assert paper == preset_with_params(Namespace(quick=True, params=None))
+    assert preset_with_params(Namespace(quick=True, params="impact-bonds")) != paper
 
 
 def test_cli_run_bad_setting():
