@@ -104,14 +104,23 @@ def plot_rebound_curves(curves: dict, png) -> str:
             continue
         m = [p["sprayed_kg"] for p in pts]
         ax[0].plot(m, [p["rebound_pct"] for p in pts], marker=".", label=f"seed {seed}")
-        ax[1].plot(m, [p["layer_mm"] for p in pts], marker=".", label=f"seed {seed}")
+        (line,) = ax[1].plot(m, [p["layer_mm"] for p in pts], marker=".", label=f"seed {seed}: at the centre")
+        if all("layer_axis_mm" in p for p in pts):  # runs stored before 2026-12-24 lack it
+            ax[1].plot(
+                m,
+                [p["layer_axis_mm"] for p in pts],
+                ls="--",
+                color=line.get_color(),
+                label=f"seed {seed}: on the axis",
+            )
     ax[0].set_xlabel("sprayed mass [kg]")
     ax[0].set_ylabel("rebound so far [%]")
     ax[1].set_xlabel("sprayed mass [kg]")
-    ax[1].set_ylabel("layer thickness at the centre [mm]")
+    ax[1].set_ylabel("layer thickness [mm] (deposit's centre; jet axis dashed)")
     for a in ax:
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=8)
+    ax[1].legend(fontsize=7)
     fig.suptitle("continuous spraying: rebound and layer against the sprayed mass", fontsize=10)
     fig.tight_layout()
     fig.savefig(png, dpi=100)

@@ -18,7 +18,9 @@ At every stuck check the run records the cumulative sprayed, rebounded and stuck
 layer's thickness (``rebound_curve`` in the run's figures): the rebound of the first batch, on
 the bare wall, and the rebound of the later sprayed mass, onto the growing layer, are both read
 from it.  The layer's mean thickness is the stuck mass within 50 mm of the deposit's centre over
-that disc's area and the deposit's bulk density (the mix's solids at the batch's porosity).
+that disc's area and the deposit's bulk density (the mix's solids at the batch's porosity)
+(``layer_mm``), and the same within 50 mm of where the jet axis meets the wall
+(``layer_axis_mm``: where the deposit's centre wanders, this stays on the spot aimed at).
 """
 
 from __future__ import annotations
@@ -161,16 +163,22 @@ class Feed:
         sprayed = float(m[cls["sprayed"]].sum())
         rebound = float(m[cls["rebound"]].sum())
         stuck_kg = float(m[stuck].sum())
-        layer = 0.0
+        layer = layer_axis = 0.0
         if stuck.any():
             x = snap["x"][: len(m)][stuck]
             g = scene.geometry
             t1 = np.array([0.0, 1.0, 0.0])
             t2 = np.cross(g.wall_normal, t1)
             uv = np.stack([x @ t1, x @ t2], axis=1)
+            disc = self.bulk_density * math.pi * CENTRAL_RADIUS_M**2
             cen = (uv * m[stuck][:, None]).sum(0) / m[stuck].sum()
             near = np.linalg.norm(uv - cen, axis=1) < CENTRAL_RADIUS_M
-            layer = float(m[stuck][near].sum() / (self.bulk_density * math.pi * CENTRAL_RADIUS_M**2))
+            layer = float(m[stuck][near].sum() / disc)
+            # on the jet axis (it meets the wall at the wall point): where the deposit's centroid
+            # wanders (a mound growing sideways) this stays on the spot the nozzle aims at
+            axis = np.array([g.wall_point @ t1, g.wall_point @ t2])
+            on_axis = np.linalg.norm(uv - axis, axis=1) < CENTRAL_RADIUS_M
+            layer_axis = float(m[stuck][on_axis].sum() / disc)
         self.curve.append(
             {
                 "time_s": float(scene.sim.time),
@@ -178,6 +186,7 @@ class Feed:
                 "rebound_kg": rebound,
                 "stuck_kg": stuck_kg,
                 "layer_mm": 1e3 * layer,
+                "layer_axis_mm": 1e3 * layer_axis,
                 "rebound_pct": 100 * rebound / sprayed if sprayed > 0 else float("nan"),
             }
         )
@@ -205,4 +214,5 @@ class Feed:
             first = [p for p in pts if p["sprayed_kg"] <= 1.01 * self.batch_mass]
             out["rebound_first_batch_pct"] = first[-1]["rebound_pct"] if first else None
             out["layer_mm"] = last["layer_mm"]
+            out["layer_axis_mm"] = last["layer_axis_mm"]
         return out

@@ -327,6 +327,20 @@ def test_continuous_spraying_feeds_copies_and_keeps_the_books():
     assert parts == pytest.approx(total, rel=1e-9)
     curve = f["rebound_curve"]
     assert curve and max(p["sprayed_kg"] for p in curve) <= total * (1 + 1e-9)
+    assert f["layer_axis_mm"] == curve[-1]["layer_axis_mm"] > 0 and f["layer_mm"] > 0
+    # the layer on the jet axis: the stuck mass within 50 mm of where the axis meets the wall over
+    # that disc's area and the bulk density; a point recorded at the end state against numpy
+    from taichi_shotcrete.shotcrete import measure
+    from taichi_shotcrete.shotcrete.feed import CENTRAL_RADIUS_M
+
+    snap = sc.sim.state.snapshot()
+    stuck = measure.classify(sc, snap)["stuck"]
+    sc.feed.record(sc, snap, stuck)
+    x = snap["x"][: len(sc.mass)]
+    r_axis = np.hypot(x[:, 1], x[:, 2])  # the wall square to the jet (angle 0): the axis is x
+    disc = sc.feed.bulk_density * math.pi * CENTRAL_RADIUS_M**2
+    want = sc.mass[stuck & (r_axis < CENTRAL_RADIUS_M)].sum() / disc
+    assert sc.feed.curve[-1]["layer_axis_mm"] == pytest.approx(1e3 * want, rel=1e-9) and want > 0
 
 
 def test_continuous_spraying_with_a_sleeping_deposit():
