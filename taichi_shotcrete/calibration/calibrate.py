@@ -49,6 +49,7 @@ from ..batch.replicates import ci95
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .baselines import paper_mae, regression_mae
+from .emulator import GPSurrogate, check_emulator
 from .fit_report import _write_fitted_toml, _write_outputs
 from .surrogate import (
     DEFAULT_PARAMS,
@@ -82,6 +83,7 @@ def calibrate(
     given_trials: list[dict] | None = None,
     refine: int = 0,
     extra_jobs=None,
+    emulator: str = "rbf",
     _history: list[dict] | None = None,
 ) -> dict:
     """Run the calibration; writes ``out_dir``/report.json, report.md, fitted.toml,
@@ -103,7 +105,11 @@ def calibrate(
 
     ``extra_jobs(fitted) -> list[Job]``: runs that depend on the final fit only (the loop's
     next signatures), run in one batch with the last round's check runs so that no worker
-    idles while the slowest check run finishes; their results go to the store only."""
+    idles while the slowest check run finishes; their results go to the store only.
+
+    ``emulator``: "rbf" (the thin-plate spline, default) or "gp", the Gaussian process that
+    carries the seed noise (:mod:`.emulator`; its noise is the measured seed variance with two or
+    more ``seeds``, a fitted level with one)."""
     from ..shotcrete.job import run_spray
 
     fn = fn or run_spray
@@ -115,6 +121,7 @@ def calibrate(
             "--data", f"{len(groups)} group(s)", "at least 2 groups (leave-one-group-out needs them)"
         )
     params = list(params)
+    check_emulator(emulator)
     if not (isinstance(refine, int) and refine >= 0):
         raise SettingError("--refine", refine, "an integer >= 0")
     if refine > 0 and check_seeds < seeds:
@@ -201,7 +208,13 @@ def calibrate(
                 else np.nan
                 for t in range(points)
             ]
-            surr[(g["group"], key)] = Surrogate(U, y, OUTPUT_BOUNDS[key])
+            if emulator == "gp":
+                runs_t = [[r[key] for r in table[(t, g["group"])]] for t in range(points)]
+                width = max(len(r) for r in runs_t)
+                R = np.array([r + [np.nan] * (width - len(r)) for r in runs_t], dtype=float)
+                surr[(g["group"], key)] = GPSurrogate(U, y, OUTPUT_BOUNDS[key], runs=R)
+            else:
+                surr[(g["group"], key)] = Surrogate(U, y, OUTPUT_BOUNDS[key])
     # 3. fit on all groups, and leave one group out
     all_idx = list(range(len(groups)))
     u_star, j_star = fit_params(surr, groups, all_idx, d, weights)
@@ -335,7 +348,12 @@ def calibrate(
             "sampler": "scrambled Sobol (seed 0)",
             "given_trials": len(given),
             "trial_settings": trial_settings,
-            "surrogate": "thin-plate RBF, smoothing by leave-one-point-out CV",
+            "surrogate": "thin-plate RBF, smoothing by leave-one-point-out CV"
+            if emulator == "rbf"
+            else "Gaussian process (Matern 5/2, anisotropic; noise: "
+            + next(iter(surr.values())).noise_source
+            + ")",
+            "emulator": emulator,
             "surrogate_cv_rmse": {f"{k[0]}:{k[1]}": s.cv_rmse for k, s in surr.items()},
         },
         "loo_source": "surrogate of the held-out group at the parameters refitted without it",
@@ -401,6 +419,7 @@ def calibrate(
                 given_trials=given + [fitted],
                 refine=refine - 1,
                 extra_jobs=extra_jobs,
+                emulator=emulator,
                 _history=history,
             )
     if keep_surrogates:  # for the residual analysis (loop.py); not written to report.json

@@ -168,6 +168,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="rounds of sequential design: the fit joins the design "
         "and is fitted again (each round one check run per group and check seed; default 0)",
     )
+    ca.add_argument(
+        "--emulator",
+        default="rbf",
+        metavar="rbf|gp",
+        help="surrogate per group and output: rbf (thin-plate spline, default) or gp (a Gaussian process "
+        "that carries the seed noise: measured with --seeds 2 or more, fitted with one)",
+    )
     add_options(
         ca,
         "store",

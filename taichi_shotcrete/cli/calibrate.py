@@ -46,6 +46,7 @@ def cmd_calibrate(args) -> int:
         store=args.store,
         fit_only=args.fit_only,
         refine=args.refine,
+        emulator=args.emulator,
     )
     o = args.out_stream
     print(f"fitted: {', '.join(f'{k} = {v:.4g}' for k, v in rep['fitted'].items())}", file=o)

@@ -425,3 +425,37 @@ def test_refine_rounds_add_each_fit_to_the_design_and_reuse_its_check_runs(tmp_p
             refine=1,
         )
     assert calls == []
+
+
+def test_calibration_with_the_gp_emulator_recovers_known_parameters(tmp_path):
+    """``emulator="gp"`` (``calibrate --emulator gp``): the Gaussian process with the measured seed
+    noise (2 seeds a point) in place of the spline recovers the stand-in's parameters as well, and
+    the report names it; a misspelt emulator is refused before any run."""
+    truth = {"bond_strength_scale": 20.0, "friction_scale": 1.5}
+    base = preset("quick")
+    rows = []
+    for k, (a, d, ang) in enumerate([(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8), (10, 0.8, 7)], 1):
+        cfg = base.with_settings(
+            {"aggregate_mm": str(a), "spray_distance_m": d, "contraction_angle_deg": ang} | truth
+        ).as_dict()
+        r = [fake_run(cfg, s, "cpu") for s in (101, 102, 103)]
+        rows.append(
+            {
+                "group": k,
+                "aggregate_mm": float(a),
+                "spray_distance_m": d,
+                "contraction_angle_deg": float(ang),
+                "rebound_pct": float(np.mean([x["rebound_pct"] for x in r])),
+                "spray_range_mm": float(np.mean([x["spray_range_mm"] for x in r])),
+            }
+        )
+    kw = dict(points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None, fn=fake_run)
+    rep = calibrate(rows, base, tmp_path, emulator="gp", **kw)
+    assert rep["fitted"]["bond_strength_scale"] == pytest.approx(20.0, rel=0.15)
+    assert rep["fitted"]["friction_scale"] == pytest.approx(1.5, rel=0.1)
+    assert rep["in_sample_mae_rebound_pp"] < 0.4 and rep["in_sample_mae_range_mm"] < 4.0
+    assert rep["design"]["emulator"] == "gp" and "measured seed variance" in rep["design"]["surrogate"]
+    assert all(np.isfinite(v) for v in rep["design"]["surrogate_cv_rmse"].values())
+    with pytest.raises(SettingError, match="--emulator"):
+        calibrate(rows, base, tmp_path / "x", emulator="kriging", **kw)
+    assert not (tmp_path / "x" / "runs").exists()
