@@ -31,6 +31,8 @@ COLUMNS = [
     "rebound_pct_sd",
     "seeds_for_ci95_0p5pp",
     "wall_time_s",
+    # the seeds each group ran (more where its spread needs them with --target-ci95)
+    "seeds",
 ]
 
 
@@ -123,25 +125,71 @@ def run_field_test(
     log=print,
     dask=None,
     data=None,
+    target_ci95_pp: float | None = None,
+    max_seeds: int = 64,
+    fn=None,
 ) -> list[dict]:
     """Every group of the field data (the package's Table 3 unless ``data``) x ``seeds``,
-    through the batch executor (stored runs in ``out_dir/runs`` are not run again)."""
+    through the batch executor (stored runs in ``out_dir/runs`` are not run again).
+
+    ``target_ci95_pp``: seeds are then added, in rounds, to each group whose rebound's 95 %
+    half-width is still above it: its next count is the seeds its measured spread needs,
+    n = (t s / target)^2, at most twice its present count (a spread from few seeds is itself
+    uncertain) and at most ``max_seeds``; the rounds end when every group meets the target or
+    has ``max_seeds``.  The 15 mm groups, whose stones make their rebound scatter several times
+    more than the 5 mm groups', get several times their seeds.  Each row says how many it ran."""
+    from scipy import stats
+
+    from ..errors import SettingError
+    from ..shotcrete.job import run_spray
     from .executor import Job, run_jobs
 
+    fn = fn or run_spray
+    if target_ci95_pp is not None and not target_ci95_pp > 0:
+        raise SettingError("--target-ci95", target_ci95_pp, "a half-width > 0 [pp]")
+    if target_ci95_pp is not None and not (isinstance(max_seeds, int) and max_seeds >= max(seeds, 2)):
+        raise SettingError(
+            "--max-seeds", max_seeds, f"an integer >= {max(seeds, 2)} (the starting seeds, and 2)"
+        )
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     groups = read_groups(data)
     paper = {g["group"]: g for g in read_groups(package_data("paper_simulation.csv"))}
-    jobs = []
-    for g in groups:
-        cfg = group_config(base, g)
-        for s in range(1, seeds + 1):
-            jobs.append(Job(cfg.as_dict(), s, arch, tag={"group": g["group"]}))
-    res = run_jobs(jobs, out_dir / "runs", workers=workers, dask=dask, log=log, label="field-test runs")
-    results = {(j.tag["group"], j.seed): r for j, r in zip(jobs, res)}
+    n_g = {g["group"]: seeds for g in groups}
+    results: dict = {}
+    for rnd in range(1, 100):
+        jobs = []
+        for g in groups:
+            cfg = group_config(base, g)
+            for s in range(1, n_g[g["group"]] + 1):
+                if (g["group"], s) not in results:
+                    jobs.append(Job(cfg.as_dict(), s, arch, tag={"group": g["group"]}))
+        label = "field-test runs" + (f", round {rnd}" if rnd > 1 else "")
+        res = run_jobs(jobs, out_dir / "runs", workers=workers, dask=dask, log=log, label=label, fn=fn)
+        results |= {(j.tag["group"], j.seed): r for j, r in zip(jobs, res)}
+        if target_ci95_pp is None:
+            break
+        grow = {}
+        for g in groups:
+            k = n_g[g["group"]]
+            v = [results[(g["group"], s)]["rebound_pct"] for s in range(1, k + 1)]
+            h = ci95(v)[1] if k >= 2 else math.inf
+            if h <= target_ci95_pp or k >= max_seeds:
+                continue
+            sd = statistics.stdev(v) if k >= 2 else 0.0
+            need = math.ceil((stats.t.ppf(0.975, max(k - 1, 1)) * sd / target_ci95_pp) ** 2)
+            grow[g["group"]] = min(max(need, k + 1), 2 * k, max_seeds)
+        if not grow:
+            break
+        log(
+            f"field-test: rebound ci95 above {target_ci95_pp:g} pp in group(s) "
+            + ", ".join(f"{gid} ({n_g[gid]} -> {n} seeds)" for gid, n in grow.items())
+        )
+        n_g |= grow
     rows = []
     for g in groups:
-        runs = [results[(g["group"], s)] for s in range(1, seeds + 1)]
+        k = n_g[g["group"]]
+        runs = [results[(g["group"], s)] for s in range(1, k + 1)]
         rb, rb_h = ci95([r["rebound_pct"] for r in runs])
         sd = statistics.stdev([r["rebound_pct"] for r in runs]) if len(runs) > 1 else float("nan")
         sr, sr_h = ci95([r["spray_range_mm"] for r in runs])
@@ -163,6 +211,7 @@ def run_field_test(
                 "rebound_pct_sd": sd,
                 "seeds_for_ci95_0p5pp": (math.ceil((1.96 * sd / 0.5) ** 2) if math.isfinite(sd) else ""),
                 "wall_time_s": sum(r["wall_time_s"] for r in runs) / len(runs),
+                "seeds": k,
             }
         )
     with open(out_dir / "field_test.csv", "w", newline="") as f:
@@ -170,11 +219,11 @@ def run_field_test(
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.4g}" if isinstance(v, float) else v) for k, v in r.items()})
-    plot(rows, out_dir / "field_test.png", seeds)
+    plot(rows, out_dir / "field_test.png", seeds if len(set(n_g.values())) == 1 else "per-group")
     return rows
 
 
-def plot(rows: list[dict], path, seeds: int) -> None:
+def plot(rows: list[dict], path, seeds: int | str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -194,7 +243,9 @@ def plot(rows: list[dict], path, seeds: int) -> None:
             yerr=[0 if not np.isfinite(r[key + "_ci95"]) else r[key + "_ci95"] for r in rows],
             fmt="o-",
             capsize=3,
-            label=f"this model (mean, 95 % CI over {seeds} seeds)",
+            label=f"this model (mean, 95 % CI over {seeds} seeds)"
+            if isinstance(seeds, int)
+            else "this model (mean, 95 % CI over each group's seeds, field_test.csv)",
         )
         ax.plot(g, [r[meas] for r in rows], "s--", label="field test (Table 3)")
         ax.plot(g, [r["paper_" + key] for r in rows], "^:", label="paper's PFC3D (Table 5)")

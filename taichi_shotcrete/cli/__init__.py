@@ -127,6 +127,17 @@ def build_parser() -> argparse.ArgumentParser:
         set="change a scene setting for all groups",
         data="CSV of groups in the field-test schema (default: Table 3)",
     )
+    ft.add_argument(
+        "--target-ci95",
+        type=float,
+        default=None,
+        metavar="PP",
+        help="add seeds, in rounds, to each group whose rebound's 95 %% half-width is above PP, as many as "
+        "its spread needs (at most twice its count a round, at most --max-seeds); default: --seeds each",
+    )
+    ft.add_argument(
+        "--max-seeds", type=int, default=64, help="seeds a group may reach with --target-ci95 (default 64)"
+    )
     ft.set_defaults(func=cmd_field_test)
 
     ca = sub.add_parser(

@@ -143,6 +143,8 @@ def cmd_field_test(args) -> int:
         log=lambda m: print(m, file=sys.stderr, flush=True),
         dask=dask_client(args),
         data=args.data,
+        target_ci95_pp=args.target_ci95,
+        max_seeds=args.max_seeds,
     )
     print(
         f"{'group':>5} {'agg mm':>6} {'dist m':>6} {'angle':>5} | {'rebound %':>16} {'field':>6} "
@@ -159,6 +161,12 @@ def cmd_field_test(args) -> int:
             f"{r['paper_rebound_pct']:6.2f} | "
             f"{plus_minus(r['spray_range_mm'], r['spray_range_mm_ci95'], '6.0f'):>14} "
             f"{r['measured_spray_range_mm']:6.0f} {r['paper_spray_range_mm']:6.0f}",
+            file=args.out_stream,
+        )
+    if args.target_ci95 is not None:
+        print(
+            f"seeds per group for a rebound ci95 of {args.target_ci95:g} pp (at most {args.max_seeds}): "
+            + ", ".join(f"{r['group']}: {r['seeds']}" for r in rows),
             file=args.out_stream,
         )
     print(
@@ -212,12 +220,14 @@ def _run_markdown(cfg, summ: dict) -> str:
 
 def _field_markdown(rows: list[dict], seeds: int) -> str:
     """The field test's table as the dated report's body."""
+    per = len({r["seeds"] for r in rows}) > 1
     lines = [
-        f"{seeds} seed(s) a group; mean +- 95 % CI half-width over seeds.",
+        ("each group's seeds in the table" if per else f"{seeds} seed(s) a group")
+        + "; mean +- 95 % CI half-width over seeds.",
         "",
         "| group | aggregate mm | distance m | angle deg | rebound % | field | paper | range mm | field | "
-        "paper |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "paper | seeds |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -226,6 +236,6 @@ def _field_markdown(rows: list[dict], seeds: int) -> str:
             f"{plus_minus(r['rebound_pct'], r['rebound_pct_ci95'])} | {r['measured_rebound_pct']:.2f} | "
             f"{r['paper_rebound_pct']:.2f} | "
             f"{plus_minus(r['spray_range_mm'], r['spray_range_mm_ci95'], '.0f')} | "
-            f"{r['measured_spray_range_mm']:.0f} | {r['paper_spray_range_mm']:.0f} |"
+            f"{r['measured_spray_range_mm']:.0f} | {r['paper_spray_range_mm']:.0f} | {r['seeds']} |"
         )
     return "\n".join(lines)

@@ -1,9 +1,12 @@
 """The field groups: the data file read and validated, and the quick field test from the command line."""
 
+import csv
 import math
+import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from taichi_shotcrete.errors import SettingError
@@ -95,3 +98,46 @@ def test_quick_field_test_cli(tmp_path):
         assert 0 <= float(r["rebound_pct"]) <= 100
         assert float(r["measured_rebound_pct"]) > 0 and float(r["paper_rebound_pct"]) > 0
     assert (tmp_path / "ft" / "field_test.png").stat().st_size > 10_000
+
+
+def test_field_test_adds_seeds_where_the_spread_needs_them(tmp_path):
+    """``field-test --target-ci95 0.5``: seeds are added in rounds to each group whose rebound's
+    95 % half-width is above 0.5 pp, at most doubling a round, until it meets it or has
+    ``--max-seeds``; with a stand-in whose 15 mm groups scatter by 2 pp and 5 mm groups by 0.3 pp,
+    every group ends at or below 0.5 pp and the 15 mm groups run several times the seeds."""
+    from taichi_shotcrete.batch.field import run_field_test
+    from taichi_shotcrete.errors import SettingError
+    from taichi_shotcrete.shotcrete.settings import preset
+
+    def stand_in(cfg, seed, arch):
+        a = cfg["aggregate_diameter_range_mm"][-1]
+        sd = 2.0 if a > 10 else 0.3
+        e = np.random.default_rng([int(seed), int(10 * a), int(100 * cfg["spray_distance_m"])]).normal()
+        return {"rebound_pct": 12.0 + sd * e, "spray_range_mm": 220.0, "particles": 1, "wall_time_s": 1.0}
+
+    logs = []
+    rows = run_field_test(
+        preset("quick"),
+        2,
+        tmp_path,
+        workers=0,
+        log=logs.append,
+        fn=stand_in,
+        target_ci95_pp=0.5,
+        max_seeds=200,
+    )
+    seeds = {r["group"]: r["seeds"] for r in rows}
+    assert all(r["rebound_pct_ci95"] <= 0.5 for r in rows), rows
+    big = [seeds[r["group"]] for r in rows if r["aggregate_mm"] == 15]
+    small = [seeds[r["group"]] for r in rows if r["aggregate_mm"] == 5]
+    assert min(big) > 3 * max(small), seeds
+    steps = [(int(k), int(n)) for line in logs for k, n in re.findall(r"\((\d+) -> (\d+) seeds", line)]
+    assert len(steps) >= 8 and all(k < n <= 2 * k for k, n in steps)  # every round at most doubles
+    with open(tmp_path / "field_test.csv") as f:
+        assert [int(r["seeds"]) for r in csv.DictReader(f)] == [seeds[r["group"]] for r in rows]
+    with pytest.raises(SettingError, match="--target-ci95"):
+        run_field_test(preset("quick"), 2, tmp_path / "x", workers=0, fn=stand_in, target_ci95_pp=0.0)
+    with pytest.raises(SettingError, match="--max-seeds"):
+        run_field_test(
+            preset("quick"), 2, tmp_path / "x", workers=0, fn=stand_in, target_ci95_pp=0.5, max_seeds=1
+        )
