@@ -49,7 +49,7 @@ from ..batch.replicates import ci95
 from ..errors import SettingError
 from ..shotcrete.settings import SprayConfig
 from .baselines import paper_mae, regression_mae
-from .emulator import GPSurrogate, check_emulator
+from .emulator import GPSurrogate, check_emulator, optimistic_point
 from .fit_report import _write_fitted_toml, _write_outputs
 from .surrogate import (
     DEFAULT_PARAMS,
@@ -109,7 +109,9 @@ def calibrate(
 
     ``emulator``: "rbf" (the thin-plate spline, default) or "gp", the Gaussian process that
     carries the seed noise (:mod:`.emulator`; its noise is the measured seed variance with two or
-    more ``seeds``, a fitted level with one)."""
+    more ``seeds``, a fitted level with one); with "gp" each refine round adds, beside the fit,
+    the emulator's optimistic point (``emulator.optimistic_point``: uncertain and promising),
+    whose design runs cost one run per group and seed more."""
     from ..shotcrete.job import run_spray
 
     fn = fn or run_spray
@@ -400,6 +402,20 @@ def calibrate(
             )
         else:
             log(f"calibrate: refine round {len(history)}: the fit joins the design as trial {points}")
+            more = [fitted]
+            if emulator == "gp":  # and where the emulator is uncertain and promising (emulator.py)
+                u_opt, j_opt = optimistic_point(surr, groups, d, weights)
+                far = min(
+                    float(np.min(np.linalg.norm(U - u_opt[None, :], axis=1))),
+                    float(np.linalg.norm(u_opt - u_star)),
+                )
+                if far >= 1e-3:
+                    more.append({p.name: p.from_unit(u_opt[i]) for i, p in enumerate(params)})
+                    history[-1]["explored"] = more[-1] | {"optimistic_misfit": j_opt}
+                    log(
+                        f"calibrate: ... and the emulator's optimistic point as trial {points + 1}: "
+                        + ", ".join(f"{k} = {v:.4g}" for k, v in more[-1].items())
+                    )
             return calibrate(
                 groups,
                 base,
@@ -416,7 +432,7 @@ def calibrate(
                 store=store,
                 fn=fn,
                 keep_surrogates=keep_surrogates,
-                given_trials=given + [fitted],
+                given_trials=given + more,
                 refine=refine - 1,
                 extra_jobs=extra_jobs,
                 emulator=emulator,

@@ -121,6 +121,38 @@ class GPSurrogate:
         return self._latent(u)[1]
 
 
+def optimistic_point(surr: dict, groups: list[dict], d: int, weights=(1.0, 1.0), seed: int = 0):
+    """Where a further design point is uncertain and promising (the GP's sequential design, one
+    point a refine round beside the fit): the u of least *optimistic* misfit, each group's and
+    output's error shrunk by twice the emulator's sd of the mean (the smallest error its 95 %
+    band allows), scaled and weighted as the fit's objective; the expected misfit / 100 breaks
+    the ties of a region where every band reaches the data.  Returns (u, that misfit)."""
+    from scipy.optimize import differential_evolution
+
+    from .surrogate import RANGE_SCALE_MM, REBOUND_SCALE_PP
+
+    scale = {"rebound_pct": REBOUND_SCALE_PP, "spray_range_mm": RANGE_SCALE_MM}
+    w = {"rebound_pct": weights[0], "spray_range_mm": weights[1]}
+
+    def J(u):
+        U = np.atleast_2d(np.asarray(u).T)
+        tot = np.zeros(len(U))
+        for g in groups:
+            for key in ("rebound_pct", "spray_range_mm"):
+                s = surr[(g["group"], key)]
+                mean, sd = s._latent(U)
+                e = np.abs(np.clip(mean, s.lo, s.hi) - g[key])
+                tot += w[key] * (
+                    (np.maximum(e - 2.0 * sd, 0.0) / scale[key]) ** 2 + 0.01 * (e / scale[key]) ** 2
+                )
+        return tot if np.ndim(u) == 2 else float(tot[0])
+
+    res = differential_evolution(
+        J, [(0.0, 1.0)] * d, seed=seed, tol=1e-8, maxiter=200, vectorized=True, updating="deferred"
+    )
+    return np.clip(res.x, 0, 1), float(J(res.x))
+
+
 def check_emulator(name: str) -> str:
     if name not in EMULATORS:
         raise SettingError(
@@ -129,4 +161,4 @@ def check_emulator(name: str) -> str:
     return name
 
 
-__all__ = ["EMULATORS", "GPSurrogate", "check_emulator"]
+__all__ = ["EMULATORS", "GPSurrogate", "check_emulator", "optimistic_point"]

@@ -456,6 +456,12 @@ def test_calibration_with_the_gp_emulator_recovers_known_parameters(tmp_path):
     assert rep["in_sample_mae_rebound_pp"] < 0.4 and rep["in_sample_mae_range_mm"] < 4.0
     assert rep["design"]["emulator"] == "gp" and "measured seed variance" in rep["design"]["surrogate"]
     assert all(np.isfinite(v) for v in rep["design"]["surrogate_cv_rmse"].values())
+    # a refine round adds the fit and the emulator's optimistic point (uncertain and promising)
+    ref = calibrate(rows, base, tmp_path / "r", emulator="gp", refine=1, **(kw | {"points": 8}))
+    h = ref["refine_history"]
+    assert len(h) == 2 and h[1]["trials"] == h[0]["trials"] + 2 and "explored" in h[0]
+    assert ref["design"]["given_trials"] == 2
+    assert ref["fitted"]["bond_strength_scale"] == pytest.approx(20.0, rel=0.2)
     with pytest.raises(SettingError, match="--emulator"):
         calibrate(rows, base, tmp_path / "x", emulator="kriging", **kw)
     assert not (tmp_path / "x" / "runs").exists()
