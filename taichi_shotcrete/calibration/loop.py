@@ -141,6 +141,7 @@ def run_loop(
     refit_refine: int = 2,
     discriminating_runs: int = 0,
     measurement_sd_estimate: dict | None = None,
+    emulator: str = "rbf",
 ) -> dict:
     """The loop of the module docstring; writes ``out_dir``/report.json, report.md and plots.
 
@@ -208,6 +209,7 @@ def run_loop(
         )
     params = list(params)
     common = dict(
+        emulator=emulator,  # every calibration's surrogate (calibrate --emulator)
         points=points,
         seeds=seeds,
         check_seeds=check_seeds,
@@ -503,6 +505,7 @@ def run_loop(
             "null": null,
             "permutations": permutations,
             "discriminating_runs": discriminating_runs,
+            "emulator": emulator,
         },
     }
     (out_dir / "report.json").write_text(json.dumps(report, indent=1, default=float))

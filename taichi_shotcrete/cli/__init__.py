@@ -179,13 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="rounds of sequential design: the fit joins the design "
         "and is fitted again (each round one check run per group and check seed; default 0)",
     )
-    ca.add_argument(
-        "--emulator",
-        default="rbf",
-        metavar="rbf|gp",
-        help="surrogate per group and output: rbf (thin-plate spline, default) or gp (a Gaussian process "
-        "that carries the seed noise: measured with --seeds 2 or more, fitted with one)",
-    )
+    add_options(ca, "emulator")
     add_options(
         ca,
         "store",
@@ -285,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
         "synthetic residuals per case on the measured signatures and seed spread (no new runs; "
         "DIR/power.md; default 0: off)",
     )
+    add_options(lp, "emulator")
     lp.add_argument(
         "--discriminate",
         type=int,

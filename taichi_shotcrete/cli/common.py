@@ -24,6 +24,15 @@ OPTIONS: dict[str, tuple[tuple[str, ...], dict]] = {
         },
     ),
     "quick": (("--quick",), {"action": "store_true", "help": "small batch preset"}),
+    "emulator": (
+        ("--emulator",),
+        {
+            "default": "rbf",
+            "metavar": "rbf|gp",
+            "help": "surrogate per group and output: rbf (thin-plate spline, default) or gp (a Gaussian "
+            "process that carries the seed noise: measured with --seeds 2 or more, fitted with one)",
+        },
+    ),
     "out": (("--out",), {"default": None, "help": "output folder"}),
     "seeds": (("--seeds",), {"type": int, "default": 3, "help": "replicates per point (default 3)"}),
     "check_seeds": (

@@ -127,6 +127,7 @@ def cmd_loop(args) -> int:
         power_trials=args.power_trials,
         discriminating_runs=args.discriminate,
         measurement_sd_estimate=msd_estimate,
+        emulator=args.emulator,
     )
     o = args.out_stream
     b, f = rep["base_error"], rep["final_error"]
