@@ -39,18 +39,66 @@ def strongest(bounds: dict) -> dict:
     return {s: (hi if abs(hi) >= abs(lo) else lo) for s, (lo, hi) in bounds.items()}
 
 
+def _basis(A: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the column span of ``A`` (SVD, relative rank tolerance 1e-9)."""
+    if A.shape[1] == 0:
+        return np.zeros((A.shape[0], 0))
+    U, sv, _ = np.linalg.svd(A, full_matrices=False)
+    return U[:, sv > 1e-9 * sv.max()] if sv.size and sv.max() > 0 else np.zeros((A.shape[0], 0))
+
+
+def explained_share(cmp: Comparison, pattern) -> float:
+    """The largest share of ``pattern``'s squared norm (groups, 2; pp and mm, weighted by 1 / sigma)
+    that one candidate's model (its columns with the null's and the base's) explains."""
+    v = np.concatenate([np.asarray(pattern, float)[:, 0], np.asarray(pattern, float)[:, 1]]) * cmp.w
+    shares = [0.0]
+    for A, *_rest, effect in cmp.models.values():
+        if effect is not None:
+            Q = _basis(A)
+            shares.append(float(np.sum((Q.T @ v) ** 2) / np.sum(v**2)))
+    return max(shares)
+
+
 def foreign_pattern(cmp: Comparison, size: float = 3.0, seed: int = 7) -> np.ndarray:
-    """(groups, 2) pp and mm: a pattern outside the span of every model's columns (so no
-    candidate and no discrepancy of the null can make it), scaled so that its largest value is
-    ``size`` sigma."""
+    """(groups, 2) pp and mm: a pattern that no candidate can make, scaled so that its largest
+    value is ``size`` sigma.  Outside the span of every model's columns together where they leave
+    room; where they span every pattern of the design (real signatures: 6 candidates' 8 settings,
+    the base's sensitivities, the offset and the linear trend are 18 columns on 16 values), the
+    pattern outside the generic discrepancies' span (base, offset, offset + linear) of which the
+    largest share any one candidate's model explains (:func:`explained_share`) is least: a search
+    over 400 random directions of that complement, refined by Nelder-Mead."""
     n = cmp.n
+    rng = np.random.default_rng(seed)
     A = np.column_stack([m[0] for m in cmp.models.values()])
-    v = np.random.default_rng(seed).normal(size=2 * n)
-    Q, sv, _ = np.linalg.svd(A, full_matrices=False)
-    Q = Q[:, sv > 1e-9 * sv.max()]
+    Q = _basis(A)
+    v = rng.normal(size=2 * n)
     v = v - Q @ (Q.T @ v)
     if np.abs(v).max() < 1e-9:
-        raise ValueError("the models' columns span every pattern on this design: no foreign discrepancy")
+        from scipy.optimize import minimize
+
+        G = np.column_stack(
+            [cmp.models[m][0] for m in ("base", "offset", "offset+linear") if m in cmp.models]
+        )
+        Qg = _basis(G)
+        U, _, _ = np.linalg.svd(Qg, full_matrices=True)
+        C = U[:, Qg.shape[1] :]  # the complement of the generic span
+        if C.shape[1] == 0:
+            raise ValueError(
+                "the generic discrepancies span every pattern on this design: no foreign discrepancy"
+            )
+        Uk = [_basis(C.T @ m[0]) for m in cmp.models.values() if m[3] is not None]
+
+        def worst(x):
+            x = np.asarray(x, float)
+            nx = float(x @ x)
+            return max([float(np.sum((B.T @ x) ** 2)) / nx for B in Uk] + [0.0]) if nx > 0 else 1.0
+
+        starts = rng.normal(size=(400, C.shape[1]))
+        x0 = min(starts, key=worst)
+        x = minimize(
+            worst, x0, method="Nelder-Mead", options={"xatol": 1e-8, "fatol": 1e-10, "maxiter": 4000}
+        ).x
+        v = C @ x
     v *= size / np.abs(v).max()
     return np.column_stack([v[:n], v[n:]]) / cmp.w.reshape(2, n).T
 
@@ -82,10 +130,11 @@ def nested_proof(
     cmp = Comparison(factors, sigma, J, signatures, bounds, null)
     n = cmp.n
     off = np.tile(np.asarray(offset, dtype=float), (n, 1))
+    foreign = foreign_pattern(cmp)
     cases = [
         ("noise", None, np.zeros((n, 2))),
         ("offset", None, off),
-        ("discrepancy", None, off + foreign_pattern(cmp)),
+        ("discrepancy", None, off + foreign),
     ]
     if trend is not None:  # the offset plus main effects of the factors: a generic discrepancy
         F = np.asarray(factors, dtype=float)
@@ -126,6 +175,7 @@ def nested_proof(
         "null_model": cmp.null,
         "permutations": permutations,
         "offset": list(offset),
+        "discrepancy_explained_share": explained_share(cmp, foreign),
     }
 
 
@@ -185,4 +235,12 @@ def field_table(rep: dict) -> str:
     return "\n".join(L) + "\n"
 
 
-__all__ = ["field_table", "foreign_pattern", "nested_proof", "proof_table", "strongest", "wilson"]
+__all__ = [
+    "explained_share",
+    "field_table",
+    "foreign_pattern",
+    "nested_proof",
+    "proof_table",
+    "strongest",
+    "wilson",
+]

@@ -212,7 +212,7 @@ def synthetic_proof(
     from ..shotcrete.job import run_spray
     from .candidates import CANDIDATES
     from .compare import Comparison, loop_inputs
-    from .nested_proof import field_table, foreign_pattern, nested_proof, proof_table, wilson
+    from .nested_proof import explained_share, field_table, foreign_pattern, nested_proof, proof_table, wilson
     from .noise import fit_noise
 
     fn = fn or run_spray
@@ -390,6 +390,8 @@ def synthetic_proof(
         "measurement_sd": list(measurement_sd),
         "planted_offset": off.tolist(),
         "planted_discrepancy": planted["discrepancy"].tolist(),
+        # the largest share of the pattern (less the offset) one candidate's model explains
+        "discrepancy_explained_share": explained_share(cmp, planted["discrepancy"] - planted["offset"]),
         "cases": [{"effect": c, "settings": st} for c, st in cases],
         "synth_seeds": list(synth_seeds),
         "signature_seeds": signature_seeds,

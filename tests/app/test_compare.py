@@ -404,3 +404,28 @@ def test_the_gain_per_output_averages_to_the_gain():
     R = cmp.units(np.stack([r, r[::-1]]))
     err, choice = cmp.nested(R)
     assert cmp.nested_outputs(R, choice).mean(axis=2) == pytest.approx(err, abs=1e-12)
+
+
+def test_foreign_pattern_where_the_models_span_every_pattern():
+    """Real signatures span the design: 6 candidates with 8 settings, the base's 2 sensitivities,
+    the offset and the linear trend are 18 columns on 16 values. The discrepancy no candidate can
+    make is then the pattern outside the generic span of which the largest share one candidate's
+    model explains is least: here under 2 %, where a random pattern's is over 30 %; it is scaled
+    to 3 sigma and orthogonal to the generic discrepancies."""
+    from taichi_shotcrete.calibration.compare import Comparison
+    from taichi_shotcrete.calibration.nested_proof import explained_share, foreign_pattern
+
+    rng = np.random.default_rng(0)
+    names = {"a": ["s"], "b": ["s", "t"], "c": ["s"], "d": ["s"], "e": ["s", "t"], "f": ["s"]}
+    sigs = {k: {s: rng.normal(size=(8, 2)) for s in v} for k, v in names.items()}
+    bounds = {k: {s: (-1.0, 1.0) for s in v} for k, v in names.items()}
+    cmp = Comparison(FACTORS, (1.0, 10.0), rng.normal(size=(16, 2)), sigs, bounds, "offset")
+    A = np.column_stack([m[0] for m in cmp.models.values()])
+    assert np.linalg.matrix_rank(A) == 16  # every pattern is in the span of the models together
+    p = foreign_pattern(cmp)
+    assert np.abs(p / [1.0, 10.0]).max() == pytest.approx(3.0)
+    assert explained_share(cmp, p) < 0.02
+    assert explained_share(cmp, rng.normal(size=(8, 2)) * [1.0, 10.0]) > 0.3
+    v = np.concatenate([p[:, 0], p[:, 1] / 10.0])
+    G = cmp.models["offset+linear"][0]
+    assert np.abs(G.T @ v).max() < 1e-8 * np.abs(v).max() * np.abs(G).max()
