@@ -118,12 +118,11 @@ def fake_run(cfg, seed, arch):
     return {"rebound_pct": rb, "spray_range_mm": sr, "particles": 100, "wall_time_s": 0.0}
 
 
-def test_calibration_recovers_known_parameters(tmp_path):
-    truth = {"bond_strength_scale": 20.0, "friction_scale": 1.5}
-    design = [(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8), (10, 0.8, 7)]
-    rows = []
+def stand_in_groups(truth: dict) -> list[dict]:
+    """Five groups "measured" by the stand-in at ``truth`` (the mean of seeds 101-103)."""
     base = preset("quick")
-    for k, (a, d, ang) in enumerate(design, start=1):
+    rows = []
+    for k, (a, d, ang) in enumerate([(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8), (10, 0.8, 7)], 1):
         cfg = base.with_settings(
             {"aggregate_mm": str(a), "spray_distance_m": d, "contraction_angle_deg": ang} | truth
         ).as_dict()
@@ -138,6 +137,13 @@ def test_calibration_recovers_known_parameters(tmp_path):
                 "spray_range_mm": float(np.mean([x["spray_range_mm"] for x in r])),
             }
         )
+    return rows
+
+
+def test_calibration_recovers_known_parameters(tmp_path):
+    truth = {"bond_strength_scale": 20.0, "friction_scale": 1.5}
+    rows = stand_in_groups(truth)
+    base = preset("quick")
     rep = calibrate(
         rows, base, tmp_path, points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None, fn=fake_run
     )
@@ -431,24 +437,8 @@ def test_calibration_with_the_gp_emulator_recovers_known_parameters(tmp_path):
     """``emulator="gp"`` (``calibrate --emulator gp``): the Gaussian process with the measured seed
     noise (2 seeds a point) in place of the spline recovers the stand-in's parameters as well, and
     the report names it; a misspelt emulator is refused before any run."""
-    truth = {"bond_strength_scale": 20.0, "friction_scale": 1.5}
+    rows = stand_in_groups({"bond_strength_scale": 20.0, "friction_scale": 1.5})
     base = preset("quick")
-    rows = []
-    for k, (a, d, ang) in enumerate([(15, 0.6, 6), (15, 1.0, 8), (5, 0.6, 6), (5, 1.0, 8), (10, 0.8, 7)], 1):
-        cfg = base.with_settings(
-            {"aggregate_mm": str(a), "spray_distance_m": d, "contraction_angle_deg": ang} | truth
-        ).as_dict()
-        r = [fake_run(cfg, s, "cpu") for s in (101, 102, 103)]
-        rows.append(
-            {
-                "group": k,
-                "aggregate_mm": float(a),
-                "spray_distance_m": d,
-                "contraction_angle_deg": float(ang),
-                "rebound_pct": float(np.mean([x["rebound_pct"] for x in r])),
-                "spray_range_mm": float(np.mean([x["spray_range_mm"] for x in r])),
-            }
-        )
     kw = dict(points=16, seeds=2, check_seeds=3, workers=0, log=lambda m: None, fn=fake_run)
     rep = calibrate(rows, base, tmp_path, emulator="gp", **kw)
     assert rep["fitted"]["bond_strength_scale"] == pytest.approx(20.0, rel=0.15)
