@@ -102,15 +102,19 @@ class GPSurrogate:
         self.smoothing = float(np.mean(self.noise_var))  # the report's column: the noise variance
 
     def _latent(self, u):
-        """Mean and sd of f (the noise left out) at ``u``, in the output's units."""
+        """Mean and sd of f (the noise left out) at ``u``, in the output's units: one evaluation
+        of the kernel against the design serves both (the mean is K_s alpha, the variance
+        k(u, u) - |L^-1 K_s|^2 with L the fit's Cholesky factor of K + noise)."""
+        from scipy.linalg import solve_triangular
+        from sklearn.gaussian_process.kernels import WhiteKernel
+
         U = np.atleast_2d(np.asarray(u, float))
         k = self.gp.kernel_
-        base = k.k1 if hasattr(k, "k2") and type(k.k2).__name__ == "WhiteKernel" else k
+        base = k.k1 if hasattr(k, "k2") and isinstance(k.k2, WhiteKernel) else k
         K_s = base(U, self.u)
-        mean = self.gp.predict(U)
-        L = self.gp.L_
-        vv = np.linalg.solve(L, K_s.T)  # cholesky factor of K + noise, from the fit
-        var = np.maximum(np.diag(base(U)) - (vv**2).sum(axis=0), 0.0)
+        mean = K_s @ self.gp.alpha_
+        vv = solve_triangular(self.gp.L_, K_s.T, lower=True)
+        var = np.maximum(base.diag(U) - (vv**2).sum(axis=0), 0.0)
         return self.mu + self.scale * mean, self.scale * np.sqrt(var)
 
     def __call__(self, u) -> np.ndarray:
