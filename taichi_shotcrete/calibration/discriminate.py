@@ -83,17 +83,11 @@ def discriminate(
         own = np.vstack([checks[g["group"]], add])
         runs[g["group"]] = np.vstack([every[g["group"]], add])
         rows.append({k: float(v) for (k, _, _), v in zip(OUTPUTS, own.mean(axis=0))} | {"runs": len(own)})
-    noise = class_noise(groups, runs, check_seeds, measurement_sd)
-    pg = [noise["per_group"][str(g["group"])] for g in groups]
-    sd = np.array([[p["seed_sd"][k] for k in ("rebound_pp", "range_mm")] for p in pg])
-    n_runs = np.array([r["runs"] for r in rows], dtype=float)
-    sigma = np.sqrt(sd**2 / n_runs[:, None] + np.asarray(measurement_sd, dtype=float) ** 2)
-    noise["sigma"] = sigma.tolist()
+    n_runs = {g["group"]: r["runs"] for g, r in zip(groups, rows)}
+    noise = class_noise(groups, runs, n_runs, measurement_sd)  # each group's sigma over its own runs
+    sigma = np.asarray(noise["sigma"], dtype=float)
     noise["usable"] = bool(np.all(np.isfinite(sigma)) and sigma.min() > 0)
     noise["source"] = "per aggregate class, every run at the fit, each group's sigma over its own runs"
-    for p, s, c in zip(pg, sigma, n_runs):
-        p["sigma"] = {"rebound_pp": float(s[0]), "range_mm": float(s[1])}
-        p["check_runs"] = int(c)
     null_key = {v: k for k, v in _DISC_NAME.items()}[nested["null_model"]]  # model name -> its argument
     after = loop_comparison(
         groups, rows, J, signatures, bounds, sigma, null_key, permutations, alpha, noise["source"]
@@ -111,7 +105,7 @@ def discriminate(
     after["discriminating_runs"] = {
         "runs": len(jobs),
         "planned": d["runs"],
-        "seeds_per_group": {str(g["group"]): int(c) for g, c in zip(groups, n_runs)},
+        "seeds_per_group": {str(gid): int(c) for gid, c in n_runs.items()},
         "first_seed": check_seeds + n_sig + 1,
         "rival": d["rival"],
         "lambda_before": d["lambda_now"],

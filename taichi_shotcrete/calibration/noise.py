@@ -70,13 +70,16 @@ def robust_sd(runs: list[np.ndarray]) -> np.ndarray:
     return np.maximum(mad, FLOOR_SHARE * _classical(runs))
 
 
-def class_noise(groups: list[dict], runs: dict, check_seeds: int, measurement_sd) -> dict:
+def class_noise(groups: list[dict], runs: dict, check_seeds, measurement_sd) -> dict:
     """sigma per group and output (module docstring) from ``runs``: group -> (k, 2) array of the
-    runs at the fit (rebound pct, range mm), k >= 0.  Returns a JSON-ready dict: ``sigma`` (groups,
-    2), ``per_group`` (group -> sigma, seed sd, class, runs, source), ``classes`` (class -> robust
-    and classical seed sd, groups, runs, degrees of freedom), ``measurement_sd``, ``check_seeds``,
+    runs at the fit (rebound pct, range mm), k >= 0.  ``check_seeds``: the runs a group's check
+    value is the mean of, one count for all groups or group -> count (the discriminating runs
+    give some groups more).  Returns a JSON-ready dict: ``sigma`` (groups, 2), ``per_group``
+    (group -> sigma, seed sd, class, runs, check runs, source), ``classes`` (class -> robust and
+    classical seed sd, groups, runs, degrees of freedom), ``measurement_sd``, ``check_seeds``,
     ``method``."""
-    C = max(1, int(check_seeds))
+    per = check_seeds if isinstance(check_seeds, dict) else {g["group"]: check_seeds for g in groups}
+    Cg = {gid: max(1, int(c)) for gid, c in per.items()}
     msd = np.asarray(measurement_sd, dtype=float)
     every = [runs.get(g["group"], np.zeros((0, 2))) for g in groups]
     overall = robust_sd(every)
@@ -99,12 +102,13 @@ def class_noise(groups: list[dict], runs: dict, check_seeds: int, measurement_sd
             "source": source,
         }
         for gid, r in members:
-            s = np.sqrt(sd**2 / C + msd**2)
+            s = np.sqrt(sd**2 / Cg[gid] + msd**2)
             per_group[str(gid)] = {
                 "sigma": {"rebound_pp": float(s[0]), "range_mm": float(s[1])},
                 "seed_sd": {"rebound_pp": float(sd[0]), "range_mm": float(sd[1])},
                 "class": f"{c:g}",
                 "runs": int(len(r)),
+                "check_runs": Cg[gid],
                 "source": source,
             }
     sigma = [[per_group[str(g["group"])]["sigma"][k] for _, k, _ in OUTPUTS] for g in groups]
@@ -113,7 +117,9 @@ def class_noise(groups: list[dict], runs: dict, check_seeds: int, measurement_sd
         "per_group": per_group,
         "classes": cls_out,
         "measurement_sd": msd.tolist(),
-        "check_seeds": C,
+        "check_seeds": Cg[groups[0]["group"]]
+        if len(set(Cg.values())) == 1
+        else {str(k): v for k, v in Cg.items()},
         "method": (
             "sigma^2 = seed_sd^2 / check_seeds + measurement_sd^2; seed_sd per aggregate class, the median "
             "absolute within-group difference of two stored runs at the fit / (sqrt(2) 0.6745), "
