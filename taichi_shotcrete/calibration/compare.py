@@ -420,6 +420,12 @@ def _summary(null, models, accepted, nested_gain, alike) -> str:
     return s
 
 
+def null_argument(model: str) -> str:
+    """The ``null`` argument (``none``, ``offset``, ``linear``) whose model is named ``model``
+    (``base``, ``offset``, ``offset+linear``: a report's ``null_model``)."""
+    return {v: k for k, v in _DISC_NAME.items()}[model]
+
+
 def with_null(name: str, nested: dict) -> str:
     """The name of candidate ``name``'s model with the null's discrepancy in report ``nested``."""
     return name if nested["null_model"] == "base" else f"{name}+{nested['null_model']}"
@@ -502,5 +508,6 @@ __all__ = [
     "amplitude_bounds",
     "compare_models",
     "loop_comparison",
+    "null_argument",
     "with_null",
 ]

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compare import _DISC_NAME, Comparison, loop_inputs, with_null
+from .compare import Comparison, loop_inputs, null_argument, with_null
 
 
 def model_difference(groups, base_rows, J, signatures, bounds, sigma, null, rival) -> np.ndarray:
@@ -83,7 +83,7 @@ def discriminating_design(
     null = nested["null_model"]
     rival = max(cands, key=lambda c: nested["models"][with_null(c, nested)]["gain_over_null"])
     sigma = np.asarray(noise["sigma"], float)
-    null_key = {v: k for k, v in _DISC_NAME.items()}[null]  # the model's name -> its null argument
+    null_key = null_argument(null)
     diff = model_difference(groups, base_rows, J, signatures, bounds, sigma, null_key, rival)
     sd = np.array(
         [

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..batch.executor import Job, run_jobs
 from ..batch.field import fitted_config
-from .compare import _DISC_NAME, loop_comparison
+from .compare import loop_comparison, null_argument
 from .design import model_difference
 from .noise import class_noise, runs_at_fit
 from .residual import OUTPUTS
@@ -88,7 +88,7 @@ def discriminate(
     sigma = np.asarray(noise["sigma"], dtype=float)
     noise["usable"] = bool(np.all(np.isfinite(sigma)) and sigma.min() > 0)
     noise["source"] = "per aggregate class, every run at the fit, each group's sigma over its own runs"
-    null_key = {v: k for k, v in _DISC_NAME.items()}[nested["null_model"]]  # model name -> its argument
+    null_key = null_argument(nested["null_model"])
     after = loop_comparison(
         groups, rows, J, signatures, bounds, sigma, null_key, permutations, alpha, noise["source"]
     )
