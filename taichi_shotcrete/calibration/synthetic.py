@@ -264,18 +264,23 @@ def synthetic_proof(
     planted["discrepancy"] = planted["offset"] + foreign_pattern(cmp, size=3.0)
     rng = np.random.default_rng(2026)
     trials = []
+    made: dict = {}  # (effect run, its settings, seed) -> the clean data: offset and discrepancy take none's
     for case, st in cases:
         for sd in synth_seeds:
-            clean = synthesize(
-                groups,
-                fit_base,
-                out_dir / "data" / f"{case}_{_label(st)}_seed{sd}.csv",
-                effect=None if case in NO_EFFECT else case,
-                settings=st,
-                seeds=1,
-                first_seed=sd,
-                **common,
-            )
+            run_as = "none" if case in NO_EFFECT else case
+            key = (run_as, _label(st), sd)
+            if key not in made:
+                made[key] = synthesize(
+                    groups,
+                    fit_base,
+                    out_dir / "data" / f"{run_as}_{_label(st)}_seed{sd}.csv",
+                    effect=None if run_as == "none" else run_as,
+                    settings=st,
+                    seeds=1,
+                    first_seed=sd,
+                    **common,
+                )
+            clean = made[key]
             add = planted.get(case, np.zeros((len(groups), 2)))
             for d in range(noise_draws):
                 data = [
