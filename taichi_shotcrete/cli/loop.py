@@ -38,6 +38,18 @@ def _candidates(text: str | None) -> dict | None:
     return {n: CANDIDATES[n] for n in names}
 
 
+def _pp_mm(text: str, option: str, allowed: str, least: float | None = None) -> tuple[float, float]:
+    """``PP,MM``: two numbers (each at least ``least`` where given), else refused naming ``option``."""
+    from ..errors import SettingError
+
+    try:
+        v = tuple(float(x) for x in text.split(","))
+        assert len(v) == 2 and (least is None or min(v) >= least)
+    except (ValueError, AssertionError):
+        raise SettingError(option, text, allowed) from None
+    return v
+
+
 def _added(args, candidates: dict | None) -> list[str]:
     """--add NAME[,NAME...]: effects the loop adds whatever the ranking says (checked before any run)."""
     from ..calibration.candidates import CANDIDATES
@@ -83,15 +95,8 @@ def cmd_loop(args) -> int:
             )
         )
     else:
-        try:
-            msd = tuple(float(v) for v in args.measurement_sd.split(","))
-            assert len(msd) == 2 and min(msd) >= 0
-        except (ValueError, AssertionError):
-            raise SettingError(
-                "--measurement-sd",
-                args.measurement_sd,
-                "PP,MM: two values >= 0, e.g. 0.3,3, or interactions (estimated from the data)",
-            ) from None
+        allowed = "PP,MM: two values >= 0, e.g. 0.3,3, or interactions (estimated from the data)"
+        msd = _pp_mm(args.measurement_sd, "--measurement-sd", allowed, least=0.0)
     if args.max_effects is not None and args.max_effects < 0:
         raise SettingError("--max-effects", args.max_effects, "an integer >= 0")
     candidates = _candidates(args.candidates)
@@ -212,11 +217,7 @@ def cmd_proof(args) -> int:
         raise SettingError("--stand-in-datasets", args.stand_in_datasets, "an integer >= 10")
     offset = None
     if args.offset is not None:
-        try:
-            offset = tuple(float(v) for v in args.offset.split(","))
-            assert len(offset) == 2
-        except (ValueError, AssertionError):
-            raise SettingError("--offset", args.offset, "PP,MM: two numbers, e.g. 12,120") from None
+        offset = _pp_mm(args.offset, "--offset", "PP,MM: two numbers, e.g. 12,120")
     base = base_config(args)
     say_params(args)
     out = args.out or os.path.join("outputs", "proof")
