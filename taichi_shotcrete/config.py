@@ -75,6 +75,7 @@ BOND_KEYS = {
     "pb_arm_at_contact",
     "pb_form_min_overlap",
     "pb_form_to_anchored",
+    "pb_yields",
 }
 #: bond keys that say how a bond forms, not that the pair has one
 BOND_FORM_KEYS = (
@@ -85,6 +86,7 @@ BOND_FORM_KEYS = (
     "pb_arm_at_contact",
     "pb_form_min_overlap",
     "pb_form_to_anchored",
+    "pb_yields",
 )
 REQUIRED_LINEAR = ("kn", "ks", "mu", "beta")
 REQUIRED_BOND = ("pb_kn", "pb_ks", "pb_ten", "pb_coh")
@@ -211,6 +213,7 @@ def contact_table(
                         section, "pb_form_min_overlap", sec.get("pb_form_min_overlap", 0.0)
                     ),
                     form_to_anchored=bool(sec.get("pb_form_to_anchored", False)),
+                    yields=bool(sec.get("pb_yields", False)),
                 ),
             )
     return table

@@ -125,6 +125,9 @@ class ParallelBond:
         form_to_anchored: a bond forms on contact only with a wall or with a particle already
             anchored (bonded through intact bonds to a wall, ``ParticleState.anchored``); a
             particle that bonds so is anchored.  False (the default): between any two.
+        yields: the bond does not break at its strength but holds there, perfectly plastic
+            (``contact/parallel_bond.py``, "Yield"), and breaks only beyond ``max_gap``, which
+            must then be > 0.  False (the default): Potyondy & Cundall's brittle bond.
     """
 
     kn: float = 1e9
@@ -139,6 +142,7 @@ class ParallelBond:
     arm_at_contact: bool = False
     form_min_overlap: float = 0.0
     form_to_anchored: bool = False
+    yields: bool = False
 
     def __post_init__(self) -> None:
         for name in (
@@ -158,6 +162,10 @@ class ParallelBond:
             raise SettingError("lambda", self.lam, "a radius multiplier > 0")
         if not (0 <= self.fa_deg < 90):
             raise SettingError("pb_fa", self.fa_deg, "0 <= friction angle < 90 [deg]")
+        if self.yields and not self.max_gap > 0:
+            raise SettingError(
+                "pb_max_gap", self.max_gap, "> 0 for a bond that yields (it breaks only at its maximum gap)"
+            )
 
     def rupture_stretch(self) -> float:
         """δ_b = σ̄_c / k̄n [m]: the normal stretch at which the bond breaks in pure tension."""

@@ -30,7 +30,9 @@ contact point, R_A n, while the pieces are apart (otherwise the arm grows with t
 (R_A + gap/2) n).  (A rupture stretch is a choice of k̄n, made where the table is built:
 ``ParallelBond.with_rupture_stretch``.)  Bounds and formation rules are compiled in only when the
 material table has them (``bounded``, ``form_rules``), so a table without them runs the same
-kernels as before they existed.
+kernels as before they existed.  A bond that ``yields`` (a bound, compiled in with the others)
+is held on its strength envelope (``bond_yield``) instead of breaking, and breaks only at its
+maximum gap.
 """
 
 import math
@@ -49,6 +51,7 @@ from .parallel_bond import (
     bond_geometry,
     bond_stresses,
     bond_update,
+    bond_yield,
 )
 from .sleep import wake_on_touch
 
@@ -97,6 +100,7 @@ class BondStore:
         self.form_on_contact = ti.field(ti.i32, (n_mat, n_mat))
         self.form_to_anchored = ti.field(ti.i32, (n_mat, n_mat))
         self.arm_at_contact = ti.field(ti.i32, (n_mat, n_mat))
+        self.yields = ti.field(ti.i32, (n_mat, n_mat))
         nb = max(max_bonds, 1)
         self.n_used = ti.field(ti.i32, capacity)
         self.partner = ti.field(ti.i32, (capacity, nb))
@@ -122,7 +126,7 @@ class BondStore:
         ]
         bonds = [b for b in bonds if b is not None]
         return (
-            any(b.max_gap > 0 or b.arm_at_contact for b in bonds),
+            any(b.max_gap > 0 or b.arm_at_contact or b.yields for b in bonds),
             any(b.form_min_overlap > 0 or b.form_to_anchored for b in bonds),
         )
 
@@ -134,7 +138,7 @@ class BondStore:
         if (bounded and not self.bounded) or (rules and not self.form_rules):
             raise SettingError(
                 "bonds",
-                "rupture_stretch / max_gap / form_min_overlap / form_to_anchored",
+                "rupture_stretch / max_gap / yields / form_min_overlap / form_to_anchored",
                 "0 here: this simulation was built without bond bounds or formation rules (they "
                 "are compiled in only when the table has them before the Simulation is built)",
             )
@@ -144,6 +148,7 @@ class BondStore:
         form = np.zeros((M, M), dtype=np.int32)
         anchored = np.zeros((M, M), dtype=np.int32)
         arm = np.zeros((M, M), dtype=np.int32)
+        yields = np.zeros((M, M), dtype=np.int32)
         nm = len(materials.materials)
         for i in range(nm):
             for j in range(nm):
@@ -154,6 +159,7 @@ class BondStore:
                 form[i, j] = int(b.form_on_contact)
                 anchored[i, j] = int(b.form_to_anchored)
                 arm[i, j] = int(b.arm_at_contact)
+                yields[i, j] = int(b.yields)
                 for k in TABLE_KEYS:
                     pb[k][i, j] = getattr(b, k)
                 pb["tan_fa"][i, j] = math.tan(math.radians(b.fa_deg))
@@ -163,6 +169,7 @@ class BondStore:
         self.form_on_contact.from_numpy(form)
         self.form_to_anchored.from_numpy(anchored)
         self.arm_at_contact.from_numpy(arm)
+        self.yields.from_numpy(yields)
 
     # ------------------------------------------------------------------ formation
     @ti.func
@@ -289,6 +296,12 @@ class BondStore:
                     sigma, tau, fn, area, self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj]
                 )
                 if ti.static(self.bounded):
+                    if self.yields[ai, aj] != 0:  # held on the envelope, not broken
+                        mode = 0
+                        fn, fs, mt, mb = bond_yield(
+                            fn, fs, mt, mb, rbar, area, inertia, polar, self.mcf[ai, aj],
+                            self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj],
+                        )  # fmt: skip
                     mg = self.max_gap[ai, aj]
                     if mode == 0 and mg > 0.0 and gap > mg * rmin:
                         mode = BROKEN_GAP

@@ -19,6 +19,14 @@ unit normal n from A to B; B may be a wall):
   σ̄ = -F̄_n/Ā + β̄ |M̄_b| R̄/Ī,   τ̄ = |F̄_s|/Ā + β̄ |M̄_t| R̄/J̄.
 * Strength: breaks in tension if σ̄ >= σ̄_c (``pb_ten``); otherwise in shear if
   τ̄ >= τ̄_c = c̄ - σ tan φ̄, σ = -F̄_n/Ā capped at σ̄_c (``pb_coh`` = c̄, ``pb_fa`` = φ̄).
+* Yield (an option, ``ParallelBond.yields``; not in Potyondy & Cundall): a bond that yields does
+  not break at its strength but holds there, perfectly plastic, as a Bingham paste flows at its
+  yield stress without parting.  After the update, if σ̄ > σ̄_c the parts that pull (the tension
+  -F̄_n/Ā when F̄_n < 0, and the bending β̄|M̄_b|R̄/Ī) are scaled by k so that σ̄ = σ̄_c:
+  k = (σ̄_c + c)/(t + b), with t, b those parts and c = max(F̄_n/Ā, 0) the compression; then if
+  τ̄ > τ̄_c = max(c̄ - min(-F̄_n/Ā, σ̄_c) tan φ̄, 0), F̄_s and M̄_t are scaled by τ̄_c/τ̄.  The
+  stretch beyond the elastic one is kept (the force is held, not the displacement), so the
+  work done past yield is dissipated.  Such a bond breaks only at its maximum gap.
 """
 
 import math
@@ -73,3 +81,24 @@ def bond_failure(sigma, tau, fn, area, ten, coh, tan_phi):
         if tau >= coh - s * tan_phi:
             mode = BROKEN_SHEAR
     return mode
+
+
+@ti.func
+def bond_yield(fn, fs, mt, mb, rbar, area, inertia, polar, mcf, ten, coh, tan_phi):
+    """Hold a yielding bond's force and moments on its strength envelope (module docstring)."""
+    pull = ti.max(-fn / area, 0.0)
+    press = ti.max(fn / area, 0.0)
+    bend = mcf * mb.norm() * rbar / inertia
+    if pull + bend - press > ten:
+        k = (ten + press) / (pull + bend)
+        if fn < 0.0:
+            fn = fn * k
+        mb = mb * k
+    s = ti.min(-fn / area, ten)
+    tau_c = ti.max(coh - s * tan_phi, 0.0)
+    tau = fs.norm() / area + mcf * ti.abs(mt) * rbar / polar
+    if tau > tau_c:
+        k = tau_c / tau
+        fs = fs * k
+        mt = mt * k
+    return fn, fs, mt, mb

@@ -7,8 +7,10 @@ For each pair of Table 6 that bonds (``shotcrete bonds``), with R_min the mean m
   rupture stretch s, ``bond_rupture_stretch``) and k̄n Ā [N/m];
 * the rupture stretch δ_b = σ̄_c / k̄n [mm] (pure tension) and δ_b / R_min;
 * the force capacity F_c = σ̄_c Ā [N] (tension) and c̄ Ā (shear);
-* the energy capacity E_c = σ̄_c² Ā / (2 k̄n) = F_c δ_b / 2 [J]: the work one bond takes to break
-  in tension;
+* the energy capacity [J]: the work one bond takes to break in tension, E_c = F_c δ_b / 2
+  (σ̄_c² Ā / (2 k̄n)); with a maximum gap g R_min below δ_b, k̄n Ā (g R_min)² / 2; a bond that
+  yields (``bond_yield``) is held at F_c from δ_b to g R_min, E_c = F_c (g R_min - δ_b / 2)
+  (the ``bond_yield_tension`` verification case measures it);
 * the period 2π √(m / (k̄n Ā)) of a mortar ball swinging on one bond [ms].
 
 The capture margin of a particle (a mortar ball, a 5, 15 or 25 mm stone) on a surface (the bare
@@ -51,6 +53,13 @@ def bond_report(cfg: SprayConfig) -> dict:
         kn = bp.kn
         stretch = bp.rupture_stretch()
         fc = bp.ten * area
+        gap = bp.max_gap * r_min if bp.max_gap > 0 else math.inf
+        if gap < stretch:  # parted by the gap before its strength
+            energy = 0.5 * kn * area * gap * gap
+        elif bp.yields:
+            energy = fc * (gap - 0.5 * stretch)
+        else:
+            energy = 0.5 * fc * stretch
         bonds[f"{a}-{b}"] = {
             "r_min_mm": 1e3 * r_min,
             "rbar_mm": 1e3 * rbar,
@@ -62,7 +71,8 @@ def bond_report(cfg: SprayConfig) -> dict:
             "rupture_stretch_over_rmin": stretch / r_min,
             "force_capacity_n": fc,
             "shear_capacity_n": bp.coh * area,
-            "energy_capacity_j": 0.5 * fc * stretch,
+            "energy_capacity_j": energy,
+            "yields": bp.yields,
             "mortar_period_ms": 1e3 * 2 * math.pi * math.sqrt(m_mortar / (kn * area)) if kn > 0 else math.inf,
             "max_gap_mm": 1e3 * bp.max_gap * r_min if bp.max_gap > 0 else None,
             "forms": "on contact"
@@ -104,6 +114,7 @@ def bond_report(cfg: SprayConfig) -> dict:
                 "bond_strength_scale",
                 "bond_rupture_stretch",
                 "bond_max_gap",
+                "bond_yield",
                 "bond_formation",
                 "stiffness_unit",
                 "strength_unit",
@@ -126,7 +137,8 @@ def bond_markdown(rep: dict) -> str:
             f"| {k} | {b['rbar_mm']:.3g} | {b['kn_area_n_m']:.3g} | {b['rupture_stretch_mm']:.3g} "
             f"({b['rupture_stretch_over_rmin']:.3g}) | {b['force_capacity_n']:.3g} | "
             f"{b['shear_capacity_n']:.3g} | "
-            f"{b['energy_capacity_j']:.3g} | {b['mortar_period_ms']:.3g} | {b['forms']} |"
+            f"{b['energy_capacity_j']:.3g} | {b['mortar_period_ms']:.3g} | {b['forms']}"
+            f"{', yields until the gap' if b['yields'] else ''} |"
         )
     L += [
         "",

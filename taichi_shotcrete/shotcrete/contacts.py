@@ -23,7 +23,8 @@ simulation runs with, in this order:
    ITZ; ``effect_settings.apply_candidate_contacts``), which leave the nozzle as it is;
 6. the bonds' bounds (``bond_rupture_stretch`` s: k̄n = σ̄_c / (s R̄_m), R̄_m the mean mortar
    radius, k̄s in Table 6's ratio; ``bond_max_gap``; either makes the moment arm end at the
-   contact point), formation rule
+   contact point; ``bond_yield``, which needs the gap: bonds held at their strength, not broken),
+   formation rule
    (``bond_formation``: ``contact``, ``impact`` with ``bond_impact_overlap``, or ``generation``:
    the batch's bonds are installed at launch by the scene, only wall contacts bond as they form)
    and moment contribution factor (``bond_moment_factor``, -1 for the engine's 1);
@@ -89,7 +90,7 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
             bp = table.bond(table.index(a), table.index(b))
             table.set_bond(a, b, bp.with_rupture_stretch(c.bond_rupture_stretch * mortar_radius_m(c)))
         if c.bond_rupture_stretch > 0 or c.bond_max_gap > 0:
-            table.set_bond(a, b, max_gap=c.bond_max_gap, arm_at_contact=True)
+            table.set_bond(a, b, max_gap=c.bond_max_gap, arm_at_contact=True, yields=c.bond_yield)
         if c.bond_formation == "impact":
             table.set_bond(a, b, form_min_overlap=c.bond_impact_overlap, form_to_anchored=True)
         if c.bond_moment_factor >= 0:

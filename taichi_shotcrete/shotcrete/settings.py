@@ -283,6 +283,14 @@ class SprayConfig:
         allowed="0 (no limit) .. 10 (gap / R_min)",
         group=G_BOND,
     )
+    bond_yield: bool = setting(
+        False,
+        "paste bonds yield instead of breaking: a bond whose stress reaches its strength is held there, "
+        "perfectly plastic (a Bingham paste flows at its yield stress without parting), and breaks only when "
+        "its surfaces part beyond bond_max_gap, which must then be > 0",
+        allowed="true or false (true needs bond_max_gap > 0)",
+        group=G_BOND,
+    )
     bond_formation: str = setting(
         "contact",
         "when bonds form: contact (on every contact past the outlet, in flight too: the paper's model "
@@ -681,6 +689,12 @@ class SprayConfig:
                 self.bond_formation,
                 " or ".join(BOND_FORMATIONS),
                 did_you_mean(str(self.bond_formation), BOND_FORMATIONS),
+            )
+        if self.bond_yield and not self.bond_max_gap > 0.0:
+            raise SettingError(
+                "bond_max_gap",
+                self.bond_max_gap,
+                "> 0 (up to 10) while bond_yield is true: a yielding bond breaks only at its maximum gap",
             )
         if self.sleep_speed_m_s > 0.0 and self.deposit_local_damping <= 0.0:
             raise SettingError(

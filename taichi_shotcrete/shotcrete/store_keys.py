@@ -21,6 +21,7 @@ ADDED_SETTINGS_OFF = {
     "itz_bond_scale": 1.0,
     "bond_rupture_stretch": 0.0,
     "bond_max_gap": 0.0,
+    "bond_yield": False,
     "bond_formation": "contact",
     "bond_impact_overlap": 0.02,
     "stop_rule": "rest",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from .bond_yield import case_bond_yield_shear, case_bond_yield_tension
 from .bonds import (
     case_bond_bend,
     case_bond_contact,
@@ -67,6 +68,8 @@ CASES: dict[str, Callable[[], CaseResult]] = {
     "bond_stretch": case_bond_stretch,
     "bond_max_gap": case_bond_max_gap,
     "bond_impact_rule": case_bond_impact_rule,
+    "bond_yield_tension": case_bond_yield_tension,
+    "bond_yield_shear": case_bond_yield_shear,
 }
 
 

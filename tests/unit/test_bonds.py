@@ -205,11 +205,67 @@ def test_toml_keys_of_the_bond_bounds_and_rules(tmp_path):
     p.write_text(
         "[contacts.mortar_mortar]\nkn = 1e5\nks = 1e4\nmu = 0.3\nbeta = 0.2\npb_kn = 1e9\npb_ks = 1e9\n"
         "pb_ten = 1e5\npb_coh = 1e5\npb_max_gap = 0.2\npb_arm_at_contact = true\npb_form_min_overlap = 0.03\n"
-        "pb_form_to_anchored = true\n"
+        "pb_form_to_anchored = true\npb_yields = true\n"
     )
     t = config.contact_table(p, MATS)
     b = t.bond(t.index("mortar"), t.index("mortar"))
     assert (b.max_gap, b.arm_at_contact, b.form_min_overlap, b.form_to_anchored) == (0.2, True, 0.03, True)
+    assert b.yields
+
+
+def test_a_yielding_bond_needs_a_maximum_gap():
+    with pytest.raises(SettingError, match="pb_max_gap"):
+        ts.ParallelBond(yields=True)
+    assert ts.ParallelBond(yields=True, max_gap=0.5).yields
+
+
+def _yield(fn, fs, mt, mb, mcf, ten, coh, tan_phi, rbar=1e-3):
+    """bond_yield on one set of forces, through a kernel; returns them capped and the stresses."""
+    import taichi as ti
+
+    from taichi_shotcrete import runtime
+    from taichi_shotcrete.contact.parallel_bond import bond_geometry, bond_stresses, bond_yield
+
+    runtime.ensure_init()
+    out = ti.field(ti.f64, 10)
+
+    @ti.kernel
+    def k():
+        area, inertia, polar = bond_geometry(rbar)
+        f, s, t, b = bond_yield(
+            fn, ti.Vector(fs), mt, ti.Vector(mb), rbar, area, inertia, polar, mcf, ten, coh, tan_phi
+        )
+        sigma, tau = bond_stresses(f, s, t, b, rbar, area, inertia, polar, mcf)
+        out[0] = f
+        out[1] = s.norm()
+        out[2] = t
+        out[3] = b.norm()
+        out[4] = sigma
+        out[5] = tau
+
+    k()
+    return out.to_numpy()[:6]
+
+
+def test_bond_yield_holds_the_stresses_on_the_envelope():
+    """Tension with bending is scaled to sigma = sigma_c; under compression only the bending is;
+    the shear is then held at c - s tan(phi); forces inside the envelope are left as they are."""
+    a = math.pi * 1e-6
+    ten, coh, tphi = 1e5, 5e4, 0.5
+    # pulled (0.3 N = 95 kPa) and bent: sigma above ten, both scaled by one factor
+    f, s, t, b, sigma, tau = _yield(-0.3, [0.0, 0.0, 0.0], 0.0, [0.0, 1e-4, 0.0], 1.0, ten, coh, tphi)
+    assert sigma == pytest.approx(ten, rel=1e-9)
+    k = f / -0.3
+    assert 0 < k < 1 and b == pytest.approx(k * 1e-4, rel=1e-9)
+    # pressed and bent: the compression stays, the bending is cut to ten + fn / A
+    f, s, t, b, sigma, tau = _yield(0.1, [0.0, 0.0, 0.0], 0.0, [0.0, 2e-4, 0.0], 1.0, ten, coh, tphi)
+    assert f == 0.1 and sigma == pytest.approx(ten, rel=1e-9)
+    # sheared past the envelope, pulled at half the strength: tau_c = coh - 0.5 ten tan(phi)
+    f, s, t, b, sigma, tau = _yield(-0.5 * ten * a, [1.0, 0.0, 0.0], 0.0, [0.0] * 3, 0.0, ten, coh, tphi)
+    assert tau == pytest.approx(coh - 0.5 * ten * tphi, rel=1e-9) and f == pytest.approx(-0.5 * ten * a)
+    # inside the envelope: untouched
+    f, s, t, b, sigma, tau = _yield(-0.01, [0.01, 0.0, 0.0], 0.0, [0.0] * 3, 0.0, ten, coh, tphi)
+    assert (f, s) == (-0.01, pytest.approx(0.01))
 
 
 def test_anchored_set_follows_the_intact_bonds():
