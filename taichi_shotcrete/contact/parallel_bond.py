@@ -25,6 +25,9 @@ unit normal n from A to B; B may be a wall):
   -F̄_n/Ā when F̄_n < 0, and the bending β̄|M̄_b|R̄/Ī) are scaled by k so that σ̄ = σ̄_c:
   k = (σ̄_c + c)/(t + b), with t, b those parts and c = max(F̄_n/Ā, 0) the compression; then if
   τ̄ > τ̄_c = max(c̄ - min(-F̄_n/Ā, σ̄_c) tan φ̄, 0), F̄_s and M̄_t are scaled by τ̄_c/τ̄.  The
+  moments are also held at their own limits, |M̄_b| <= σ̄_c Ī/R̄ and |M̄_t| <= c̄ J̄/R̄ (the
+  moments at which the section's edge reaches the strength), so a bond with β̄ = 0, whose
+  moments do not enter σ̄ and τ̄, does not carry an unbounded moment either.  The
   stretch beyond the elastic one is kept (the force is held, not the displacement), so the
   work done past yield is dissipated.  Such a bond breaks only at its maximum gap.
 """
@@ -101,4 +104,11 @@ def bond_yield(fn, fs, mt, mb, rbar, area, inertia, polar, mcf, ten, coh, tan_ph
         k = tau_c / tau
         fs = fs * k
         mt = mt * k
+    mb_c = ten * inertia / rbar
+    mb_n = mb.norm()
+    if mb_n > mb_c:
+        mb = mb * (mb_c / mb_n)
+    mt_c = coh * polar / rbar
+    if ti.abs(mt) > mt_c:
+        mt = mt * (mt_c / ti.abs(mt))
     return fn, fs, mt, mb

@@ -248,8 +248,9 @@ def _yield(fn, fs, mt, mb, mcf, ten, coh, tan_phi, rbar=1e-3):
 
 
 def test_bond_yield_holds_the_stresses_on_the_envelope():
-    """Tension with bending is scaled to sigma = sigma_c; under compression only the bending is;
-    the shear is then held at c - s tan(phi); forces inside the envelope are left as they are."""
+    """Tension with bending is scaled to sigma = sigma_c; the moments are held at their own limits
+    (also with beta = 0); the shear is held at c - s tan(phi); forces inside the envelope are
+    left as they are."""
     a = math.pi * 1e-6
     ten, coh, tphi = 1e5, 5e4, 0.5
     # pulled (0.3 N = 95 kPa) and bent: sigma above ten, both scaled by one factor
@@ -257,9 +258,14 @@ def test_bond_yield_holds_the_stresses_on_the_envelope():
     assert sigma == pytest.approx(ten, rel=1e-9)
     k = f / -0.3
     assert 0 < k < 1 and b == pytest.approx(k * 1e-4, rel=1e-9)
-    # pressed and bent: the compression stays, the bending is cut to ten + fn / A
+    inertia, polar, rbar = math.pi * 1e-12 / 4, math.pi * 1e-12 / 2, 1e-3
+    # pressed and bent: the compression stays, the moment is held at its own limit ten I / R
     f, s, t, b, sigma, tau = _yield(0.1, [0.0, 0.0, 0.0], 0.0, [0.0, 2e-4, 0.0], 1.0, ten, coh, tphi)
-    assert f == 0.1 and sigma == pytest.approx(ten, rel=1e-9)
+    assert f == 0.1 and b == pytest.approx(ten * inertia / rbar, rel=1e-9)
+    # beta = 0: moments outside the stresses, still held at ten I / R and coh J / R
+    f, s, t, b, sigma, tau = _yield(-0.01, [0.0, 0.0, 0.0], 1.0, [0.0, 1.0, 0.0], 0.0, ten, coh, tphi)
+    assert b == pytest.approx(ten * inertia / rbar, rel=1e-9) and t == pytest.approx(coh * polar / rbar)
+    assert f == -0.01  # the force inside the envelope is left
     # sheared past the envelope, pulled at half the strength: tau_c = coh - 0.5 ten tan(phi)
     f, s, t, b, sigma, tau = _yield(-0.5 * ten * a, [1.0, 0.0, 0.0], 0.0, [0.0] * 3, 0.0, ten, coh, tphi)
     assert tau == pytest.approx(coh - 0.5 * ten * tphi, rel=1e-9) and f == pytest.approx(-0.5 * ten * a)
