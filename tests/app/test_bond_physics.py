@@ -113,12 +113,42 @@ def test_the_impact_bonds_set_has_the_itz_as_strong_as_the_paste():
     assert am["rupture_stretch_over_rmin"] == pytest.approx(0.5) == mm["rupture_stretch_over_rmin"]
 
 
-@pytest.mark.parametrize("formation", ["impact", "generation"])
+def test_bond_yield_reaches_every_bonding_pair_with_its_energy_capacity():
+    """bond_yield needs a maximum gap (named error); it makes every bonding pair yield; the
+    report's capacity is F_c (g R - delta_b / 2), and a brittle bond parted by its gap before
+    its strength takes k A (g R)^2 / 2."""
+    with pytest.raises(SettingError, match="bond_max_gap"):
+        preset("quick").with_settings({"bond_yield": "true"})
+    c = preset("default").with_settings(
+        {
+            "bond_rupture_stretch": "0.5",
+            "bond_max_gap": "1",
+            "bond_yield": "true",
+            "bond_strength_scale": "37.7",
+        }
+    )
+    t = scene_contact_table(c, "spray")
+    assert all(_bond(t, a, b).yields for a, b in BONDING_PAIRS)
+    assert not any(_bond(scene_contact_table(preset("default")), a, b).yields for a, b in BONDING_PAIRS)
+    r = mortar_radius_m(c)
+    for b in bond_report(c)["bonds"].values():
+        assert b["yields"]
+        fc, stretch = b["force_capacity_n"], b["rupture_stretch_mm"] / 1e3
+        assert b["energy_capacity_j"] == pytest.approx(fc * (1.0 * r - 0.5 * stretch), rel=1e-12)
+    short = bond_report(c.with_settings({"bond_yield": "false", "bond_max_gap": "0.2"}))["bonds"]
+    for b in short.values():
+        assert b["energy_capacity_j"] == pytest.approx(0.5 * b["kn_area_n_m"] * (0.2 * r) ** 2, rel=1e-12)
+
+
+@pytest.mark.parametrize("formation", ["impact", "generation", "impact-yield"])
 def test_a_short_spray_with_each_formation_rule(formation):
     from taichi_shotcrete.shotcrete.scene import SprayScene
 
+    yields = formation.endswith("-yield")
+    formation = formation.removesuffix("-yield")
     cfg = preset("quick").with_settings(
         {
+            "bond_yield": str(yields).lower(),
             "bond_formation": formation,
             "bond_rupture_stretch": "0.2",
             "bond_max_gap": "0.5",
@@ -134,6 +164,8 @@ def test_a_short_spray_with_each_formation_rule(formation):
     b = out["bonds"]
     assert set(b) >= {"formed", "intact", "broken_tension", "broken_shear", "broken_gap"}
     assert 0 <= out["rebound_pct"] <= 100
+    if yields:  # a yielding bond breaks only by its gap
+        assert b["broken_tension"] == 0 and b["broken_shear"] == 0
     if formation == "generation":
         assert sc.generation_bonds > 0 and b["formed"] >= sc.generation_bonds
     else:
