@@ -291,17 +291,24 @@ class BondStore:
                     inertia,
                     polar,
                 )
-                sigma, tau = bond_stresses(fn, fs, mt, mb, rbar, area, inertia, polar, self.mcf[ai, aj])
-                mode = bond_failure(
-                    sigma, tau, fn, area, self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj]
+                mcf, ten, coh, tan_fa = (
+                    self.mcf[ai, aj],
+                    self.ten[ai, aj],
+                    self.coh[ai, aj],
+                    self.tan_fa[ai, aj],
                 )
+                mode = 0
+                yields = False
                 if ti.static(self.bounded):
-                    if self.yields[ai, aj] != 0:  # held on the envelope, not broken
-                        mode = 0
-                        fn, fs, mt, mb = bond_yield(
-                            fn, fs, mt, mb, rbar, area, inertia, polar, self.mcf[ai, aj],
-                            self.ten[ai, aj], self.coh[ai, aj], self.tan_fa[ai, aj],
-                        )  # fmt: skip
+                    yields = self.yields[ai, aj] != 0
+                if yields:  # held on the envelope, never broken by its stresses
+                    fn, fs, mt, mb = bond_yield(
+                        fn, fs, mt, mb, rbar, area, inertia, polar, mcf, ten, coh, tan_fa
+                    )
+                else:
+                    sigma, tau = bond_stresses(fn, fs, mt, mb, rbar, area, inertia, polar, mcf)
+                    mode = bond_failure(sigma, tau, fn, area, ten, coh, tan_fa)
+                if ti.static(self.bounded):
                     mg = self.max_gap[ai, aj]
                     if mode == 0 and mg > 0.0 and gap > mg * rmin:
                         mode = BROKEN_GAP

@@ -74,7 +74,7 @@ def bond_report(cfg: SprayConfig) -> dict:
             "energy_capacity_j": energy,
             "yields": bp.yields,
             "mortar_period_ms": 1e3 * 2 * math.pi * math.sqrt(m_mortar / (kn * area)) if kn > 0 else math.inf,
-            "max_gap_mm": 1e3 * bp.max_gap * r_min if bp.max_gap > 0 else None,
+            "max_gap_mm": 1e3 * gap if bp.max_gap > 0 else None,
             "forms": "on contact"
             if bp.form_on_contact
             else "at generation"

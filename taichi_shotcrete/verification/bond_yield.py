@@ -40,10 +40,10 @@ def _trace(sim, steps: int):
     """(gap [m], normal force [N], |shear force| [N], status) of particle 0's bond after each step
     (the gap: between the two balls; with one ball, its height over the floor less R)."""
     out = []
+    two = int(sim.state.n_used[None]) > 1
     for _ in range(steps):
         sim.step(1)
         x = sim.state.x.to_numpy()[:2]
-        two = int(sim.state.n_used[None]) > 1
         gap = float(np.linalg.norm(x[1] - x[0]) - 2 * R) if two else float(x[0][2] - R)
         st = int(sim.bond_store.status[0, 0]) if int(sim.bond_store.n_used[0]) > 0 else 0
         fs = float(np.linalg.norm(sim.bond_store.fs[0, 0].to_numpy()))

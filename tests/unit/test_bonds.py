@@ -227,7 +227,7 @@ def _yield(fn, fs, mt, mb, mcf, ten, coh, tan_phi, rbar=1e-3):
     from taichi_shotcrete.contact.parallel_bond import bond_geometry, bond_stresses, bond_yield
 
     runtime.ensure_init()
-    out = ti.field(ti.f64, 10)
+    out = ti.field(ti.f64, 6)
 
     @ti.kernel
     def k():
@@ -244,7 +244,7 @@ def _yield(fn, fs, mt, mb, mcf, ten, coh, tan_phi, rbar=1e-3):
         out[5] = tau
 
     k()
-    return out.to_numpy()[:6]
+    return out.to_numpy()
 
 
 def test_bond_yield_holds_the_stresses_on_the_envelope():
