@@ -97,7 +97,8 @@ def test_bonds_command_json_and_the_pfc_faithful_set():
 def test_the_impact_bonds_set_has_the_itz_as_strong_as_the_paste():
     """--params impact-bonds: every shipped set reads and validates; in this one the
     aggregate-mortar bond holds what a mortar-mortar bond holds (the ITZ ratio 1), each bond
-    breaks at half the smaller radius, and the deposit sleeps."""
+    reaches its strength at half the smaller radius and then yields until its surfaces are one
+    smaller radius apart, and the deposit sleeps."""
     from types import SimpleNamespace
 
     from taichi_shotcrete.cli.common import PACKAGED_PARAMS, preset_with_params
@@ -111,6 +112,11 @@ def test_the_impact_bonds_set_has_the_itz_as_strong_as_the_paste():
     am, mm = b["aggregate-mortar"], b["mortar-mortar"]
     assert am["energy_capacity_j"] == pytest.approx(mm["energy_capacity_j"], rel=1e-9)
     assert am["rupture_stretch_over_rmin"] == pytest.approx(0.5) == mm["rupture_stretch_over_rmin"]
+    assert c.bond_yield and c.bond_max_gap == 1.0 and am["yields"] and mm["yields"]
+    # a yielding bond takes sigma_c A (g R - delta/2): with g = 1, delta = 0.5 R three times the
+    # brittle sigma_c A delta/2
+    brittle = bond_report(c.with_settings({"bond_yield": False}))["bonds"]["mortar-mortar"]
+    assert mm["energy_capacity_j"] == pytest.approx(3.0 * brittle["energy_capacity_j"], rel=1e-9)
 
 
 def test_bond_yield_reaches_every_bonding_pair_with_its_energy_capacity():
