@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ..config import package_data
 from ..errors import SettingError
+from ..shotcrete.feed import fell_off
 from ..shotcrete.settings import SprayConfig
 from .replicates import ci95
 
@@ -33,6 +34,8 @@ COLUMNS = [
     "wall_time_s",
     # the seeds each group ran (more where its spread needs them with --target-ci95)
     "seeds",
+    # continuous spraying: the seeds whose deposit fell off the wall (feed.fell_off)
+    "seeds_fell_off",
 ]
 
 
@@ -212,6 +215,7 @@ def run_field_test(
                 "seeds_for_ci95_0p5pp": (math.ceil((1.96 * sd / 0.5) ** 2) if math.isfinite(sd) else ""),
                 "wall_time_s": sum(r["wall_time_s"] for r in runs) / len(runs),
                 "seeds": k,
+                "seeds_fell_off": sum(fell_off(r.get("continuous") or {}) for r in runs),
             }
         )
     with open(out_dir / "field_test.csv", "w", newline="") as f:

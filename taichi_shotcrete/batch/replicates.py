@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..shotcrete.feed import deposit_loss
 from ..shotcrete.settings import SprayConfig
 
 FIGURES = (
@@ -130,6 +131,7 @@ CONTINUOUS_FIGURES = (
     "layer_axis_mm",
     "height_axis_mm",
     "solid_fraction_axis",
+    "fell_off_kg",
 )
 
 
@@ -148,7 +150,7 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
     if exits and all(e is not None for e in exits):  # the jet as it left the outlet (measure.exit_figures)
         for key in EXIT_FIGURES:
             out[f"exit_{key}"], out[f"exit_{key}_ci95"] = ci95([e[key] for e in exits])
-    conts = [r.get("continuous") or {} for r in runs]
+    conts = [(r.get("continuous") or {}) | deposit_loss(r.get("continuous") or {}) for r in runs]
     for key in CONTINUOUS_FIGURES:  # runs stored before a figure existed lack it: then it is left out
         vals = [c.get(key) for c in conts]
         if vals and all(v is not None for v in vals):
@@ -170,6 +172,7 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
                 "wall_time_s",
             )
         }
+        | deposit_loss(r.get("continuous") or {})
         for r in runs
     ]
     return out

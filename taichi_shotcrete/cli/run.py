@@ -116,6 +116,16 @@ def cmd_run(args) -> int:
             file=sys.stderr,
             flush=True,
         )
+    from ..shotcrete.feed import fell_off
+
+    for r in summ["per_seed"]:
+        if fell_off(r):
+            print(
+                f"  seed {r['seed']}: the deposit fell off the wall: it held {r['peak_stuck_kg']:.3f} kg "
+                f"at its most and lost {r['fell_off_kg']:.3f} kg of it by the end (counted as rebound)",
+                file=sys.stderr,
+                flush=True,
+            )
     if summ["in_nozzle_kg"] > 0 or summ["late_kg"] > 0:
         print(
             f"  not in the sprayed mass (mean a run): {summ['in_nozzle_kg']:.4f} kg never left the nozzle, "
@@ -175,6 +185,13 @@ def cmd_field_test(args) -> int:
             f"{r['measured_spray_range_mm']:6.0f} {r['paper_spray_range_mm']:6.0f}",
             file=args.out_stream,
         )
+    fell = [r for r in rows if r.get("seeds_fell_off")]
+    if fell:
+        print(
+            "the deposit fell off the wall (counted as rebound) in group(s) "
+            + ", ".join(f"{r['group']} ({r['seeds_fell_off']} of {r['seeds']} seeds)" for r in fell),
+            file=args.out_stream,
+        )
     if args.target_ci95 is not None:
         print(
             f"seeds per group for a rebound ci95 of {args.target_ci95:g} pp (at most {args.max_seeds}): "
@@ -217,8 +234,9 @@ def _run_markdown(cfg, summ: dict) -> str:
         ("layer_axis_mm", ".1f"),
         ("height_axis_mm", ".1f"),
         ("solid_fraction_axis", ".3f"),
+        ("fell_off_kg", ".3f"),
     ):
-        if summ.get(key) is not None:  # the last five: continuous spraying only
+        if summ.get(key) is not None:  # the last six: continuous spraying only
             lines.append(f"| `{key}` | {plus_minus(summ[key], summ[key + '_ci95'], fmt)} |")
     lines += [
         "",
@@ -244,8 +262,8 @@ def _field_markdown(rows: list[dict], seeds: int) -> str:
         + "; mean +- 95 % CI half-width over seeds.",
         "",
         "| group | aggregate mm | distance m | angle deg | rebound % | field | paper | range mm | field | "
-        "paper | seeds |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "paper | seeds | fell off |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -254,6 +272,12 @@ def _field_markdown(rows: list[dict], seeds: int) -> str:
             f"{plus_minus(r['rebound_pct'], r['rebound_pct_ci95'])} | {r['measured_rebound_pct']:.2f} | "
             f"{r['paper_rebound_pct']:.2f} | "
             f"{plus_minus(r['spray_range_mm'], r['spray_range_mm_ci95'], '.0f')} | "
-            f"{r['measured_spray_range_mm']:.0f} | {r['paper_spray_range_mm']:.0f} | {r['seeds']} |"
+            f"{r['measured_spray_range_mm']:.0f} | {r['paper_spray_range_mm']:.0f} | {r['seeds']} | "
+            f"{r.get('seeds_fell_off', 0)} |"
         )
+    lines += [
+        "",
+        "fell off: the seeds whose deposit lost more than a tenth of the most the wall held (it counts as "
+        "rebound, as on site).",
+    ]
     return "\n".join(lines)

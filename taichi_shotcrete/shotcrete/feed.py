@@ -53,6 +53,36 @@ def deposit_height(wall_distance: np.ndarray, r: np.ndarray) -> tuple[float, flo
     return top, vol / (math.pi * CENTRAL_RADIUS_M**2 * top)
 
 
+#: a run has lost its deposit when more than this share of the most the wall held fell off
+FELL_OFF_SHARE = 0.1
+
+
+def deposit_loss(figures: dict) -> dict:
+    """The most mass the wall held (``peak_stuck_kg`` at ``peak_stuck_s``) and how much of it
+    was lost by the curve's last point (``fell_off_kg``), from a run's ``continuous`` summary:
+    its keys, or its ``rebound_curve`` for a run stored before they existed; {} without a curve
+    (batch spraying)."""
+    if "fell_off_kg" in figures:
+        return {k: figures[k] for k in ("peak_stuck_kg", "peak_stuck_s", "fell_off_kg")}
+    pts = [p for p in figures.get("rebound_curve") or [] if p["sprayed_kg"] > 0]
+    if not pts:
+        return {}
+    peak = max(pts, key=lambda p: p["stuck_kg"])
+    return {
+        "peak_stuck_kg": peak["stuck_kg"],
+        "peak_stuck_s": peak["time_s"],
+        "fell_off_kg": max(peak["stuck_kg"] - pts[-1]["stuck_kg"], 0.0),
+    }
+
+
+def fell_off(figures: dict) -> bool:
+    """Whether a run's deposit fell off the wall: more than ``FELL_OFF_SHARE`` of the most the
+    wall held was lost (``figures``: a run's ``continuous`` summary or a row with
+    ``deposit_loss``'s keys); False for batch spraying."""
+    loss = deposit_loss(figures)
+    return bool(loss) and loss["fell_off_kg"] > FELL_OFF_SHARE * loss["peak_stuck_kg"]
+
+
 class Feed:
     """The copies of a scene's batch still to feed (module docstring)."""
 
@@ -221,7 +251,9 @@ class Feed:
 
     def summary(self) -> dict:
         """The curve and two rebounds: of the first batch alone (the bare wall) and of the mass
-        sprayed after half the spray (onto the layer), from the curve's points."""
+        sprayed after half the spray (onto the layer), from the curve's points; the most mass the
+        wall held (``peak_stuck_kg`` at ``peak_stuck_s``) and how much of it was lost by the
+        last point (``fell_off_kg``: a deposit falling off counts as rebound, as on site)."""
         out = {
             "copies": self.copies,
             "batch_kg": self.batch_mass,
@@ -246,4 +278,6 @@ class Feed:
             for k in ("height_axis_mm", "solid_fraction_axis"):  # points stored before lack them
                 if k in last:
                     out[k] = last[k]
+            # a deposit that falls off the wall (sloughing) shows as stuck mass lost after its peak
+            out |= deposit_loss(out)
         return out

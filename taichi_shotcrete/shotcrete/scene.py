@@ -439,8 +439,8 @@ class SprayScene(SceneOutputs):
             if tracer is not None:
                 tracer.row(self.trace_row(snap, stuck, loop["arrived_at"], t0))
             key = int(stuck.sum()), float(self.mass[stuck].sum())
-            if not stuck.any():
-                stop_reason = "deposit at rest"
+            if not stuck.any():  # the whole deposit left the wall (or none ever formed)
+                stop_reason = "nothing stuck"
                 break
             # ... and nothing new coming (a plug let go after the arrival)
             coming = not arrived(self.mass[: len(in_flight)], in_flight & ~stuck, vs[:, 0], c, nozzle)

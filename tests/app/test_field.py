@@ -95,6 +95,7 @@ def test_quick_field_test_cli(tmp_path):
         # (sd is written to 4 digits, so the ceiling may differ by one)
         assert abs(int(r["seeds_for_ci95_0p5pp"]) - math.ceil((1.96 * sd / 0.5) ** 2)) <= 1
         assert float(r["wall_time_s"]) > 0
+        assert r["seeds_fell_off"] == "0"  # batch spraying has no curve to lose a deposit from
         assert 0 <= float(r["rebound_pct"]) <= 100
         assert float(r["measured_rebound_pct"]) > 0 and float(r["paper_rebound_pct"]) > 0
     assert (tmp_path / "ft" / "field_test.png").stat().st_size > 10_000

@@ -198,6 +198,34 @@ def test_rest_and_deposit_local_damping(tmp_path):
             preset("quick").with_settings({key: bad})
 
 
+def test_a_run_with_nothing_stuck_says_so(monkeypatch):
+    """A run whose stuck set is empty once the spray has arrived (nothing held, or the whole
+    deposit fell off) stops with stop_reason "nothing stuck", not "deposit at rest", and
+    rebounds 100 %."""
+    from taichi_shotcrete.shotcrete import measure
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings(
+        {
+            "spray_distance_m": "0.15",
+            "batch_length_m": "0.01",
+            "relax_cycles": "50",
+            "settle_s": "0.002",
+            "max_time_s": "0.06",
+        }
+    )
+
+    def nothing_held(scene, snap=None):  # the wall holds nothing
+        snap = scene.sim.state.snapshot() if snap is None else snap
+        return measure.split(scene, snap, np.zeros(len(snap["x"]), dtype=bool))
+
+    monkeypatch.setattr(measure, "classify", nothing_held)
+    out = SprayScene(cfg, seed=4).run()
+    assert out["stop_reason"] == "nothing stuck" and out["arrived_s"] is not None
+    assert out["simulated_s"] < cfg.max_time_s and out["mass_stuck_kg"] == 0.0
+    assert out["rebound_pct"] == pytest.approx(100.0)
+
+
 def test_deposit_damping_waits_until_a_particle_has_stayed_stuck():
     """A particle is damped only once stuck at every check for deposit_damping_delay_s: one
     that touches the deposit at a check and is gone at the next (a bounce) never is, and
@@ -349,6 +377,24 @@ def test_continuous_spraying_feeds_copies_and_keeps_the_books():
     assert sc.feed.curve[-1]["height_axis_mm"] == pytest.approx(1e3 * top, rel=1e-9) and top > 0
     frac = vol / (math.pi * CENTRAL_RADIUS_M**2 * top)
     assert sc.feed.curve[-1]["solid_fraction_axis"] == pytest.approx(frac, rel=1e-9) and 0 < frac < 1
+    # the most the wall held, and what of it fell off by the last point (a sloughing deposit)
+    from taichi_shotcrete.shotcrete.feed import fell_off
+
+    held = [p["stuck_kg"] for p in sc.feed.curve if p["sprayed_kg"] > 0]
+    s = sc.feed.summary()
+    assert s["peak_stuck_kg"] == max(held) > 0
+    assert s["fell_off_kg"] == pytest.approx(max(held) - held[-1], abs=1e-12)
+    assert not fell_off(s)  # this deposit stays
+    sc.feed.curve.append(dict(sc.feed.curve[-1], time_s=sc.sim.time + 0.01, stuck_kg=0.2 * max(held)))
+    s = sc.feed.summary()
+    assert s["fell_off_kg"] == pytest.approx(0.8 * max(held)) and fell_off(s)
+    assert s["peak_stuck_kg"] == max(held) and s["peak_stuck_s"] < sc.sim.time + 0.01
+    # a run stored before these keys existed: the same figures from its curve
+    from taichi_shotcrete.shotcrete.feed import deposit_loss
+
+    assert deposit_loss({"rebound_curve": sc.feed.curve}) == deposit_loss(s) and fell_off(
+        {"rebound_curve": sc.feed.curve}
+    )
 
 
 def test_continuous_spraying_with_a_sleeping_deposit():
