@@ -16,6 +16,7 @@ inertia   moment of inertia, 2/5 m r^2 (solid ball)  [kg m^2]
 mat       material index                             [-]
 active    1 in the simulation, 0 removed/unused      [-]
 asleep    1 at rest in a deposit, not integrated     [-]
+f_last    the last step's force, before damping      [N]
 ========  =========================================  ========
 """
 
@@ -51,6 +52,9 @@ class ParticleState:
         self.anchored = ti.field(ti.i32, n)  # 1: bonded to a wall through intact bonds (contact/bonds.py)
         # 1: asleep (simulation.py ``sleep``): not integrated; declared only where sleep is compiled in
         self.asleep = ti.field(ti.i32, n) if sleep else None
+        # the total force of the last step, before damping (integrate.py ``advance``): whether a
+        # particle is at equilibrium before it sleeps; only where sleep is compiled in
+        self.f_last = ti.Vector.field(3, real, n) if sleep else None
         self.count = 0  # particles ever added (slots 0..count-1 used)
         self.n_used = ti.field(ti.i32, ())  # the same count, for kernels
 
@@ -119,6 +123,7 @@ class ParticleState:
         self.anchored.fill(0)
         if self.asleep is not None:
             self.asleep.fill(0)
+            self.f_last.fill(0)
         self.count = 0
         self.n_used[None] = 0
 

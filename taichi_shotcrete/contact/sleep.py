@@ -8,6 +8,11 @@ sleeper's own share is dropped with it.  It wakes when an awake particle touches
 or through a bond) at a relative surface speed above the wake speed: an arriving stone or
 mortar lump wakes what it hits, and what that sets moving wakes its neighbours in turn.
 
+A sleeper feels nothing of what grows on it (its share of every pair is dropped), so it
+holds whatever load comes; the scene can ask for balance before sleep (``f_last``, the last
+step's force, kept for that) and wake every sleeper now and then to judge it again
+(``shotcrete/scene.py`` ``_sleep_deposit``).
+
 The idea is the one of rigid-body engines' deactivation of bodies at rest; the rule and its
 thresholds here are this project's own.
 """

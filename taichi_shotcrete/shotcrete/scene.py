@@ -53,6 +53,7 @@ GENERATION_GAP = (
 )
 CHUNK = 250  # steps between the run loop's looks at the state
 STUCK_EVERY = 8  # chunks between stuck checks before the rest rule is checked
+GRAVITY_M_S2 = 9.8  # switched on at the launch, along -z
 
 TRACE_COLUMNS = (
     "time_s",
@@ -221,7 +222,7 @@ class SprayScene(SceneOutputs):
         n = self.feed.n_batch if self.feed is not None else len(self.r)
         v = launch_velocities(self.cfg, n, self.seed)  # speed_m_s along +x unless angle-coupled
         self.sim.state.v.from_numpy(np.vstack([v, np.zeros((self.sim.state.capacity - n, 3))]))
-        self.gravity.set((0, 0, -9.8))
+        self.gravity.set((0, 0, -GRAVITY_M_S2))
         air_jet_on(self.air_jet, self.cfg)
         self._add_feed()
         self.sim.set_materials(scene_contact_table(self.cfg, "spray"))
@@ -283,11 +284,20 @@ class SprayScene(SceneOutputs):
         """``sleep_speed_m_s`` > 0: the damped deposit's particles (``on``) whose speed and
         surface spin speed are below it sleep (``contact/sleep.py``): the cost of a long
         spray then grows with what still moves, not with the deposit."""
-        s = self.cfg.sleep_speed_m_s
+        c = self.cfg
+        s = c.sleep_speed_m_s
+        if c.sleep_audit_every > 0 and self.sim.steps % (c.sleep_audit_every * STUCK_EVERY * CHUNK) == 0:
+            # the audit: a sleeper feels nothing of the load growing on it, so now and then
+            # every one wakes, and only those calm (and balanced) at the next check sleep again
+            self.sim.wake_all()
+            return
         n = len(on)
         v = np.linalg.norm(snap["v"][:n], axis=1)
         w = np.linalg.norm(snap["w"][:n], axis=1) * snap["r"][:n]
         calm = on & (v < s) & (w < s)  # put_to_sleep leaves out the inactive
+        if c.sleep_force_ratio > 0.0:  # ... and at equilibrium: still sagging is not at rest
+            f = np.linalg.norm(self.sim.state.f_last.to_numpy()[:n], axis=1)
+            calm &= f < c.sleep_force_ratio * self.mass[:n] * GRAVITY_M_S2
         if calm.any():
             self.sim.put_to_sleep(np.flatnonzero(calm))
 

@@ -152,6 +152,25 @@ class SprayConfig:
     wake_speed_m_s: float = setting(
         0.1, "... a sleeper touched faster than this wakes", "m/s", 0.001, 10.0, group=G_DAMP
     )
+    sleep_force_ratio: float = setting(
+        0.0,
+        "> 0: ... and only while its unbalanced force (the last step's, before damping) is below this "
+        "share of its weight: a slow particle that is still sagging (local damping slows it to 0.3 g) "
+        "stays awake; 0: speed alone",
+        "",
+        0.0,
+        10.0,
+        group=G_DAMP,
+    )
+    sleep_audit_every: int = setting(
+        0,
+        "> 0: every this many stuck checks (of 2000 steps) every sleeper wakes, to be judged again at "
+        "the next check (a sleeper does not feel the load that grows on it); 0: never",
+        "checks",
+        0,
+        1000,
+        group=G_DAMP,
+    )
     relax_cycles: int = setting(
         2000, "relaxation cycles (the paper's about 2000)", "cycles", 0, 100000, group=G_DAMP
     )

@@ -39,6 +39,8 @@ ADDED_SETTINGS_OFF = {
     "paste_friction": -1.0,
     "aggregate_friction": -1.0,
     "paste_viscosity_pa_s": 0.0,
+    "sleep_force_ratio": 0.0,
+    "sleep_audit_every": 0,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
@@ -53,6 +55,8 @@ INERT_WHILE = {
     "deposit_damping_delay_s": ("deposit_local_damping", 0.0),
     "deposit_layer_m": ("deposit_local_damping", 0.0),
     "wake_speed_m_s": ("sleep_speed_m_s", 0.0),
+    "sleep_force_ratio": ("sleep_speed_m_s", 0.0),
+    "sleep_audit_every": ("sleep_speed_m_s", 0.0),
 }
 
 #: Settings that do nothing while the other settings are so that ``test(cfg)`` holds

@@ -419,6 +419,55 @@ def test_continuous_spraying_with_a_sleeping_deposit():
         preset("quick").with_settings({"sleep_speed_m_s": "0.05", "wake_speed_m_s": "0"})
 
 
+def test_sleep_waits_for_balance_and_audits_wake_every_sleeper():
+    """sleep_force_ratio: a calm deposit particle sleeps only while its last step's unbalanced
+    force is below that share of its weight (here some calm ones are refused: still sagging);
+    sleep_audit_every: at every that many stuck checks every sleeper wakes and none is put to
+    sleep.  Both do nothing while sleeping is off, as wake_speed_m_s."""
+    from taichi_shotcrete.shotcrete.scene import CHUNK, GRAVITY_M_S2, STUCK_EVERY, SprayScene
+
+    sc = SprayScene(_tiny_continuous(sleep_speed_m_s="0.05", sleep_force_ratio="0.5"), seed=3)
+    sim = sc.sim
+    slept, refused = [], []
+    real_sleep = sim.put_to_sleep
+
+    def put_to_sleep(idx):
+        f = np.linalg.norm(sim.state.f_last.to_numpy()[idx], axis=1)
+        slept.append(f / (sc.mass[idx] * GRAVITY_M_S2))
+        return real_sleep(idx)
+
+    real_deposit = sc._sleep_deposit
+
+    def sleep_deposit(on, snap):  # the calm particles by speed alone, to count the refused
+        n = len(on)
+        v = np.linalg.norm(snap["v"][:n], axis=1)
+        w = np.linalg.norm(snap["w"][:n], axis=1) * snap["r"][:n]
+        calm = on & (v < 0.05) & (w < 0.05)
+        f = np.linalg.norm(sim.state.f_last.to_numpy()[:n], axis=1)
+        refused.append(int((calm & (f >= 0.5 * sc.mass[:n] * GRAVITY_M_S2)).sum()))
+        return real_deposit(on, snap)
+
+    sim.put_to_sleep, sc._sleep_deposit = put_to_sleep, sleep_deposit
+    sc.run()
+    ratios = np.concatenate(slept)
+    assert len(ratios) > 0 and ratios.max() < 0.5 and sum(refused) > 0
+    # the audit: every second check (4000 steps) all wake and none sleeps
+    sc = SprayScene(_tiny_continuous(sleep_speed_m_s="0.05", sleep_audit_every="2"), seed=3)
+    sim = sc.sim
+    events = []
+    real_sleep, real_wake = sim.put_to_sleep, sim.wake_all
+    sim.put_to_sleep = lambda idx: events.append(("sleep", sim.steps)) or real_sleep(idx)
+    sim.wake_all = lambda: events.append(("wake", sim.steps)) or real_wake()
+    sc.run()
+    period = 2 * STUCK_EVERY * CHUNK
+    wakes = [t for e, t in events if e == "wake"]
+    assert wakes and all(t % period == 0 for t in wakes)
+    assert all(t % period != 0 for e, t in events if e == "sleep") and any(e == "sleep" for e, _ in events)
+    for key, bad in (("sleep_force_ratio", "-0.1"), ("sleep_audit_every", "1001")):
+        with pytest.raises(SettingError, match=key):
+            preset("quick").with_settings({key: bad})
+
+
 def _spray_with_a_held_stone(where, **changes):
     """A tiny continuous spray of 5 mm mix (0.05 kg, weak bonds) with the first batch's first stone
     fixed at rest on the axis at x = ``where(geometry)``: (scene, the stone's index, the run's figures)."""

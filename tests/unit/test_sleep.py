@@ -73,6 +73,19 @@ def test_two_pressed_sleepers_stay_put_and_wake_all_releases_them():
     assert x[1][0] - x[0][0] > 2 * R - 1e-5  # pushed apart once awake
 
 
+def test_the_last_steps_force_is_kept_for_the_balance_test():
+    """With sleeping compiled in, f_last holds each particle's force of the last step before
+    damping (the accumulator itself is cleared): two balls pressed by 10 um push each other
+    with kn 1e-5 along the line of centres."""
+    runtime.ensure_init()
+    sim = _sim(_table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=0.3, beta=0.0)), dt=1e-9, sleep=True)
+    sim.add_particles([(0.0, 0, 0), (2 * R - 1e-5, 0, 0)], R, "ball")
+    sim.step(1)
+    f = sim.state.f_last.to_numpy()[:2]
+    np.testing.assert_allclose(f, [[-KN * 1e-5, 0, 0], [KN * 1e-5, 0, 0]], rtol=1e-9, atol=1e-12 * KN)
+    assert np.all(sim.state.f.to_numpy()[:2] == 0.0)
+
+
 def test_sleep_settings_need_a_simulation_built_for_it():
     runtime.ensure_init()
     sim = _sim(_table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=0.3, beta=0.0)), dt=1e-6)
