@@ -394,8 +394,8 @@ class SprayScene(SceneOutputs):
             if self.feed is not None and sim.steps % (STUCK_EVERY * CHUNK) == 0:
                 stuck_feed = measure.classify(self, snap)["stuck"]
                 self.feed.record(self, snap, stuck_feed)
-                if c.sleep_speed_m_s > 0.0 and not self.feed.done:  # the deposit sleeps while it grows
-                    self._damp_deposit(stuck_feed, xs, snap)
+                if not self.feed.done and (c.feed_deposit_damping or c.sleep_speed_m_s > 0.0):
+                    self._damp_deposit(stuck_feed, xs, snap)  # the growing deposit damped (and sleeping)
             if sim.time < t_arrive_min or (self.feed is not None and not self.feed.done):
                 continue
             # arrived: nothing left the nozzle and still flies towards the wall (particles

@@ -139,6 +139,13 @@ class SprayConfig:
         10.0,
         group=G_DAMP,
     )
+    feed_deposit_damping: bool = setting(
+        True,
+        "continuous: the deposit damping acts while the feed lasts too (false: only with sleeping on, as "
+        "before 2026-12-24; undamped, a growing heap sags and falls)",
+        allowed="true or false",
+        group=G_DAMP,
+    )
     sleep_speed_m_s: float = setting(
         0.0,
         "> 0: a deposit particle stuck for deposit_damping_delay_s within deposit_layer_m of "

@@ -41,6 +41,7 @@ ADDED_SETTINGS_OFF = {
     "paste_viscosity_pa_s": 0.0,
     "sleep_force_ratio": 0.0,
     "sleep_audit_every": 0,
+    "feed_deposit_damping": False,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
@@ -60,14 +61,25 @@ INERT_WHILE = {
 }
 
 #: Settings that do nothing while the other settings are so that ``test(cfg)`` holds
-#: (``{setting: (off value, test)}``): then the key holds their off value, so the run is the
-#: stored run without them.  The angle coupling's exit speed, speed_m_s (1 + k (angle -
+#: (``{setting: (off value, test)}``): then the key holds their off value (a setting of
+#: ``ADDED_SETTINGS_OFF`` whose off value that is is left out), so the run is the stored run
+#: without them.  The angle coupling's exit speed, speed_m_s (1 + k (angle -
 #: angle_ref_deg)), is speed_m_s exactly at the reference angle, whatever k is.
 OFF_WHEN = {
     "angle_speed_coeff_per_deg": (
         0.0,
         lambda cfg: cfg.get("contraction_angle_deg") == cfg.get("angle_ref_deg"),
-    )
+    ),
+    # the deposit is damped during the feed anyway with sleeping on, and there is no feed or no
+    # deposit damping otherwise: then the run is the one stored before the setting existed
+    "feed_deposit_damping": (
+        False,
+        lambda cfg: (
+            cfg.get("spray_mode", "batch") != "continuous"
+            or cfg.get("sleep_speed_m_s", 0.0) > 0.0
+            or cfg.get("deposit_local_damping", 0.0) <= 0.0
+        ),
+    ),
 }
 
 
@@ -82,4 +94,6 @@ def key_settings(cfg: dict) -> dict:
     for k, (off, test) in OFF_WHEN.items():
         if k in out and test(cfg):
             out[k] = off
+            if k in ADDED_SETTINGS_OFF and off == ADDED_SETTINGS_OFF[k]:
+                del out[k]  # a setting added later, at its old behaviour: left out as above
     return out

@@ -419,6 +419,36 @@ def test_continuous_spraying_with_a_sleeping_deposit():
         preset("quick").with_settings({"sleep_speed_m_s": "0.05", "wake_speed_m_s": "0"})
 
 
+def test_the_growing_deposit_is_damped_during_the_feed_without_sleeping_too():
+    """feed_deposit_damping (on): the deposit damping is set while the feed lasts whether or not
+    the deposit sleeps; off, without sleeping, not until the feed is done (the rule before it).
+    The store key holds the setting only where it changes a run."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+    from taichi_shotcrete.shotcrete.store_keys import key_settings
+
+    def damped_in_feed(**changes):
+        sc = SprayScene(_tiny_continuous(**changes), seed=3)
+        seen = []
+        real = sc._damp_deposit
+
+        def damp(stuck, x=None, snap=None):
+            real(stuck, x, snap)
+            if not sc.feed.done:
+                seen.append(int((sc.sim.state.alpha_p.to_numpy()[: len(stuck)] == 0.7).sum()))
+
+        sc._damp_deposit = damp
+        sc.run()
+        return seen
+
+    on = damped_in_feed()
+    assert on and max(on) > 0  # damped particles before the feed ended
+    assert damped_in_feed(feed_deposit_damping="false") == []
+    cfg = _tiny_continuous()
+    assert key_settings(cfg.as_dict())["feed_deposit_damping"] is True
+    for other in ({"feed_deposit_damping": "false"}, {"sleep_speed_m_s": "0.05"}, {"spray_mode": "batch"}):
+        assert "feed_deposit_damping" not in key_settings(cfg.with_settings(other).as_dict())
+
+
 def test_sleep_waits_for_balance_and_audits_wake_every_sleeper():
     """sleep_force_ratio: a calm deposit particle sleeps only while its last step's unbalanced
     force is below that share of its weight (here some calm ones are refused: still sagging);
