@@ -38,6 +38,7 @@ from ..simulation import Simulation
 from ..walls import Cone, Plane
 from . import measure
 from .contacts import scene_contact_table
+from .deposit_sleep import sleep_deposit
 from .effect_settings import air_jet_on, launch_velocities, make_air_jet
 from .feed import Feed
 from .geometry import NOZZLE_WALL_M, SprayGeometry
@@ -281,25 +282,9 @@ class SprayScene(SceneOutputs):
             self._sleep_deposit(on, snap)
 
     def _sleep_deposit(self, on: np.ndarray, snap: dict) -> None:
-        """``sleep_speed_m_s`` > 0: the damped deposit's particles (``on``) whose speed and
-        surface spin speed are below it sleep (``contact/sleep.py``): the cost of a long
-        spray then grows with what still moves, not with the deposit."""
-        c = self.cfg
-        s = c.sleep_speed_m_s
-        if c.sleep_audit_every > 0 and self.sim.steps % (c.sleep_audit_every * STUCK_EVERY * CHUNK) == 0:
-            # the audit: a sleeper feels nothing of the load growing on it, so now and then
-            # every one wakes, and only those calm (and balanced) at the next check sleep again
-            self.sim.wake_all()
-            return
-        n = len(on)
-        v = np.linalg.norm(snap["v"][:n], axis=1)
-        w = np.linalg.norm(snap["w"][:n], axis=1) * snap["r"][:n]
-        calm = on & (v < s) & (w < s)  # put_to_sleep leaves out the inactive
-        if c.sleep_force_ratio > 0.0:  # ... and at equilibrium: still sagging is not at rest
-            f = np.linalg.norm(self.sim.state.f_last.to_numpy()[:n], axis=1)
-            calm &= f < c.sleep_force_ratio * self.mass[:n] * GRAVITY_M_S2
-        if calm.any():
-            self.sim.put_to_sleep(np.flatnonzero(calm))
+        """``sleep_speed_m_s`` > 0: the damped deposit's calm particles (``on``) sleep
+        (``deposit_sleep.py``): the cost of a long spray then grows with what still moves."""
+        sleep_deposit(self.cfg, self.sim, self.mass, on, snap, STUCK_EVERY * CHUNK, GRAVITY_M_S2)
 
     def _update_bondable(self, snap: dict | None = None) -> None:
         """Bonds form only between particles that have left the nozzle (unless
