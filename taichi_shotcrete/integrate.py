@@ -46,8 +46,8 @@ def advance(sim: ti.template(), i):
     ``alpha_p`` >= 0), then moves; one that has left the domain box is removed and counted
     with its mass; one that has travelled more than half the skin from its position at the
     last list build, relative to the lists' common drift (``neighbor/grid.py``), asks for a
-    rebuild.  Force and torque are cleared for the next step (with sleeping compiled in, the
-    force is first kept in ``f_last``: the particle's unbalanced force of this step).
+    rebuild.  Force and torque are cleared for the next step (with ``keep_force`` compiled in,
+    the force is first kept in ``f_last``: the particle's unbalanced force of this step).
     """
     st = sim.state
     dt = sim.dt[None]
@@ -66,7 +66,7 @@ def advance(sim: ti.template(), i):
         else:
             move(sim, i, dt, lo, hi, half)
     if i < st.n_used[None]:
-        if ti.static(sim.sleep):  # kept for the sleep rule's balance test (a sleeper's is partial)
+        if ti.static(sim.keep_force):  # kept for the sleep rule's balance test (a sleeper's is partial)
             st.f_last[i] = st.f[i]
         st.f[i] = ti.Vector([0.0, 0.0, 0.0])
         st.t[i] = ti.Vector([0.0, 0.0, 0.0])

@@ -95,6 +95,9 @@ class Simulation:
             a sleeper's walls and body forces not computed); one touched by an awake particle
             faster than :meth:`set_wake_speed` wakes.  The walls' reported force then leaves
             out the sleepers' wall contacts.
+        keep_force: compile in ``state.f_last``, each particle's force of its last step before
+            damping (the scene's sleep rule asks for balance with it); off, the step does not
+            store it.
     """
 
     def __init__(
@@ -116,6 +119,7 @@ class Simulation:
         plastic: bool | None = None,
         sleep: bool = False,
         viscous: bool | None = None,
+        keep_force: bool = False,
     ) -> None:
         runtime.ensure_init()
         self.real = runtime.real()
@@ -143,7 +147,8 @@ class Simulation:
         r = self.real
         nw = max(max_walls, 1)
         self.sleep = bool(sleep)
-        self.state = ParticleState(capacity, r, sleep=self.sleep)
+        self.keep_force = bool(keep_force)
+        self.state = ParticleState(capacity, r, sleep=self.sleep, keep_force=self.keep_force)
         self.wake_speed = ti.field(r, ()) if self.sleep else None  # [m/s]
         self.walls = WallSet(max_walls, r)
         self.tables = PairTables(materials.max_materials, r)

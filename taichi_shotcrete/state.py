@@ -28,9 +28,10 @@ from .errors import SettingError
 
 @ti.data_oriented
 class ParticleState:
-    """Particle fields with room for ``capacity`` particles (``asleep`` only with ``sleep``)."""
+    """Particle fields with room for ``capacity`` particles (``asleep`` only with ``sleep``,
+    ``f_last`` only with ``keep_force``)."""
 
-    def __init__(self, capacity: int, real, sleep: bool = False) -> None:
+    def __init__(self, capacity: int, real, sleep: bool = False, keep_force: bool = False) -> None:
         if not (isinstance(capacity, (int, np.integer)) and capacity >= 1):
             raise SettingError("capacity", capacity, "an integer >= 1 (particles)")
         self.capacity = int(capacity)
@@ -53,8 +54,8 @@ class ParticleState:
         # 1: asleep (simulation.py ``sleep``): not integrated; declared only where sleep is compiled in
         self.asleep = ti.field(ti.i32, n) if sleep else None
         # the total force of the last step, before damping (integrate.py ``advance``): whether a
-        # particle is at equilibrium before it sleeps; only where sleep is compiled in
-        self.f_last = ti.Vector.field(3, real, n) if sleep else None
+        # particle is at equilibrium before it sleeps; only where ``keep_force`` compiles it in
+        self.f_last = ti.Vector.field(3, real, n) if keep_force else None
         self.count = 0  # particles ever added (slots 0..count-1 used)
         self.n_used = ti.field(ti.i32, ())  # the same count, for kernels
 
@@ -123,6 +124,7 @@ class ParticleState:
         self.anchored.fill(0)
         if self.asleep is not None:
             self.asleep.fill(0)
+        if self.f_last is not None:
             self.f_last.fill(0)
         self.count = 0
         self.n_used[None] = 0

@@ -150,7 +150,8 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
     if exits and all(e is not None for e in exits):  # the jet as it left the outlet (measure.exit_figures)
         for key in EXIT_FIGURES:
             out[f"exit_{key}"], out[f"exit_{key}_ci95"] = ci95([e[key] for e in exits])
-    conts = [(r.get("continuous") or {}) | deposit_loss(r.get("continuous") or {}) for r in runs]
+    losses = [deposit_loss(r.get("continuous") or {}) for r in runs]  # {} for batch spraying
+    conts = [(r.get("continuous") or {}) | loss for r, loss in zip(runs, losses)]
     for key in CONTINUOUS_FIGURES:  # runs stored before a figure existed lack it: then it is left out
         vals = [c.get(key) for c in conts]
         if vals and all(v is not None for v in vals):
@@ -172,7 +173,7 @@ def summarize(runs: list[dict], cfg: SprayConfig) -> dict:
                 "wall_time_s",
             )
         }
-        | deposit_loss(r.get("continuous") or {})
-        for r in runs
+        | loss
+        for r, loss in zip(runs, losses)
     ]
     return out

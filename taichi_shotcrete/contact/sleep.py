@@ -10,8 +10,8 @@ mortar lump wakes what it hits, and what that sets moving wakes its neighbours i
 
 A sleeper feels nothing of what grows on it (its share of every pair is dropped), so it
 holds whatever load comes; the scene can ask for balance before sleep (``f_last``, the last
-step's force, kept for that) and wake every sleeper now and then to judge it again
-(``shotcrete/deposit_sleep.py``).
+step's force, which the simulation keeps with ``keep_force``) and wake every sleeper now and
+then to judge it again (``shotcrete/deposit_sleep.py``).
 
 The idea is the one of rigid-body engines' deactivation of bodies at rest; the rule and its
 thresholds here are this project's own.

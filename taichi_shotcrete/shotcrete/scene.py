@@ -115,6 +115,7 @@ class SprayScene(SceneOutputs):
             max_bonds=40,
             dt_safety=c.dt_safety,
             sleep=c.sleep_speed_m_s > 0.0,
+            keep_force=c.sleep_speed_m_s > 0.0 and c.sleep_force_ratio > 0.0,  # the balance test
         )
         if c.sleep_speed_m_s > 0.0:
             self.sim.set_wake_speed(c.wake_speed_m_s)

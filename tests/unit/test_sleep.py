@@ -74,11 +74,13 @@ def test_two_pressed_sleepers_stay_put_and_wake_all_releases_them():
 
 
 def test_the_last_steps_force_is_kept_for_the_balance_test():
-    """With sleeping compiled in, f_last holds each particle's force of the last step before
+    """With keep_force compiled in, f_last holds each particle's force of the last step before
     damping (the accumulator itself is cleared): two balls pressed by 10 um push each other
-    with kn 1e-5 along the line of centres."""
+    with kn 1e-5 along the line of centres.  Without it there is no such field."""
     runtime.ensure_init()
-    sim = _sim(_table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=0.3, beta=0.0)), dt=1e-9, sleep=True)
+    table = _table(LinearContact(kn=KN, ks=KN * 2 / 7, mu=0.3, beta=0.0))
+    assert _sim(table, dt=1e-9, sleep=True).state.f_last is None
+    sim = _sim(table, dt=1e-9, sleep=True, keep_force=True)
     sim.add_particles([(0.0, 0, 0), (2 * R - 1e-5, 0, 0)], R, "ball")
     sim.step(1)
     f = sim.state.f_last.to_numpy()[:2]
