@@ -327,6 +327,7 @@ class SprayScene(SceneOutputs):
         frame_every_s: float = 0.02,
         output=None,
         trace_csv: str | None = None,
+        log=None,
     ) -> dict:
         """Relax, launch and spray (a scene already launched, by hand or from a checkpoint,
         just sprays); returns the run's measured figures.  With ``frames_dir``, a side and
@@ -334,7 +335,8 @@ class SprayScene(SceneOutputs):
         the figures the run would report if it stopped now are written to that CSV at every
         stuck check from the earliest possible arrival on (``TRACE_COLUMNS``; a row is flushed
         as it is written, so a killed run leaves its trace so far).  ``output``: the run's
-        writers (``output/run.py`` ``RunOutputs``), or None."""
+        writers (``output/run.py`` ``RunOutputs``), or None.  ``log``: a
+        ``progress.ProgressLog`` for runs without the bar."""
         t_start = time.perf_counter()
         resumed = output.resume(self) if output is not None else None
         if resumed is None and not self.launched:
@@ -377,6 +379,8 @@ class SprayScene(SceneOutputs):
             incoming = measure.towards_wall(self, xs, vs, act)
             if bar is not None:
                 show_progress(bar, self, xs, vs, act, incoming)
+            if log is not None and log.due(sim.time):
+                log.show(self, snap, loop["arrived_at"])
             if self.feed is not None and sim.steps % (STUCK_EVERY * CHUNK) == 0:
                 stuck_feed = measure.classify(self, snap)["stuck"]
                 self.feed.record(self, snap, stuck_feed)

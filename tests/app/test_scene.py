@@ -1,6 +1,7 @@
 """The spraying scene: mix grading, single-particle impacts, mass bookkeeping, the CLI."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -558,3 +559,31 @@ def test_feed_wait_says_which_stretch_a_copy_waits_for(wait):
         assert len(f["fed_at_s"]) == 1 and f["delays"] > 0
     with pytest.raises(SettingError, match="feed_wait"):
         preset("quick").with_settings({"feed_wait": "cone"})
+
+
+def test_progress_log_reports_the_run_as_it_goes():
+    """A log due at every chunk: simulated time and steps grow chunk by chunk, the copies fed
+    count up to all of them, and the last line (written after the last chunk) gives the steps
+    and the stuck mass the run reports."""
+    from taichi_shotcrete.shotcrete.progress import ProgressLog
+    from taichi_shotcrete.shotcrete.scene import CHUNK, SprayScene
+
+    lines = []
+    log = ProgressLog("seed 3 (tiny)", every_s=0.0, write=lines.append)
+    sc = SprayScene(_tiny_continuous(), seed=3)
+    out = sc.run(log=log)
+    pat = re.compile(
+        r"  seed 3 \(tiny\): ([\d.]+)/0\.120 s simulated, ([\d,]+) steps, fed (\d+)/(\d+); sprayed "
+        r"([\d.]+) kg, stuck ([\d.]+) kg, rebound so far ([\d.]+|nan) %"
+    )
+    rows = [pat.match(s) for s in lines]
+    assert lines and all(rows), lines[:3]
+    t = [float(m[1]) for m in rows]
+    steps = [int(m[2].replace(",", "")) for m in rows]
+    assert steps == [CHUNK * (k + 1) for k in range(len(steps))]
+    assert all(b >= a for a, b in zip(t, t[1:])) and t[-1] == pytest.approx(out["simulated_s"], abs=6e-4)
+    fed = [int(m[3]) for m in rows]
+    assert fed == sorted(fed) and fed[-1] == int(rows[-1][4]) == out["continuous"]["copies"]
+    assert steps[-1] == out["steps"]
+    assert float(rows[-1][6]) == pytest.approx(out["mass_stuck_kg"], abs=6e-4)
+    assert re.search(r"; \d+ (s|min) spraying, at most \d+ (s|min) left$", lines[-1]), lines[-1]
