@@ -21,7 +21,9 @@ spring, default 1: elastic), ``pb_fa`` (bond friction angle [deg], default 0), `
 contribution factor, default 1), ``form_on_contact`` (default true), ``pb_max_gap`` (g_max /
 R_min, default 0: none), ``pb_arm_at_contact`` (default false), ``pb_form_min_overlap``
 (overlap / R_min a contact needs to bond, default 0), ``pb_form_to_anchored`` (bond only to a
-wall or an anchored particle, default false); ``materials.ParallelBond`` says what each does.
+wall or an anchored particle, default false), ``pb_yields`` (default false), ``pb_viscosity``
+(the paste's viscosity across the bond [Pa s], default 0); ``materials.ParallelBond`` says what
+each does.
 A pair with any ``pb_*`` key has a parallel bond and needs all four of pb_kn, pb_ks, pb_ten,
 pb_coh; ``lambda`` defaults to 1 (Table 6 prints none for mortar-wall).
 
@@ -76,6 +78,7 @@ BOND_KEYS = {
     "pb_form_min_overlap",
     "pb_form_to_anchored",
     "pb_yields",
+    "pb_viscosity",
 }
 #: bond keys that say how a bond forms, not that the pair has one
 BOND_FORM_KEYS = (
@@ -87,6 +90,7 @@ BOND_FORM_KEYS = (
     "pb_form_min_overlap",
     "pb_form_to_anchored",
     "pb_yields",
+    "pb_viscosity",
 )
 REQUIRED_LINEAR = ("kn", "ks", "mu", "beta")
 REQUIRED_BOND = ("pb_kn", "pb_ks", "pb_ten", "pb_coh")
@@ -214,6 +218,7 @@ def contact_table(
                     ),
                     form_to_anchored=bool(sec.get("pb_form_to_anchored", False)),
                     yields=bool(sec.get("pb_yields", False)),
+                    viscosity=_number(section, "pb_viscosity", sec.get("pb_viscosity", 0.0)),
                 ),
             )
     return table

@@ -128,6 +128,11 @@ class ParallelBond:
         yields: the bond does not break at its strength but holds there, perfectly plastic
             (``contact/parallel_bond.py``, "Yield"), and breaks only beyond ``max_gap``, which
             must then be > 0.  False (the default): Potyondy & Cundall's brittle bond.
+        viscosity: the paste's plastic viscosity eta [Pa s] across the bond while its pieces
+            are apart: the Stokes drag of ``contact/viscous.py`` on the relative velocity of
+            the bond's ends, in parallel with the bond (with ``yields``, a Bingham element: it
+            flows at its strength plus eta times the rate); 0 (the default): none.  In
+            contact, the pair's own ``LinearContact.viscosity`` acts instead.
     """
 
     kn: float = 1e9
@@ -143,6 +148,7 @@ class ParallelBond:
     form_min_overlap: float = 0.0
     form_to_anchored: bool = False
     yields: bool = False
+    viscosity: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -154,6 +160,7 @@ class ParallelBond:
             "mcf",
             "max_gap",
             "form_min_overlap",
+            "viscosity",
         ):
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):

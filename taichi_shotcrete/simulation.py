@@ -174,6 +174,7 @@ class Simulation:
                 bounded=bounded,
                 form_rules=form_rules,
                 wake_speed=self.wake_speed,
+                viscous=BondStore.needs_viscosity(materials),
             )
             if max_bonds > 0
             else None

@@ -32,7 +32,8 @@ contact point, R_A n, while the pieces are apart (otherwise the arm grows with t
 material table has them (``bounded``, ``form_rules``), so a table without them runs the same
 kernels as before they existed.  A bond that ``yields`` (a bound, compiled in with the others)
 is held on its strength envelope (``bond_yield``) instead of breaking, and breaks only at its
-maximum gap.
+maximum gap.  A bond with ``viscosity`` > 0 adds the paste's drag on its pieces while they are
+apart (``contact/viscous.py`` ``bond_drag``; compiled in only when the table has it, ``viscous``).
 """
 
 import math
@@ -54,9 +55,10 @@ from .parallel_bond import (
     bond_yield,
 )
 from .sleep import wake_on_touch
+from .viscous import bond_drag
 
 #: the table's fields that come straight from ``ParallelBond`` attributes of the same name
-TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap")
+TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap", "viscosity")
 
 
 @ti.data_oriented
@@ -84,8 +86,10 @@ class BondStore:
         bounded: bool = False,
         form_rules: bool = False,
         wake_speed=None,
+        viscous: bool = False,
     ) -> None:
         self.sleep = wake_speed is not None  # sleeping compiled in (sleep.py)
+        self.viscous = bool(viscous)  # the paste's drag across bonds compiled in (viscous.py)
         self.wake_speed = wake_speed
         self.bounded = bool(bounded)  # rupture stretch and maximum gap compiled in
         self.form_rules = bool(form_rules)  # minimum overlap and anchoring compiled in
@@ -130,6 +134,13 @@ class BondStore:
             any(b.form_min_overlap > 0 or b.form_to_anchored for b in bonds),
         )
 
+    @staticmethod
+    def needs_viscosity(materials: MaterialTable) -> bool:
+        """Does a bond of the table carry the paste's viscosity?"""
+        n = len(materials.materials)
+        bonds = [materials.bond(i, j) for i in range(n) for j in range(i, n)]
+        return any(b is not None and b.viscosity > 0 for b in bonds)
+
     def push(self, materials: MaterialTable, np_real) -> None:
         """Copy the material table's bond parameters in (no recompilation)."""
         from ..errors import SettingError
@@ -141,6 +152,13 @@ class BondStore:
                 "rupture_stretch / max_gap / yields / form_min_overlap / form_to_anchored",
                 "0 here: this simulation was built without bond bounds or formation rules (they "
                 "are compiled in only when the table has them before the Simulation is built)",
+            )
+        if self.needs_viscosity(materials) and not self.viscous:
+            raise SettingError(
+                "pb_viscosity",
+                "> 0",
+                "0 here: this simulation was built without the bonds' viscosity (compiled in only "
+                "when the table has it before the Simulation is built)",
             )
         M = self.n_mat
         pb = {k: np.zeros((M, M), dtype=np_real) for k in (*TABLE_KEYS, "tan_fa")}
@@ -324,6 +342,10 @@ class BondStore:
                 self.mt[i, s] = mt
                 self.mb[i, s] = mb
                 fB = fn * n + fs  # on the partner
+                if ti.static(self.viscous):
+                    eta = self.viscosity[ai, aj]
+                    if eta > 0.0 and gap > 0.0 and mode == 0:  # in contact the contact's own acts
+                        fB -= bond_drag(st, i, j, arm_i, arm_j, vrel, eta, dt)
                 mB = mt * n + mb
                 fi -= fB
                 mi += -mB - arm_i.cross(fB)

@@ -31,6 +31,14 @@ step at most and never reverses it (explicit stability, as the rolling term's ca
 
 Closed form (two spheres in contact, no spring in shear, no friction): the relative tangential
 surface velocity decays as exp(-c K t); checked in ``tests/unit/test_viscous.py``.
+
+Across a bond.  The paste does not stop at the contact: two pieces joined by a paste bridge
+(an intact parallel bond whose ``ParallelBond.viscosity`` is > 0) feel the same drag while
+they are apart, on the relative velocity of the bond's ends (``bond_drag``, called from the
+bond loop with the bond's arms).  With a yielding bond the pair is a Bingham element: a pull
+above the bond's strength F_y opens it at the rate (F - F_y) / c, not at once.  The closed form
+(two spheres apart, bond at no force, moving apart along the line of centres: the opening rate
+decays as exp(-c (1/m_A + 1/m_B) t)) is checked in ``tests/unit/test_bond_viscosity.py``.
 """
 
 import taichi as ti
@@ -41,6 +49,21 @@ def viscous_coefficient(eta, d_star, k_inv, dt):
     """c [N s/m] = 3 pi eta d*, capped at 1 / (dt K) (module docstring)."""
     c = 3.0 * 3.141592653589793 * eta * d_star
     return ti.min(c, 1.0 / (dt * k_inv))
+
+
+@ti.func
+def bond_drag(st, i, j, arm_i, arm_j, vrel, eta, dt):
+    """The drag [N] on owner i of a bond to partner j (a particle, or a wall when j < 0) whose
+    ends move at ``vrel`` relative to i's (module docstring, "Across a bond"); the partner
+    takes minus it."""
+    ri = st.r[i]
+    d_star = 2.0 * ri
+    k_inv = 1.0 / st.m[i] + arm_i.norm_sqr() / st.inertia[i]
+    if j >= 0:
+        rj = st.r[j]
+        d_star = 2.0 * ri * rj / (ri + rj)
+        k_inv += 1.0 / st.m[j] + arm_j.norm_sqr() / st.inertia[j]
+    return viscous_coefficient(eta, d_star, k_inv, dt) * vrel
 
 
 @ti.data_oriented

@@ -95,6 +95,8 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
             table.set_bond(a, b, form_min_overlap=c.bond_impact_overlap, form_to_anchored=True)
         if c.bond_moment_factor >= 0:
             table.set_bond(a, b, mcf=c.bond_moment_factor)
+        if c.bond_viscosity:
+            table.set_bond(a, b, viscosity=c.paste_viscosity_pa_s)
     return table
 
 

@@ -6,7 +6,7 @@ Every setting has a unit, an allowed range and a meaning, declared once with the
 value raises a :class:`~taichi_shotcrete.errors.SettingError` naming it, before any work
 starts.
 
-This file is longer than 500 lines because each of the scene's settings (66) is declared here
+This file is longer than 500 lines because each of the scene's settings (79) is declared here
 once, with its unit, range and meaning.
 """
 
@@ -419,6 +419,14 @@ class SprayConfig:
         1000.0,
         group=G_BOND,
     )
+    bond_viscosity: bool = setting(
+        False,
+        "the paste viscosity acts across the paste's bonds too, while their pieces are apart (the paste "
+        "bridge is as viscous as the paste; with bond_yield a Bingham element that flows at its "
+        "strength plus paste_viscosity_pa_s times the rate; contact/viscous.py bond_drag)",
+        allowed="true or false (true needs paste_viscosity_pa_s > 0)",
+        group=G_BOND,
+    )
     dashpot_no_tension: bool = setting(
         False,
         "the contacts' normal dashpots never pull (PFC dashpot mode 1): the total normal force is clipped "
@@ -721,6 +729,12 @@ class SprayConfig:
                 "bond_max_gap",
                 self.bond_max_gap,
                 "> 0 (up to 10) while bond_yield is true: a yielding bond breaks only at its maximum gap",
+            )
+        if self.bond_viscosity and not self.paste_viscosity_pa_s > 0.0:
+            raise SettingError(
+                "paste_viscosity_pa_s",
+                self.paste_viscosity_pa_s,
+                "> 0 (up to 1000) while bond_viscosity is true: the bonds carry the paste's viscosity",
             )
         if self.sleep_speed_m_s > 0.0 and self.deposit_local_damping <= 0.0:
             raise SettingError(

@@ -42,6 +42,7 @@ ADDED_SETTINGS_OFF = {
     "sleep_force_ratio": 0.0,
     "sleep_audit_every": 0,
     "feed_deposit_damping": False,
+    "bond_viscosity": False,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
