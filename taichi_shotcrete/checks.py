@@ -17,6 +17,11 @@ import taichi as ti
 from .contact.linear import stiffness
 from .errors import SettingError, SimulationError
 
+#: [-] the paste links (contacts and bonds with viscosity) a particle is taken to have in the
+#: viscous bound of :func:`critical_dt`: a loose random packing's coordination (the scene's
+#: deposit has solid fractions 0.3-0.5)
+VISCOUS_LINKS = 6
+
 
 def critical_dt(materials, state) -> tuple[float, int]:
     """PFC-style critical time step estimate and the particle that sets it.
@@ -27,8 +32,16 @@ def critical_dt(materials, state) -> tuple[float, int]:
     correction (PFC divides the stiffness by f^2; beta_b the larger of the pair's normal and
     shear ratios).  Each pair's damping goes with that pair's stiffness: a stone's stiff,
     lightly damped stone-stone contact and its soft, heavily damped paste contact are two
-    bounds, not one stiffest-and-most-damped contact that no pair has.  (inf, -1) with no
-    particle.
+    bounds, not one stiffest-and-most-damped contact that no pair has.
+
+    Paste viscosity (``contact/viscous.py``: contacts, and bonds while apart) is an explicit
+    drag, c = 3 pi eta d*.  On a particle's spin against ``VISCOUS_LINKS`` = N neighbours it
+    takes omega (1 - x) a step, x = N c R^2 dt / I (d* = R, an equal partner), stable only
+    while x < 2, and less with neighbours that turn the other way.  Each viscous pair adds the
+    bound I / (N c R^2) (x = 1; the scene's dt_safety 0.5 runs at x <= 0.5).  Measured (15 mm
+    mix, 2.4 kPa bonds, 300 Pa s, x of the smallest mortar ball at the run's step): x = 2.9
+    shook the whole deposit off the wall (99.75 % rebound), x = 1.4 shed 0.23 kg (70 %), x =
+    0.72 held it (16.6 %).  (inf, -1) with no particle.
     """
     n = state.count
     if n == 0:
@@ -68,6 +81,10 @@ def critical_dt(materials, state) -> tuple[float, int]:
                 dtt = np.where(kn > 0, np.sqrt(m[sel] / np.where(kn > 0, kn, 1)), np.inf)
                 dtr = np.where(ks > 0, np.sqrt(inertia[sel] / np.where(ks > 0, ks * rr[sel] ** 2, 1)), np.inf)
             d = np.minimum(d, f * np.minimum(dtt, dtr))
+            eta = max(p.viscosity, bond.viscosity if bond is not None else 0.0)
+            if eta > 0.0:  # the paste's drag on the spin (docstring)
+                c = 3.0 * math.pi * eta * rr[sel]
+                d = np.minimum(d, inertia[sel] / (VISCOUS_LINKS * c * rr[sel] ** 2))
         k = int(np.argmin(d))
         if d[k] < best:
             best, who = float(d[k]), int(sel[k])

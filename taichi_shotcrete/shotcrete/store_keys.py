@@ -84,6 +84,16 @@ OFF_WHEN = {
 }
 
 
+#: Code changes that alter only the runs whose settings satisfy ``test(cfg)``
+#: (``{marker: test}``): their keys gain ``marker`` = 1, so those runs stored before the change
+#: are run again and every other stored run is still found.  ``viscous_dt_bound``: the time step
+#: holds the paste's viscous drag since stop 40 (``checks.critical_dt``); before, a paste of
+#: more than about 50 Pa s ran at a step that could shake its deposit off the wall.
+REVISED_WHEN = {
+    "viscous_dt_bound": lambda cfg: cfg.get("paste_viscosity_pa_s", 0.0) > 0.0,
+}
+
+
 def key_settings(cfg: dict) -> dict:
     """The settings that enter a run's store key: those that can change its result."""
     out = {
@@ -97,4 +107,7 @@ def key_settings(cfg: dict) -> dict:
             out[k] = off
             if k in ADDED_SETTINGS_OFF and off == ADDED_SETTINGS_OFF[k]:
                 del out[k]  # a setting added later, at its old behaviour: left out as above
+    for marker, test in REVISED_WHEN.items():
+        if test(cfg):
+            out[marker] = 1
     return out

@@ -39,3 +39,11 @@ def test_the_setting_is_checked_and_keeps_the_stored_runs_keys():
     keys = lambda eta: key_settings(cfg.with_settings({"paste_viscosity_pa_s": eta}).as_dict())
     assert keys("0") == key_settings(cfg.as_dict())  # off: the stored runs' keys are unchanged
     assert "paste_viscosity_pa_s" in keys("30")
+
+
+def test_runs_with_viscosity_are_keyed_anew_for_the_viscous_time_step_bound():
+    """Since the time step holds the viscous drag (checks.critical_dt), a run with viscosity is
+    not the run stored before: its key gains the marker; a run without keeps its key."""
+    cfg = preset("quick")
+    assert "viscous_dt_bound" not in key_settings(cfg.as_dict())
+    assert key_settings(cfg.with_settings({"paste_viscosity_pa_s": "30"}).as_dict())["viscous_dt_bound"] == 1

@@ -119,3 +119,19 @@ def test_viscosity_needs_the_term_compiled_in_and_a_valid_value():
     with pytest.raises(SettingError, match="viscosity"):
         ts.LinearContact(viscosity=-1.0)
     assert Simulation(table(1.0), BOX, capacity=2, dt=DT).viscous  # compiled in when the table has it
+
+
+def test_the_time_step_bound_holds_the_paste_drag_on_the_spin(rig):
+    """critical_dt with viscosity: the elastic bound, or I / (N c R^2) with c = 3 pi eta R
+    and N = checks.VISCOUS_LINKS, whichever is smaller (checks.critical_dt's docstring)."""
+    from taichi_shotcrete.checks import VISCOUS_LINKS
+
+    x = [[-R + 0.5 * OVERLAP, 0, 0], [R - 0.5 * OVERLAP, 0, 0]]
+    set_state(rig, 0.0, x, [[0, 0, 0], [0, 0, 0]])
+    elastic = rig.critical_dt()[0]
+    assert elastic == pytest.approx(math.sqrt(M / 1e-3), rel=1e-12)  # kn = 1e-3 N/m, no shear spring
+    for eta in (1.0, 1e3):
+        set_state(rig, eta, x, [[0, 0, 0], [0, 0, 0]])
+        viscous = INERTIA / (VISCOUS_LINKS * 3.0 * math.pi * eta * R * R * R)
+        assert rig.critical_dt()[0] == pytest.approx(min(elastic, viscous), rel=1e-12)
+    assert viscous < elastic  # the second one is the viscous bound
