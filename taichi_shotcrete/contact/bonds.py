@@ -33,7 +33,7 @@ material table has them (``bounded``, ``form_rules``), so a table without them r
 kernels as before they existed.  A bond that ``yields`` (a bound, compiled in with the others)
 is held on its strength envelope (``bond_yield``) instead of breaking, and breaks only at its
 maximum gap.  A bond with ``viscosity`` > 0 adds the paste's drag on its pieces while they are
-apart (``contact/viscous.py`` ``bond_drag``; compiled in only when the table has it, ``viscous``).
+apart (``contact/viscous.py`` ``paste_drag``; compiled in only when the table has it, ``viscous``).
 """
 
 import math
@@ -55,7 +55,7 @@ from .parallel_bond import (
     bond_yield,
 )
 from .sleep import wake_on_touch
-from .viscous import bond_drag
+from .viscous import paste_drag
 
 #: the table's fields that come straight from ``ParallelBond`` attributes of the same name
 TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap", "viscosity")
@@ -345,7 +345,7 @@ class BondStore:
                 if ti.static(self.viscous):
                     eta = self.viscosity[ai, aj]
                     if eta > 0.0 and gap > 0.0 and mode == 0:  # in contact the contact's own acts
-                        fB -= bond_drag(st, i, j, arm_i, arm_j, vrel, eta, dt)
+                        fB -= paste_drag(st, i, j, arm_i, arm_j, vrel, eta, dt)
                 mB = mt * n + mb
                 fi -= fB
                 mi += -mB - arm_i.cross(fB)

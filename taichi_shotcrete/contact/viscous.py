@@ -34,8 +34,8 @@ surface velocity decays as exp(-c K t); checked in ``tests/unit/test_viscous.py`
 
 Across a bond.  The paste does not stop at the contact: two pieces joined by a paste bridge
 (an intact parallel bond whose ``ParallelBond.viscosity`` is > 0) feel the same drag while
-they are apart, on the relative velocity of the bond's ends (``bond_drag``, called from the
-bond loop with the bond's arms).  With a yielding bond the pair is a Bingham element: a pull
+they are apart, on the relative velocity of the bond's ends (``paste_drag`` with the bond's
+arms, called from the bond loop).  With a yielding bond the pair is a Bingham element: a pull
 above the bond's strength F_y opens it at the rate (F - F_y) / c, not at once.  The closed form
 (two spheres apart, bond at no force, moving apart along the line of centres: the opening rate
 decays as exp(-c (1/m_A + 1/m_B) t)) is checked in ``tests/unit/test_bond_viscosity.py``.
@@ -52,10 +52,10 @@ def viscous_coefficient(eta, d_star, k_inv, dt):
 
 
 @ti.func
-def bond_drag(st, i, j, arm_i, arm_j, vrel, eta, dt):
-    """The drag [N] on owner i of a bond to partner j (a particle, or a wall when j < 0) whose
-    ends move at ``vrel`` relative to i's (module docstring, "Across a bond"); the partner
-    takes minus it."""
+def paste_drag(st, i, j, arm_i, arm_j, vrel, eta, dt):
+    """The drag [N] on particle i of its link through paste (a contact, or a bond while apart)
+    to j (a particle, or a wall when j < 0), the link's point at ``arm_i`` from i and ``arm_j``
+    from j, moving at ``vrel`` relative to i's surface there; j takes minus it."""
     ri = st.r[i]
     d_star = 2.0 * ri
     k_inv = 1.0 / st.m[i] + arm_i.norm_sqr() / st.inertia[i]
@@ -92,13 +92,7 @@ class PasteViscosity:
             arm_i = (ri + 0.5 * gap) * n
             arm_j = arm_i - (ri + rj + gap) * n
             vrel = (st.v[j] + st.w[j].cross(arm_j)) - (st.v[i] + st.w[i].cross(arm_i))
-            k_inv = (
-                1.0 / st.m[i]
-                + 1.0 / st.m[j]
-                + arm_i.norm_sqr() / st.inertia[i]
-                + arm_j.norm_sqr() / st.inertia[j]
-            )
-            F = viscous_coefficient(eta, 2.0 * ri * rj / (ri + rj), k_inv, dt) * vrel
+            F = paste_drag(st, i, j, arm_i, arm_j, vrel, eta, dt)
             fi += F
             ti_ += arm_i.cross(F)
             st.f[j] -= F
@@ -114,8 +108,7 @@ class PasteViscosity:
             ri = st.r[i]
             arm = (ri + 0.5 * gap) * n
             vrel = self.walls.vel[w] - (st.v[i] + st.w[i].cross(arm))
-            k_inv = 1.0 / st.m[i] + arm.norm_sqr() / st.inertia[i]
-            F = viscous_coefficient(eta, 2.0 * ri, k_inv, dt) * vrel
+            F = paste_drag(st, i, -(w + 1), arm, arm, vrel, eta, dt)
             fi += F
             ti_ += arm.cross(F)
             self.wall_acc[w] -= F

@@ -423,7 +423,7 @@ class SprayConfig:
         False,
         "the paste viscosity acts across the paste's bonds too, while their pieces are apart (the paste "
         "bridge is as viscous as the paste; with bond_yield a Bingham element that flows at its "
-        "strength plus paste_viscosity_pa_s times the rate; contact/viscous.py bond_drag)",
+        "strength plus paste_viscosity_pa_s times the rate; contact/viscous.py paste_drag)",
         allowed="true or false (true needs paste_viscosity_pa_s > 0)",
         group=G_BOND,
     )
