@@ -102,7 +102,11 @@ def test_a_sphere_sliding_on_the_plane_decays_as_the_closed_form(rig):
 
 
 def test_a_viscosity_too_large_for_the_step_stops_the_slip_without_reversing_it(rig):
+    """The time-step bound refuses such a viscosity where the simulation is prepared with it
+    (checks.critical_dt); a table changed later, as at run time, still meets the per-pair cap."""
     x = [[-R + 0.5 * OVERLAP, 0, 0], [R - 0.5 * OVERLAP, 0, 0]]
+    set_state(rig, 1.0, x, [[0, 0, 0], [0, 0, 0]])
+    rig.prepare()  # with 1 Pa s: the step is allowed (whichever test runs first on this rig)
     set_state(rig, 1e6, x, [[0, 0, 0], [0, 1e-3, 0]])
     rig.step(1)
     # u0 = 1e-3 stopped in one step and not reversed (to round-off, 1e-11 of u0)
