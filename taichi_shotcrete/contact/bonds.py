@@ -121,14 +121,16 @@ class BondStore:
 
     # ------------------------------------------------------------------ table
     @staticmethod
+    def table_bonds(materials: MaterialTable) -> list:
+        """The table's bonds, one per bonding pair."""
+        n = len(materials.materials)
+        bonds = [materials.bond(i, j) for i in range(n) for j in range(i, n)]
+        return [b for b in bonds if b is not None]
+
+    @staticmethod
     def needs(materials: MaterialTable) -> tuple[bool, bool]:
         """(bounds, formation rules): what a table's bonds need compiled in."""
-        bonds = [
-            materials.bond(i, j)
-            for i in range(len(materials.materials))
-            for j in range(i, len(materials.materials))
-        ]
-        bonds = [b for b in bonds if b is not None]
+        bonds = BondStore.table_bonds(materials)
         return (
             any(b.max_gap > 0 or b.arm_at_contact or b.yields for b in bonds),
             any(b.form_min_overlap > 0 or b.form_to_anchored for b in bonds),
@@ -137,9 +139,7 @@ class BondStore:
     @staticmethod
     def needs_viscosity(materials: MaterialTable) -> bool:
         """Does a bond of the table carry the paste's viscosity?"""
-        n = len(materials.materials)
-        bonds = [materials.bond(i, j) for i in range(n) for j in range(i, n)]
-        return any(b is not None and b.viscosity > 0 for b in bonds)
+        return any(b.viscosity > 0 for b in BondStore.table_bonds(materials))
 
     def push(self, materials: MaterialTable, np_real) -> None:
         """Copy the material table's bond parameters in (no recompilation)."""
