@@ -31,7 +31,8 @@ def cmd_impact(args) -> int:
     cfg = base_config(args)
     out = args.out or os.path.join("outputs", "impact")
     print(
-        f"shotcrete impact: stones {sizes} mm at {speeds} m/s on beds {beds} mm, {args.trials} trials each "
+        f"shotcrete impact: stones {sizes} mm at {speeds} m/s on beds {beds} mm of the {args.bed_mix} mix, "
+        f"{args.trials} trials each "
         f"-> {out}",
         file=sys.stderr,
         flush=True,
@@ -44,6 +45,7 @@ def cmd_impact(args) -> int:
         args.trials,
         out,
         seed=args.seed,
+        bed_mix=args.bed_mix,
         log=lambda m: print(m, file=sys.stderr, flush=True),
     )
     text = impact_markdown(rows)

@@ -6,6 +6,9 @@ give the probability with its 95 % interval.  It is the cheap check of the cushi
 the probability should fall with the bed's thickness and rise with the stone's size and speed.
 
 The bed.  Mortar and aggregate are drawn as the spray's grading draws them (``mix.grading``),
+from the run's mix (``bed_mix = "run"``, the default) or from the stone's own mix
+(``bed_mix = "own"``: a 5 mm stone lands on a bed of the 5 mm mix, as it does in a field group of
+that class; a mortar ball on the run's mix),
 for a square patch of side ``BED_SIDE`` x the projectile's diameter (at least 80 mm) and h deep at
 the batch's porosity, placed at random at half solids (``BED_PLACE_SOLID_FRACTION``) against the
 wall, and settled onto it under a push of
@@ -59,6 +62,7 @@ SETTLE_S = 0.05  # simulated time of the settling under the push
 BED_PLACE_SOLID_FRACTION = 0.5
 CHECK_STEPS = 100
 TRIAL_TIME_S = 0.03
+BED_MIXES = ("run", "own")
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -255,11 +259,31 @@ class Bed:
         return "undecided"
 
 
+def bed_config(cfg: SprayConfig, d_mm: float, bed_mix: str = "run") -> SprayConfig:
+    """The settings the bed of a ``d_mm`` projectile is made from: the run's (``run``), or the
+    run's with the stone's own aggregate class (``own``; a mortar ball, d 0, keeps the run's)."""
+    if bed_mix not in BED_MIXES:
+        raise SettingError("--bed-mix", bed_mix, " or ".join(BED_MIXES))
+    if bed_mix == "run" or d_mm == 0:
+        return cfg
+    return cfg.with_settings({"aggregate_mm": f"{d_mm:g}"})
+
+
 def run_impacts(
-    cfg: SprayConfig, sizes_mm, speeds, beds_mm, trials: int, out_dir, seed: int = 1, log=print
+    cfg: SprayConfig,
+    sizes_mm,
+    speeds,
+    beds_mm,
+    trials: int,
+    out_dir,
+    seed: int = 1,
+    log=print,
+    bed_mix: str = "run",
 ) -> list:
     """Every (d, v, h) of the lists, ``trials`` shots each; writes ``out_dir``/impact.csv,
-    impact.json and impact.png, returns the rows.  A size of 0 is a mortar ball."""
+    impact.json and impact.png, returns the rows.  A size of 0 is a mortar ball; ``bed_mix``
+    (``run`` or ``own``) is the mix the beds are made from (``bed_config``)."""
+    bed_config(cfg, 0.0, bed_mix)  # the choice checked before any work
     if trials < 1:
         raise SettingError("--trials", trials, "an integer >= 1")
     for h in beds_mm:
@@ -277,8 +301,9 @@ def run_impacts(
     for d in sizes_mm:
         mortar = d == 0
         d_eff = 2 * 0.5 * (cfg.mortar_radius_mm[0] + cfg.mortar_radius_mm[1]) if mortar else d
+        bcfg = bed_config(cfg, d, bed_mix)
         for h in beds_mm:
-            bed = Bed(cfg, d_eff, h, seed)
+            bed = Bed(bcfg, d_eff, h, seed)
             for v in speeds:
                 rng = np.random.default_rng([seed, int(1000 * d), int(10 * h), int(100 * v)])
                 res, exits = [], []
@@ -293,6 +318,7 @@ def run_impacts(
                     "d_mm": d_eff,
                     "speed_m_s": v,
                     "bed_mm": h,
+                    "bed_aggregate_mm": bcfg.aggregate_mm,
                     "bed_measured_mm": -1e3 * bed.surface_x,
                     "bed_particles": bed.n_bed,
                     "bed_anchored": bed.anchored,
@@ -362,19 +388,20 @@ def _groups(rows: list) -> dict:
 
 def impact_markdown(rows: list) -> str:
     L = [
-        "| projectile | speed m/s | bed mm (measured) | bed particles | trials | rebounds | P(rebound) "
-        "| 95 % interval | undecided | exit speed / impact speed: normal, total |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| projectile | speed m/s | bed mm (measured) | bed mix mm | bed particles | trials | rebounds "
+        "| P(rebound) | 95 % interval | undecided | exit speed / impact speed: normal, total |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         en, et = r.get("exit_normal_ratio"), r.get("exit_speed_ratio")
         ex = "-" if en is None else f"{en:.3f}, {et:.3f}"
         L.append(
             f"| {r['projectile']} | {r['speed_m_s']:g} | {r['bed_mm']:g} ({r['bed_measured_mm']:.0f}) | "
-            f"{r['bed_particles']} | {r['trials']} | {r['rebounds']} | {r['p_rebound']:.2f} | "
+            f"{r.get('bed_aggregate_mm', '-')} | {r['bed_particles']} | {r['trials']} | {r['rebounds']} | "
+            f"{r['p_rebound']:.2f} | "
             f"[{r['p_lo']:.2f}, {r['p_hi']:.2f}] | {r['undecided']} | {ex} |"
         )
     return "\n".join(L) + "\n"
 
 
-__all__ = ["Bed", "run_impacts", "wilson"]
+__all__ = ["BED_MIXES", "Bed", "bed_config", "run_impacts", "wilson"]

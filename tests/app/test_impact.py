@@ -10,7 +10,7 @@ import pytest
 from taichi_shotcrete.errors import SettingError
 from taichi_shotcrete.shotcrete import preset
 from taichi_shotcrete.shotcrete.contacts import scene_contact_table
-from taichi_shotcrete.shotcrete.impact import run_impacts, wilson
+from taichi_shotcrete.shotcrete.impact import bed_config, run_impacts, wilson
 
 
 def test_wilson_interval():
@@ -35,11 +35,26 @@ def test_impacts_on_the_bare_wall(tmp_path):
     assert bare["exit_normal_ratio"] == pytest.approx(e, rel=0.1)
     assert bare["exit_speed_ratio"] == pytest.approx(bare["exit_normal_ratio"], rel=0.02)  # no sideways kick
     assert bare["bed_anchored"] == 0 and math.isclose(bare["p_rebound"], 1.0)
+    assert bare["bed_aggregate_mm"] == cfg.aggregate_mm
     with open(tmp_path / "impact.csv") as f:
         assert len(list(csv.DictReader(f))) == 1
     assert (tmp_path / "impact.png").stat().st_size > 5000
     with pytest.raises(SettingError, match="--bed-mm"):
         run_impacts(cfg, [5.0], [20.0], [-1.0], 1, tmp_path)
+
+
+def test_the_bed_mix_is_the_runs_or_the_stones_own(tmp_path):
+    """``--bed-mix``: ``run`` builds every bed from the run's mix, ``own`` from the stone's own
+    aggregate class (a mortar ball's from the run's); a name outside the two is refused before
+    any bed is built."""
+    cfg = preset("quick").with_settings({"aggregate_mm": "15"})
+    assert bed_config(cfg, 5.0, "run").aggregate_range_mm == (15.0, 15.0)
+    own = bed_config(cfg, 5.0, "own")
+    assert own.aggregate_range_mm == (5.0, 5.0) and own.spray_distance_m == cfg.spray_distance_m
+    assert bed_config(cfg, 0.0, "own").aggregate_range_mm == (15.0, 15.0)
+    with pytest.raises(SettingError, match="--bed-mix"):
+        run_impacts(cfg, [5.0], [20.0], [10.0], 1, tmp_path, bed_mix="same")
+    assert not (tmp_path / "impact.csv").exists()
 
 
 @pytest.mark.slow
