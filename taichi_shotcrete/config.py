@@ -22,7 +22,8 @@ contribution factor, default 1), ``form_on_contact`` (default true), ``pb_max_ga
 R_min, default 0: none), ``pb_arm_at_contact`` (default false), ``pb_form_min_overlap``
 (overlap / R_min a contact needs to bond, default 0), ``pb_form_to_anchored`` (bond only to a
 wall or an anchored particle, default false), ``pb_yields`` (default false), ``pb_viscosity``
-(the paste's viscosity across the bond [Pa s], default 0); ``materials.ParallelBond`` says what
+(the paste's viscosity across the bond [Pa s], default 0), ``pb_hinge`` (the bond carries no
+moment, default false); ``materials.ParallelBond`` says what
 each does.
 A pair with any ``pb_*`` key has a parallel bond and needs all four of pb_kn, pb_ks, pb_ten,
 pb_coh; ``lambda`` defaults to 1 (Table 6 prints none for mortar-wall).
@@ -79,6 +80,7 @@ BOND_KEYS = {
     "pb_form_to_anchored",
     "pb_yields",
     "pb_viscosity",
+    "pb_hinge",
 }
 #: bond keys that say how a bond forms, not that the pair has one
 BOND_FORM_KEYS = (
@@ -91,6 +93,7 @@ BOND_FORM_KEYS = (
     "pb_form_to_anchored",
     "pb_yields",
     "pb_viscosity",
+    "pb_hinge",
 )
 REQUIRED_LINEAR = ("kn", "ks", "mu", "beta")
 REQUIRED_BOND = ("pb_kn", "pb_ks", "pb_ten", "pb_coh")
@@ -219,6 +222,7 @@ def contact_table(
                     form_to_anchored=bool(sec.get("pb_form_to_anchored", False)),
                     yields=bool(sec.get("pb_yields", False)),
                     viscosity=_number(section, "pb_viscosity", sec.get("pb_viscosity", 0.0)),
+                    hinge=bool(sec.get("pb_hinge", False)),
                 ),
             )
     return table

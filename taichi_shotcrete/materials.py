@@ -133,6 +133,11 @@ class ParallelBond:
             the bond's ends, in parallel with the bond (with ``yields``, a Bingham element: it
             flows at its strength plus eta times the rate); 0 (the default): none.  In
             contact, the pair's own ``LinearContact.viscosity`` acts instead.
+        hinge: the bond carries no moment: its twisting and bending moments stay zero, so the
+            pieces turn about each other freely and the bond holds by its normal and shear
+            forces alone (a paste bridge pinned to both pieces, as a liquid bridge is;
+            ``contact/parallel_bond.py``, "Hinge").  False (the default): Potyondy & Cundall's
+            bond, which resists turning with k̄n Ī and k̄s J̄.
     """
 
     kn: float = 1e9
@@ -149,6 +154,7 @@ class ParallelBond:
     form_to_anchored: bool = False
     yields: bool = False
     viscosity: float = 0.0
+    hinge: bool = False
 
     def __post_init__(self) -> None:
         for name in (

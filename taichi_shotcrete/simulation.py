@@ -175,6 +175,7 @@ class Simulation:
                 form_rules=form_rules,
                 wake_speed=self.wake_speed,
                 viscous=BondStore.needs_viscosity(materials),
+                hinged=BondStore.needs_hinges(materials),
             )
             if max_bonds > 0
             else None

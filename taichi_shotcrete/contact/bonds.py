@@ -34,6 +34,8 @@ kernels as before they existed.  A bond that ``yields`` (a bound, compiled in wi
 is held on its strength envelope (``bond_yield``) instead of breaking, and breaks only at its
 maximum gap.  A bond with ``viscosity`` > 0 adds the paste's drag on its pieces while they are
 apart (``contact/viscous.py`` ``paste_drag``; compiled in only when the table has it, ``viscous``).
+A bond that is a ``hinge`` carries no moment (``parallel_bond.py``, "Hinge"; compiled in only
+when the table has one, ``hinged``).
 """
 
 import math
@@ -87,9 +89,11 @@ class BondStore:
         form_rules: bool = False,
         wake_speed=None,
         viscous: bool = False,
+        hinged: bool = False,
     ) -> None:
         self.sleep = wake_speed is not None  # sleeping compiled in (sleep.py)
         self.viscous = bool(viscous)  # the paste's drag across bonds compiled in (viscous.py)
+        self.hinged = bool(hinged)  # bonds that carry no moment compiled in (parallel_bond.py)
         self.wake_speed = wake_speed
         self.bounded = bool(bounded)  # rupture stretch and maximum gap compiled in
         self.form_rules = bool(form_rules)  # minimum overlap and anchoring compiled in
@@ -105,6 +109,7 @@ class BondStore:
         self.form_to_anchored = ti.field(ti.i32, (n_mat, n_mat))
         self.arm_at_contact = ti.field(ti.i32, (n_mat, n_mat))
         self.yields = ti.field(ti.i32, (n_mat, n_mat))
+        self.hinge = ti.field(ti.i32, (n_mat, n_mat))
         nb = max(max_bonds, 1)
         self.n_used = ti.field(ti.i32, capacity)
         self.partner = ti.field(ti.i32, (capacity, nb))
@@ -141,6 +146,11 @@ class BondStore:
         """Does a bond of the table carry the paste's viscosity?"""
         return any(b.viscosity > 0 for b in BondStore.table_bonds(materials))
 
+    @staticmethod
+    def needs_hinges(materials: MaterialTable) -> bool:
+        """Is a bond of the table a hinge (no moment)?"""
+        return any(b.hinge for b in BondStore.table_bonds(materials))
+
     def push(self, materials: MaterialTable, np_real) -> None:
         """Copy the material table's bond parameters in (no recompilation)."""
         from ..errors import SettingError
@@ -160,6 +170,13 @@ class BondStore:
                 "0 here: this simulation was built without the bonds' viscosity (compiled in only "
                 "when the table has it before the Simulation is built)",
             )
+        if self.needs_hinges(materials) and not self.hinged:
+            raise SettingError(
+                "pb_hinge",
+                "true",
+                "false here: this simulation was built without hinged bonds (compiled in only when "
+                "the table has them before the Simulation is built)",
+            )
         M = self.n_mat
         pb = {k: np.zeros((M, M), dtype=np_real) for k in (*TABLE_KEYS, "tan_fa")}
         on = np.zeros((M, M), dtype=np.int32)
@@ -167,6 +184,7 @@ class BondStore:
         anchored = np.zeros((M, M), dtype=np.int32)
         arm = np.zeros((M, M), dtype=np.int32)
         yields = np.zeros((M, M), dtype=np.int32)
+        hinge = np.zeros((M, M), dtype=np.int32)
         nm = len(materials.materials)
         for i in range(nm):
             for j in range(nm):
@@ -178,6 +196,7 @@ class BondStore:
                 anchored[i, j] = int(b.form_to_anchored)
                 arm[i, j] = int(b.arm_at_contact)
                 yields[i, j] = int(b.yields)
+                hinge[i, j] = int(b.hinge)
                 for k in TABLE_KEYS:
                     pb[k][i, j] = getattr(b, k)
                 pb["tan_fa"][i, j] = math.tan(math.radians(b.fa_deg))
@@ -188,6 +207,7 @@ class BondStore:
         self.form_to_anchored.from_numpy(anchored)
         self.arm_at_contact.from_numpy(arm)
         self.yields.from_numpy(yields)
+        self.hinge.from_numpy(hinge)
 
     # ------------------------------------------------------------------ formation
     @ti.func
@@ -309,6 +329,10 @@ class BondStore:
                     inertia,
                     polar,
                 )
+                if ti.static(self.hinged):
+                    if self.hinge[ai, aj] != 0:  # a pin: the pieces turn freely (parallel_bond.py)
+                        mt = 0.0
+                        mb = ti.Vector([0.0, 0.0, 0.0])
                 mcf, ten, coh, tan_fa = (
                     self.mcf[ai, aj],
                     self.ten[ai, aj],

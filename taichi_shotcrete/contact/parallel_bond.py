@@ -30,6 +30,12 @@ unit normal n from A to B; B may be a wall):
   moments do not enter σ̄ and τ̄, does not carry an unbounded moment either.  The
   stretch beyond the elastic one is kept (the force is held, not the displacement), so the
   work done past yield is dissipated.  Such a bond breaks only at its maximum gap.
+* Hinge (an option, ``ParallelBond.hinge``; not in Potyondy & Cundall): M̄_t = M̄_b = 0 after
+  every update, so the bond transmits its normal and shear forces only and the pieces turn
+  about each other freely, as about a pin at the bond's centre: a liquid or paste bridge
+  wets both surfaces and does not resist their rolling on each other (Willett et al. 2000,
+  Lian et al. 1993, take a liquid bridge's force along the line of centres).  The peak stresses
+  then hold no moment terms whatever β̄ is.
 """
 
 import math

@@ -97,6 +97,8 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
             table.set_bond(a, b, mcf=c.bond_moment_factor)
         if c.bond_viscosity:
             table.set_bond(a, b, viscosity=c.paste_viscosity_pa_s)
+        if c.bond_hinge:
+            table.set_bond(a, b, hinge=True)
     return table
 
 

@@ -427,6 +427,14 @@ class SprayConfig:
         allowed="true or false (true needs paste_viscosity_pa_s > 0)",
         group=G_BOND,
     )
+    bond_hinge: bool = setting(
+        False,
+        "the paste's bonds carry no moment: the pieces turn about each other freely and a bond holds by its "
+        "normal and shear forces alone, as a liquid or paste bridge does (contact/parallel_bond.py, Hinge); "
+        "false: Potyondy and Cundall's bond, which resists turning",
+        allowed="true or false",
+        group=G_BOND,
+    )
     dashpot_no_tension: bool = setting(
         False,
         "the contacts' normal dashpots never pull (PFC dashpot mode 1): the total normal force is clipped "

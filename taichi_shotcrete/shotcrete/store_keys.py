@@ -43,6 +43,7 @@ ADDED_SETTINGS_OFF = {
     "sleep_audit_every": 0,
     "feed_deposit_damping": False,
     "bond_viscosity": False,
+    "bond_hinge": False,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
