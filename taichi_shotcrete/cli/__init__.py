@@ -98,6 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--trials", type=int, default=30, help="shots per stone, speed and bed (default 30)")
     im.add_argument("--seed", type=int, default=1, help="seed of the beds and the impact points (default 1)")
     im.add_argument(
+        "--trial-ms",
+        type=float,
+        default=30.0,
+        help="the most a trial runs [ms] before it counts as undecided (kept; default 30)",
+    )
+    im.add_argument(
         "--bed-mix",
         default="run",
         help="the beds' mix: run (the run's aggregate_mm, the default) or own (each stone on a bed of its "

@@ -46,6 +46,7 @@ def cmd_impact(args) -> int:
         out,
         seed=args.seed,
         bed_mix=args.bed_mix,
+        trial_s=args.trial_ms / 1e3,
         log=lambda m: print(m, file=sys.stderr, flush=True),
     )
     text = impact_markdown(rows)

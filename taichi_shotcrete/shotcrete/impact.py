@@ -27,11 +27,12 @@ spray stage's (``contacts.py``), so the bonds' bounds and formation rule are the
 The projectile has *rebounded* once it moves away from the wall faster than 0.5 m/s with its
 near side in front of the bed's surface and nothing holds it (no intact bond, no contact: a stone
 caught on a long bond swings out and back); it is *kept* once it is slower than 0.05 m/s at three
-checks running (every 100 steps); a trial that decides neither in 30 ms counts as kept and is
-reported (``undecided``).  A rebounded projectile's normal and total speed as it leaves, over its
-impact speed, are the cushion's effective restitution (``exit_normal_ratio``,
-``exit_speed_ratio``: medians over the rebounds), to compare with the one pair's restitution
-that ``shotcrete bonds`` assumes in its capture margins.
+checks running (every 100 steps); a trial that decides neither within the trial's time (30 ms,
+``trial_s``; ``--trial-ms``) counts as kept and is reported (``undecided``).  A rebounded
+projectile's normal and total speed as it leaves, over its impact speed, are the cushion's
+effective restitution (``exit_normal_ratio``, ``exit_speed_ratio``: medians over the rebounds),
+to compare with the one pair's restitution that ``shotcrete bonds`` assumes in its capture
+margins.
 """
 
 from __future__ import annotations
@@ -206,7 +207,9 @@ class Bed:
         others = np.flatnonzero(act) != i
         return bool((d[others] < 0).any() or -x[i, 0] < r[i])
 
-    def shoot(self, speed: float, rng: np.random.Generator, mortar: bool = False) -> str:
+    def shoot(
+        self, speed: float, rng: np.random.Generator, mortar: bool = False, trial_s: float = TRIAL_TIME_S
+    ) -> str:
         """One trial (module docstring): ``rebound``, ``kept`` or ``undecided``."""
         self.restore()
         sim = self.sim
@@ -244,7 +247,7 @@ class Bed:
         sim.rebuild[None] = 1
         slow = 0
         self.exit = None
-        while sim.time < TRIAL_TIME_S:
+        while sim.time < trial_s:
             sim.step(CHECK_STEPS)
             if st.active[i] == 0:
                 return "rebound"
@@ -279,11 +282,15 @@ def run_impacts(
     seed: int = 1,
     log=print,
     bed_mix: str = "run",
+    trial_s: float = TRIAL_TIME_S,
 ) -> list:
     """Every (d, v, h) of the lists, ``trials`` shots each; writes ``out_dir``/impact.csv,
     impact.json and impact.png, returns the rows.  A size of 0 is a mortar ball; ``bed_mix``
-    (``run`` or ``own``) is the mix the beds are made from (``bed_config``)."""
+    (``run`` or ``own``) is the mix the beds are made from (``bed_config``); ``trial_s`` [s] the most
+    a trial runs before it counts as undecided."""
     bed_config(cfg, 0.0, bed_mix)  # the choice checked before any work
+    if not (0.005 <= trial_s <= 1.0):
+        raise SettingError("--trial-ms", 1e3 * trial_s, "5 .. 1000 ms")
     if trials < 1:
         raise SettingError("--trials", trials, "an integer >= 1")
     for h in beds_mm:
@@ -308,7 +315,7 @@ def run_impacts(
                 rng = np.random.default_rng([seed, int(1000 * d), int(10 * h), int(100 * v)])
                 res, exits = [], []
                 for _ in range(trials):
-                    res.append(bed.shoot(v, rng, mortar))
+                    res.append(bed.shoot(v, rng, mortar, trial_s))
                     if bed.exit is not None:
                         exits.append(bed.exit)
                 k = res.count("rebound")
@@ -325,6 +332,7 @@ def run_impacts(
                     "trials": trials,
                     "rebounds": k,
                     "undecided": res.count("undecided"),
+                    "trial_ms": 1e3 * trial_s,
                     "p_rebound": k / trials,
                     "p_lo": lo,
                     "p_hi": hi,

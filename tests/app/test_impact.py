@@ -54,6 +54,8 @@ def test_the_bed_mix_is_the_runs_or_the_stones_own(tmp_path):
     assert bed_config(cfg, 0.0, "own").aggregate_range_mm == (15.0, 15.0)
     with pytest.raises(SettingError, match="--bed-mix"):
         run_impacts(cfg, [5.0], [20.0], [10.0], 1, tmp_path, bed_mix="same")
+    with pytest.raises(SettingError, match="--trial-ms"):
+        run_impacts(cfg, [5.0], [20.0], [10.0], 1, tmp_path, trial_s=2.0)
     assert not (tmp_path / "impact.csv").exists()
 
 
