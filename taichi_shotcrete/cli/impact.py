@@ -32,8 +32,7 @@ def cmd_impact(args) -> int:
     out = args.out or os.path.join("outputs", "impact")
     print(
         f"shotcrete impact: stones {sizes} mm at {speeds} m/s on beds {beds} mm of the {args.bed_mix} mix, "
-        f"{args.trials} trials each "
-        f"-> {out}",
+        f"{args.trials} trials each -> {out}",
         file=sys.stderr,
         flush=True,
     )

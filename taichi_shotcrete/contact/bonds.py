@@ -61,6 +61,8 @@ from .viscous import paste_drag
 
 #: the table's fields that come straight from ``ParallelBond`` attributes of the same name
 TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap", "viscosity")
+#: the table's 0/1 fields that come straight from ``ParallelBond`` flags of the same name
+FLAG_KEYS = ("form_on_contact", "form_to_anchored", "arm_at_contact", "yields", "hinge")
 
 
 @ti.data_oriented
@@ -104,12 +106,8 @@ class BondStore:
         self.n_mat = n_mat
         for k in (*TABLE_KEYS, "tan_fa"):
             setattr(self, k, ti.field(real, (n_mat, n_mat)))
-        self.on = ti.field(ti.i32, (n_mat, n_mat))
-        self.form_on_contact = ti.field(ti.i32, (n_mat, n_mat))
-        self.form_to_anchored = ti.field(ti.i32, (n_mat, n_mat))
-        self.arm_at_contact = ti.field(ti.i32, (n_mat, n_mat))
-        self.yields = ti.field(ti.i32, (n_mat, n_mat))
-        self.hinge = ti.field(ti.i32, (n_mat, n_mat))
+        for k in ("on", *FLAG_KEYS):
+            setattr(self, k, ti.field(ti.i32, (n_mat, n_mat)))
         nb = max(max_bonds, 1)
         self.n_used = ti.field(ti.i32, capacity)
         self.partner = ti.field(ti.i32, (capacity, nb))
@@ -179,35 +177,21 @@ class BondStore:
             )
         M = self.n_mat
         pb = {k: np.zeros((M, M), dtype=np_real) for k in (*TABLE_KEYS, "tan_fa")}
-        on = np.zeros((M, M), dtype=np.int32)
-        form = np.zeros((M, M), dtype=np.int32)
-        anchored = np.zeros((M, M), dtype=np.int32)
-        arm = np.zeros((M, M), dtype=np.int32)
-        yields = np.zeros((M, M), dtype=np.int32)
-        hinge = np.zeros((M, M), dtype=np.int32)
+        flags = {k: np.zeros((M, M), dtype=np.int32) for k in ("on", *FLAG_KEYS)}
         nm = len(materials.materials)
         for i in range(nm):
             for j in range(nm):
                 b = materials.bond(i, j)
                 if b is None:
                     continue
-                on[i, j] = 1
-                form[i, j] = int(b.form_on_contact)
-                anchored[i, j] = int(b.form_to_anchored)
-                arm[i, j] = int(b.arm_at_contact)
-                yields[i, j] = int(b.yields)
-                hinge[i, j] = int(b.hinge)
+                flags["on"][i, j] = 1
+                for k in FLAG_KEYS:
+                    flags[k][i, j] = int(getattr(b, k))
                 for k in TABLE_KEYS:
                     pb[k][i, j] = getattr(b, k)
                 pb["tan_fa"][i, j] = math.tan(math.radians(b.fa_deg))
-        for k, arr in pb.items():
+        for k, arr in (*pb.items(), *flags.items()):
             getattr(self, k).from_numpy(arr)
-        self.on.from_numpy(on)
-        self.form_on_contact.from_numpy(form)
-        self.form_to_anchored.from_numpy(anchored)
-        self.arm_at_contact.from_numpy(arm)
-        self.yields.from_numpy(yields)
-        self.hinge.from_numpy(hinge)
 
     # ------------------------------------------------------------------ formation
     @ti.func
