@@ -23,7 +23,8 @@ R_min, default 0: none), ``pb_arm_at_contact`` (default false), ``pb_form_min_ov
 (overlap / R_min a contact needs to bond, default 0), ``pb_form_to_anchored`` (bond only to a
 wall or an anchored particle, default false), ``pb_yields`` (default false), ``pb_viscosity``
 (the paste's viscosity across the bond [Pa s], default 0), ``pb_hinge`` (the bond carries no
-moment, default false); ``materials.ParallelBond`` says what
+moment, default false), ``pb_mature_s`` (the time its strength takes to grow to full [s], default
+0); ``materials.ParallelBond`` says what
 each does.
 A pair with any ``pb_*`` key has a parallel bond and needs all four of pb_kn, pb_ks, pb_ten,
 pb_coh; ``lambda`` defaults to 1 (Table 6 prints none for mortar-wall).
@@ -81,6 +82,7 @@ BOND_KEYS = {
     "pb_yields",
     "pb_viscosity",
     "pb_hinge",
+    "pb_mature_s",
 }
 #: bond keys that say how a bond forms, not that the pair has one
 BOND_FORM_KEYS = (
@@ -94,6 +96,7 @@ BOND_FORM_KEYS = (
     "pb_yields",
     "pb_viscosity",
     "pb_hinge",
+    "pb_mature_s",
 )
 REQUIRED_LINEAR = ("kn", "ks", "mu", "beta")
 REQUIRED_BOND = ("pb_kn", "pb_ks", "pb_ten", "pb_coh")
@@ -223,6 +226,7 @@ def contact_table(
                     yields=bool(sec.get("pb_yields", False)),
                     viscosity=_number(section, "pb_viscosity", sec.get("pb_viscosity", 0.0)),
                     hinge=bool(sec.get("pb_hinge", False)),
+                    mature_s=_number(section, "pb_mature_s", sec.get("pb_mature_s", 0.0)),
                 ),
             )
     return table

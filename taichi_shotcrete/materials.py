@@ -138,6 +138,12 @@ class ParallelBond:
             forces alone (a paste bridge pinned to both pieces, as a liquid bridge is;
             ``contact/parallel_bond.py``, "Hinge").  False (the default): Potyondy & Cundall's
             bond, which resists turning with k̄n Ī and k̄s J̄.
+        mature_s: T [s]: the bond is born weak and its strengths σ̄_c and c̄ grow in proportion to
+            its age, to full at T (``contact/bonds.py``, "Maturing"): the paste's adhesion builds
+            up while the pieces stay pressed together, so a stone that bounces off within T is
+            held by a share of it only.  Needs ``yields`` (a young brittle bond would break at
+            its first load and never form again while its pieces touch).  0 (the default): full
+            strength at once.
     """
 
     kn: float = 1e9
@@ -155,6 +161,7 @@ class ParallelBond:
     yields: bool = False
     viscosity: float = 0.0
     hinge: bool = False
+    mature_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -167,6 +174,7 @@ class ParallelBond:
             "max_gap",
             "form_min_overlap",
             "viscosity",
+            "mature_s",
         ):
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):
@@ -178,6 +186,12 @@ class ParallelBond:
         if self.yields and not self.max_gap > 0:
             raise SettingError(
                 "pb_max_gap", self.max_gap, "> 0 for a bond that yields (it breaks only at its maximum gap)"
+            )
+        if self.mature_s > 0 and not self.yields:
+            raise SettingError(
+                "pb_mature_s",
+                self.mature_s,
+                "0 unless the bond yields (pb_yields = true): a maturing bond must yield",
             )
 
     def rupture_stretch(self) -> float:

@@ -176,6 +176,7 @@ class Simulation:
                 wake_speed=self.wake_speed,
                 viscous=BondStore.needs_viscosity(materials),
                 hinged=BondStore.needs_hinges(materials),
+                maturing=BondStore.needs_maturing(materials),
             )
             if max_bonds > 0
             else None

@@ -24,13 +24,13 @@ class BondHost:
                     if st.active[j] != 0 and self.on[ai, st.mat[j]] != 0:
                         gap = (st.x[j] - st.x[i]).norm() - st.r[i] - st.r[j]
                         if gmin <= gap and gap <= gmax:
-                            self.form(i, j)
+                            self.form(i, j, 1.0)
                 for w in range(self.walls.count[None]):
                     if self.on[ai, self.walls.mat[w]] != 0:
                         sd, n, q = self.walls.surface(w, st.x[i])
                         gap = sd - st.r[i]
                         if gmin <= gap and gap <= gmax:
-                            self.form(i, -(w + 1))
+                            self.form(i, -(w + 1), 1.0)
 
     def install(self, nbr, gap_min: float, gap_max: float) -> int:
         """Bond every pair (and particle-wall contact) whose materials bond and whose gap lies
@@ -105,4 +105,6 @@ class BondHost:
         out["fs"] = self.fs.to_numpy()[own, slot]
         out["mt"] = self.mt.to_numpy()[own, slot]
         out["mb"] = self.mb.to_numpy()[own, slot]
+        if self.maturing:
+            out["grown"] = self.grown.to_numpy()[own, slot]
         return out

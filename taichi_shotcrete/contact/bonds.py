@@ -36,6 +36,12 @@ maximum gap.  A bond with ``viscosity`` > 0 adds the paste's drag on its pieces 
 apart (``contact/viscous.py`` ``paste_drag``; compiled in only when the table has it, ``viscous``).
 A bond that is a ``hinge`` carries no moment (``parallel_bond.py``, "Hinge"; compiled in only
 when the table has one, ``hinged``).
+
+Maturing.  A bond with ``mature_s`` T > 0 (it must yield) is born weak: its strengths σ̄_c and c̄
+grow from zero in proportion to its age, σ̄_c(t) = σ̄_c min(1, t/T), the paste's adhesion
+building up while the pieces stay pressed together (compiled in only when the table has it,
+``maturing``).  Each slot keeps its share grown, g = min(1, t/T) (``grown``; a sleeper's bonds
+grow too); bonds installed at launch (:meth:`BondStore.install`) are grown at once.
 """
 
 import math
@@ -58,7 +64,7 @@ from .sleep import wake_on_touch
 from .viscous import paste_drag
 
 #: the table's fields that come straight from ``ParallelBond`` attributes of the same name
-TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap", "viscosity")
+TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap", "viscosity", "mature_s")
 #: the table's 0/1 fields that come straight from ``ParallelBond`` flags of the same name
 FLAG_KEYS = ("form_on_contact", "form_to_anchored", "arm_at_contact", "yields", "hinge")
 
@@ -90,10 +96,12 @@ class BondStore(BondHost):
         wake_speed=None,
         viscous: bool = False,
         hinged: bool = False,
+        maturing: bool = False,
     ) -> None:
         self.sleep = wake_speed is not None  # sleeping compiled in (sleep.py)
         self.viscous = bool(viscous)  # the paste's drag across bonds compiled in (viscous.py)
         self.hinged = bool(hinged)  # bonds that carry no moment compiled in (parallel_bond.py)
+        self.maturing = bool(maturing)  # bonds whose strength grows with their age compiled in
         self.wake_speed = wake_speed
         self.bounded = bool(bounded)  # rupture stretch and maximum gap compiled in
         self.form_rules = bool(form_rules)  # minimum overlap and anchoring compiled in
@@ -114,6 +122,7 @@ class BondStore(BondHost):
         self.fs = ti.Vector.field(3, real, (capacity, nb))
         self.mt = ti.field(real, (capacity, nb))
         self.mb = ti.Vector.field(3, real, (capacity, nb))
+        self.grown = ti.field(real, (capacity, nb)) if self.maturing else None  # share of strength [-]
         self.need = ti.field(ti.i32, ())
         self.worst = ti.field(ti.i32, ())
         self.formed = ti.field(ti.i32, ())
@@ -147,6 +156,11 @@ class BondStore(BondHost):
         """Is a bond of the table a hinge (no moment)?"""
         return any(b.hinge for b in BondStore.table_bonds(materials))
 
+    @staticmethod
+    def needs_maturing(materials: MaterialTable) -> bool:
+        """Does a bond of the table grow its strength with its age?"""
+        return any(b.mature_s > 0 for b in BondStore.table_bonds(materials))
+
     def push(self, materials: MaterialTable, np_real) -> None:
         """Copy the material table's bond parameters in (no recompilation)."""
         from ..errors import SettingError
@@ -171,6 +185,13 @@ class BondStore(BondHost):
                 "pb_hinge",
                 "true",
                 "false here: this simulation was built without hinged bonds (compiled in only when "
+                "the table has them before the Simulation is built)",
+            )
+        if self.needs_maturing(materials) and not self.maturing:
+            raise SettingError(
+                "pb_mature_s",
+                "> 0",
+                "0 here: this simulation was built without maturing bonds (compiled in only when "
                 "the table has them before the Simulation is built)",
             )
         M = self.n_mat
@@ -205,18 +226,19 @@ class BondStore(BondHost):
                     ok = j < 0 or self.state.anchored[i] != 0 or self.state.anchored[j] != 0
                 if ok:
                     before = self.formed[None]
-                    self.form(i, j)
+                    self.form(i, j, 0.0)
                     if self.form_to_anchored[ai, aj] != 0 and self.formed[None] != before:
                         self.state.anchored[i] = 1
                         if j >= 0:
                             self.state.anchored[j] = 1
             else:
-                self.form(i, j)
+                self.form(i, j, 0.0)
 
     @ti.func
-    def form(self, i, j):
+    def form(self, i, j, grown):
         """Give owner i a bond with partner j unless it has one (intact, or broken and still
-        touching) or either is not ``bondable``.  Forces start at zero."""
+        touching) or either is not ``bondable``.  Forces start at zero; a maturing bond's
+        strength at the share ``grown`` of its full one."""
         found = self.state.bondable[i] == 0 or (j >= 0 and self.state.bondable[j] == 0)
         for s in range(self.n_used[i]):
             if self.partner[i, s] == j:
@@ -230,6 +252,8 @@ class BondStore(BondHost):
                 self.fs[i, s] = ti.Vector([0.0, 0.0, 0.0])
                 self.mt[i, s] = 0.0
                 self.mb[i, s] = ti.Vector([0.0, 0.0, 0.0])
+                if ti.static(self.maturing):
+                    self.grown[i, s] = grown
                 self.n_used[i] = s + 1
                 self.formed[None] += 1
             else:
@@ -252,6 +276,13 @@ class BondStore(BondHost):
             j = self.partner[i, s]
             if ti.static(self.sleep):  # a sleeper's bond to a sleeper or a wall: nothing changes
                 if st.asleep[i] != 0 and (j < 0 or st.asleep[j] != 0):
+                    if ti.static(self.maturing):  # it still grows
+                        aw = 0
+                        if j < 0:
+                            aw = self.walls.mat[-j - 1]
+                        else:
+                            aw = st.mat[j]
+                        self._grow(i, s, ai, aw, dt)
                     s += 1
                     continue
             n = ti.Vector([0.0, 0.0, 1.0])
@@ -321,6 +352,10 @@ class BondStore(BondHost):
                     self.coh[ai, aj],
                     self.tan_fa[ai, aj],
                 )
+                if ti.static(self.maturing):  # a young bond holds a share of its strength
+                    g = self._grow(i, s, ai, aj, dt)
+                    ten *= g
+                    coh *= g
                 mode = 0
                 yields = False
                 if ti.static(self.bounded):
@@ -370,10 +405,24 @@ class BondStore(BondHost):
                 self.fs[i, s] = self.fs[i, last]
                 self.mt[i, s] = self.mt[i, last]
                 self.mb[i, s] = self.mb[i, last]
+                if ti.static(self.maturing):
+                    self.grown[i, s] = self.grown[i, last]
                 self.n_used[i] = last
             else:
                 s += 1
         return fi, mi
+
+    @ti.func
+    def _grow(self, i, s, ai, aj, dt):
+        """Age slot s of owner i by dt; its share of strength, 1 for a pair that does not mature."""
+        g = 1.0
+        T = self.mature_s[ai, aj]
+        if T > 0.0:
+            g = self.grown[i, s]
+            if g < 1.0:
+                g = ti.min(1.0, g + dt / T)
+                self.grown[i, s] = g
+        return g
 
     @ti.func
     def _arm_gap(self, gap, ai, aj):

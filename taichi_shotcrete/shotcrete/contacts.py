@@ -27,7 +27,9 @@ simulation runs with, in this order:
    formation rule
    (``bond_formation``: ``contact``, ``impact`` with ``bond_impact_overlap``, or ``generation``:
    the batch's bonds are installed at launch by the scene, only wall contacts bond as they form)
-   and moment contribution factor (``bond_moment_factor``, -1 for the engine's 1);
+   and moment contribution factor (``bond_moment_factor``, -1 for the engine's 1); the paste's
+   viscosity across bonds (``bond_viscosity``), hinges (``bond_hinge``) and the time a bond takes
+   to reach its strength (``bond_mature_ms``);
 7. the stage: ``relax`` (bonds do not form; local damping ``local_damping``), ``spray``
    (bonds form as the rule says for the pairs of Table 6 that bond; ``spray_local_damping``), or
    ``rest`` (as spray, with ``rest_local_damping``).
@@ -99,6 +101,8 @@ def scene_contact_table(c: SprayConfig, stage: str = "spray") -> MaterialTable:
             table.set_bond(a, b, viscosity=c.paste_viscosity_pa_s)
         if c.bond_hinge:
             table.set_bond(a, b, hinge=True)
+        if c.bond_mature_ms > 0:
+            table.set_bond(a, b, mature_s=c.bond_mature_ms / 1e3)
     return table
 
 

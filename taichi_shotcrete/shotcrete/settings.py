@@ -435,6 +435,17 @@ class SprayConfig:
         allowed="true or false",
         group=G_BOND,
     )
+    bond_mature_ms: float = setting(
+        0.0,
+        "time a paste bond takes to reach its strength: a bond is born weak and its tensile strength and "
+        "cohesion grow in proportion to its age, to full at this time, the paste's adhesion building up "
+        "while the pieces stay pressed together (contact/bonds.py, Maturing); a stone that bounces off "
+        "sooner is held by a share of it only; needs bond_yield; 0: full strength at once",
+        "ms",
+        0.0,
+        1000.0,
+        group=G_BOND,
+    )
     dashpot_no_tension: bool = setting(
         False,
         "the contacts' normal dashpots never pull (PFC dashpot mode 1): the total normal force is clipped "
@@ -737,6 +748,13 @@ class SprayConfig:
                 "bond_max_gap",
                 self.bond_max_gap,
                 "> 0 (up to 10) while bond_yield is true: a yielding bond breaks only at its maximum gap",
+            )
+        if self.bond_mature_ms > 0.0 and not self.bond_yield:
+            raise SettingError(
+                "bond_mature_ms",
+                self.bond_mature_ms,
+                "0 while bond_yield is false: a maturing bond must yield (a young brittle bond would break "
+                "at its first load and never form again while its pieces touch)",
             )
         if self.bond_viscosity and not self.paste_viscosity_pa_s > 0.0:
             raise SettingError(

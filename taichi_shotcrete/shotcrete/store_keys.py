@@ -44,6 +44,7 @@ ADDED_SETTINGS_OFF = {
     "feed_deposit_damping": False,
     "bond_viscosity": False,
     "bond_hinge": False,
+    "bond_mature_ms": 0.0,
 }
 
 #: Settings that do nothing while another setting is at a value (``{setting: (other, value)}``):
