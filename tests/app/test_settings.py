@@ -45,6 +45,10 @@ def test_bad_scene_settings(key, value, match):
         preset("quick").with_settings({key: value})
 
 
+#: settings that are refused unless others are set so (``validate``'s companion checks)
+NEEDS = {"bond_mature_ms": {"bond_yield": True, "bond_max_gap": 1.0}}
+
+
 def test_every_setting_is_declared_with_its_unit_range_and_meaning():
     """Each setting's declaration carries a meaning and, for a number, its checked range or
     its allowed values in words; a value just outside the range is refused, one at the edge
@@ -60,14 +64,16 @@ def test_every_setting_is_declared_with_its_unit_range_and_meaning():
         if md["lo"] is None:
             continue
         assert md["lo"] <= d <= md["hi"], f.name
-        base = SprayConfig(aggregate_mm="5", pipe_radius_mm=150.0)  # fits the smallest and the largest outlet
+        needs = NEEDS.get(f.name, {})  # the settings this one is checked with
+        # a pipe that fits the smallest and the largest outlet
+        base = SprayConfig(aggregate_mm="5", pipe_radius_mm=150.0, **needs)
         for v in (md["lo"], md["hi"]):
             if f.name in ("angle_speed_coeff_per_deg", "angle_divergence_coeff"):
                 continue  # their ends are bounded by the exit speed and divergence they give
             dataclasses.replace(base, **{f.name: v}).validate()
         step = max(abs(md["hi"] - md["lo"]) * 1e-6, 1e-12)
         with pytest.raises(SettingError, match=f"'{f.name}'"):
-            dataclasses.replace(SprayConfig(), **{f.name: md["hi"] + step}).validate()
+            dataclasses.replace(SprayConfig(**needs), **{f.name: md["hi"] + step}).validate()
 
 
 def test_settings_page_is_in_step_with_the_code():
