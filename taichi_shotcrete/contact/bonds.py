@@ -274,7 +274,7 @@ class BondStore(BondHost):
         s = 0
         while s < self.n_used[i]:
             j = self.partner[i, s]
-            if ti.static(self.sleep):  # a sleeper's bond to a sleeper or a wall: nothing changes
+            if ti.static(self.sleep):  # a sleeper's bond to a sleeper or a wall: no force changes
                 if st.asleep[i] != 0 and (j < 0 or st.asleep[j] != 0):
                     if ti.static(self.maturing):  # it still grows
                         aw = 0
