@@ -174,9 +174,7 @@ class Simulation:
                 bounded=bounded,
                 form_rules=form_rules,
                 wake_speed=self.wake_speed,
-                viscous=BondStore.needs_viscosity(materials),
-                hinged=BondStore.needs_hinges(materials),
-                maturing=BondStore.needs_maturing(materials),
+                **BondStore.options_needed(materials),
             )
             if max_bonds > 0
             else None

@@ -67,6 +67,14 @@ from .viscous import paste_drag
 TABLE_KEYS = ("kn", "ks", "ten", "coh", "lam", "mcf", "max_gap", "form_min_overlap", "viscosity", "mature_s")
 #: the table's 0/1 fields that come straight from ``ParallelBond`` flags of the same name
 FLAG_KEYS = ("form_on_contact", "form_to_anchored", "arm_at_contact", "yields", "hinge")
+#: options compiled in only when a table's bond has them: the store's flag, the bond's test, and
+#: for the refusal of a table that asks for one from a store built without it the TOML key, the
+#: value asked for, the value there and what the store lacks
+COMPILED_OPTIONS = (
+    ("viscous", lambda b: b.viscosity > 0, "pb_viscosity", "> 0", "0", "the bonds' viscosity", "it"),
+    ("hinged", lambda b: b.hinge, "pb_hinge", "true", "false", "hinged bonds", "them"),
+    ("maturing", lambda b: b.mature_s > 0, "pb_mature_s", "> 0", "0", "maturing bonds", "them"),
+)
 
 
 @ti.data_oriented
@@ -147,19 +155,11 @@ class BondStore(BondHost):
         )
 
     @staticmethod
-    def needs_viscosity(materials: MaterialTable) -> bool:
-        """Does a bond of the table carry the paste's viscosity?"""
-        return any(b.viscosity > 0 for b in BondStore.table_bonds(materials))
-
-    @staticmethod
-    def needs_hinges(materials: MaterialTable) -> bool:
-        """Is a bond of the table a hinge (no moment)?"""
-        return any(b.hinge for b in BondStore.table_bonds(materials))
-
-    @staticmethod
-    def needs_maturing(materials: MaterialTable) -> bool:
-        """Does a bond of the table grow its strength with its age?"""
-        return any(b.mature_s > 0 for b in BondStore.table_bonds(materials))
+    def options_needed(materials: MaterialTable) -> dict[str, bool]:
+        """For each of ``COMPILED_OPTIONS`` (the constructor's ``viscous``, ``hinged``,
+        ``maturing``): does a bond of the table have it?"""
+        bonds = BondStore.table_bonds(materials)
+        return {flag: any(test(b) for b in bonds) for flag, test, *_ in COMPILED_OPTIONS}
 
     def push(self, materials: MaterialTable, np_real) -> None:
         """Copy the material table's bond parameters in (no recompilation)."""
@@ -173,27 +173,15 @@ class BondStore(BondHost):
                 "0 here: this simulation was built without bond bounds or formation rules (they "
                 "are compiled in only when the table has them before the Simulation is built)",
             )
-        if self.needs_viscosity(materials) and not self.viscous:
-            raise SettingError(
-                "pb_viscosity",
-                "> 0",
-                "0 here: this simulation was built without the bonds' viscosity (compiled in only "
-                "when the table has it before the Simulation is built)",
-            )
-        if self.needs_hinges(materials) and not self.hinged:
-            raise SettingError(
-                "pb_hinge",
-                "true",
-                "false here: this simulation was built without hinged bonds (compiled in only when "
-                "the table has them before the Simulation is built)",
-            )
-        if self.needs_maturing(materials) and not self.maturing:
-            raise SettingError(
-                "pb_mature_s",
-                "> 0",
-                "0 here: this simulation was built without maturing bonds (compiled in only when "
-                "the table has them before the Simulation is built)",
-            )
+        needed = self.options_needed(materials)
+        for flag, _, key, asked, off, what, pronoun in COMPILED_OPTIONS:
+            if needed[flag] and not getattr(self, flag):
+                raise SettingError(
+                    key,
+                    asked,
+                    f"{off} here: this simulation was built without {what} (compiled in only when the "
+                    f"table has {pronoun} before the Simulation is built)",
+                )
         M = self.n_mat
         pb = {k: np.zeros((M, M), dtype=np_real) for k in (*TABLE_KEYS, "tan_fa")}
         flags = {k: np.zeros((M, M), dtype=np.int32) for k in ("on", *FLAG_KEYS)}

@@ -99,6 +99,13 @@ def test_a_sleepers_bond_grows_while_it_sleeps():
     assert float(sim.bond_store.grown[0, 0]) == pytest.approx(100 * DT / T_MATURE, rel=1e-9)
 
 
+def test_a_simulation_built_without_maturing_bonds_refuses_them():
+    sim = Simulation(table(0.0), BOX, capacity=2, dt=DT, max_bonds=2)
+    assert not sim.bond_store.maturing
+    with pytest.raises(SettingError, match="pb_mature_s"):
+        sim.set_materials(table(T_MATURE))
+
+
 def test_a_maturing_bond_must_yield():
     with pytest.raises(SettingError, match="pb_mature_s"):
         ts.ParallelBond(mature_s=1e-3)
