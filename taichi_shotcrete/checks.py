@@ -175,6 +175,7 @@ class StateChecks:
         self.bad = ti.field(ti.i32, ())
         self.ksum = ti.field(real, capacity)  # total normal stiffness of each particle's contacts [N/m]
         self.n_contacts = ti.field(ti.i32, (2,))
+        self.tightest = ti.field(real, ())  # min over particles of 2 sqrt(m / ksum) [s]
         self.nbr = None
 
     def attach(self, nbr) -> None:
@@ -243,6 +244,16 @@ class StateChecks:
             out = self.bad[None]
         return out
 
+    @ti.kernel
+    def tightest_limit(self):
+        """``tightest`` = the smallest stability limit 2 sqrt(m_i / ksum_i) over the particles
+        with contacts (inf if none), from the last :meth:`scan`."""
+        st = self.state
+        self.tightest[None] = ti.math.inf
+        for i in range(st.n_used[None]):
+            if self.ksum[i] > 0.0:
+                ti.atomic_min(self.tightest[None], 2.0 * ti.sqrt(st.m[i] / self.ksum[i]))
+
     def check(self, steps: int, time: float, dt: float) -> None:
         """NaN/inf and dt against the contacts' total stiffness; raises on either.
 
@@ -257,6 +268,9 @@ class StateChecks:
                 f"position or velocity (x = {tuple(st.x[bad])}); lower setting 'dt' "
                 f"(now {dt:.4g} s) or check the contact parameters"
             )
+        self.tightest_limit()
+        if dt <= float(self.tightest[None]) * (1.0 - 1e-9):  # well inside: no copies to the host
+            return
         n = st.count
         ks = self.ksum.to_numpy()[:n]
         if ks.max(initial=0.0) > 0:

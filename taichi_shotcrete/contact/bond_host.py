@@ -76,7 +76,7 @@ class BondHost:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
-        b = self.export(n)
+        b = self.export(n, forces=False)
         intact = b["state"] == INTACT
         own, par = b["owner"][intact], b["partner"][intact]
         pp = par >= 0
@@ -91,20 +91,24 @@ class BondHost:
         self.state.anchored.from_numpy(full)
         return int(anchored.sum())
 
-    def export(self, n: int) -> dict[str, np.ndarray]:
-        """Every slot in use among the first ``n`` particles (``Simulation.bonds``)."""
+    def export(self, n: int, forces: bool = True) -> dict[str, np.ndarray]:
+        """Every slot in use among the first ``n`` particles (``Simulation.bonds``), owner by
+        owner and slot by slot; ``forces=False``: only the owner, partner and state (what the
+        anchored walk reads every chunk)."""
         cnt = self.n_used.to_numpy()[:n]
-        own = np.repeat(np.arange(n), cnt)
-        slot = np.concatenate([np.arange(c) for c in cnt]) if n else np.zeros(0, int)
+        used = np.arange(self.partner.shape[1])[None, :] < cnt[:, None]  # (n, slots)
+        own = np.nonzero(used)[0]
         out = {
             "owner": own,
-            "partner": self.partner.to_numpy()[own, slot],
-            "state": self.status.to_numpy()[own, slot],
+            "partner": self.partner.to_numpy()[:n][used],
+            "state": self.status.to_numpy()[:n][used],
         }
-        out["fn"] = self.fn.to_numpy()[own, slot]
-        out["fs"] = self.fs.to_numpy()[own, slot]
-        out["mt"] = self.mt.to_numpy()[own, slot]
-        out["mb"] = self.mb.to_numpy()[own, slot]
+        if not forces:
+            return out
+        out["fn"] = self.fn.to_numpy()[:n][used]
+        out["fs"] = self.fs.to_numpy()[:n][used]
+        out["mt"] = self.mt.to_numpy()[:n][used]
+        out["mb"] = self.mb.to_numpy()[:n][used]
         if self.maturing:
-            out["grown"] = self.grown.to_numpy()[own, slot]
+            out["grown"] = self.grown.to_numpy()[:n][used]
         return out
