@@ -278,6 +278,22 @@ class WallSet:
         return sd < r and sd > -r
 
     @ti.func
+    def out_of_reach(self, w, x, r):
+        """A cheap test before :meth:`surface`: True when a ball of radius r at x cannot touch
+        wall w, being r or more in front of a plane, or beyond a cone's ends along its axis by
+        more than r and half its thickness (the closest surface point lies between the ends,
+        so the distance to it is at least that far)."""
+        s = (x - self.p[w]).dot(self.n[w])
+        far = False
+        if self.kind[w] == PLANE:
+            far = s >= r
+        else:
+            s0 = self.off_s[w]
+            m = (r + 0.5 * self.thick[w]) * (1.0 + 1e-9)
+            far = s < s0 - m or s > s0 + self.length[w] + m
+        return far
+
+    @ti.func
     def plane_distance(self, w, x):
         """Signed distance to plane w (only meaningful when kind[w] == PLANE)."""
         return (x - self.p[w]).dot(self.n[w])

@@ -15,7 +15,6 @@ history and its plastic overlap.
 
 import taichi as ti
 
-from ..walls import PLANE
 from .linear import linear_force, linear_force_from, stiffness
 from .plastic import plastic_spring
 from .sleep import wake_on_touch
@@ -170,8 +169,8 @@ class ContactLoops:
         fi = ti.Vector([0.0, 0.0, 0.0])
         ti_ = ti.Vector([0.0, 0.0, 0.0])
         for w in range(walls.count[None]):
-            # quick reject for planes before the general surface query
-            if walls.kind[w] == PLANE and walls.plane_distance(w, st.x[i]) >= st.r[i]:
+            # quick reject (a plane's front, a cone's ends) before the general surface query
+            if walls.out_of_reach(w, st.x[i], st.r[i]):
                 if self.hist_w[i, w].norm_sqr() > 0.0:
                     self.hist_w[i, w] = ti.Vector([0.0, 0.0, 0.0])
                 if ti.static(self.plastic):

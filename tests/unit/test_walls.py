@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+import taichi as ti
 
 import taichi_shotcrete as ts
 from taichi_shotcrete.errors import SettingError
@@ -116,3 +117,46 @@ def test_bad_wall_dimensions_are_refused_by_name():
         ts.Cone((0, 0, 0), (1, 0, 0), 0.03, 0.02, 0.1, "wall", thickness=-1e-3)
     with pytest.raises(SettingError, match="plane.radius"):
         ts.Plane((0, 0, 0), (0, 0, 1), "wall", radius=float("nan"))
+
+
+@ti.data_oriented
+class _Reach:
+    """Wall w's quick reject (``out_of_reach``) and full query (``surface``, ``reaches``) at points."""
+
+    def __init__(self, walls, n):
+        self.walls = walls
+        self.x = ti.Vector.field(3, ti.f64, n)
+        self.far = ti.field(ti.i32, n)
+        self.touch = ti.field(ti.i32, n)
+
+    @ti.kernel
+    def query(self, w: ti.i32, r: ti.f64):
+        for k in self.x:
+            self.far[k] = 1 if self.walls.out_of_reach(w, self.x[k], r) else 0
+            sd, _, _ = self.walls.surface(w, self.x[k])
+            self.touch[k] = 1 if self.walls.reaches(sd, r) else 0
+
+
+@pytest.mark.parametrize("thickness", [0.0, SHELL])
+def test_the_quick_reject_never_drops_a_contact(sim, thickness):
+    """Balls scattered about a converging cone's ends: every one that the quick reject drops is
+    out of reach by the full query too, and the reject drops those beyond the ends."""
+    sim.walls.clear()
+    cone = ts.Cone((-0.1, 0, 0), (1, 0, 0), PIPE_R, 0.5 * PIPE_R, 0.2, "wall", thickness=thickness)
+    w = sim.add_wall(cone)
+    rng = np.random.default_rng(7)
+    n = 20000
+    pts = np.column_stack(
+        [rng.uniform(-0.13, 0.13, n), rng.uniform(-0.05, 0.05, n), rng.uniform(-0.05, 0.05, n)]
+    )
+    q = _Reach(sim.walls, n)
+    q.x.from_numpy(pts)
+    q.query(w, R)
+    far, touch = q.far.to_numpy() == 1, q.touch.to_numpy() == 1
+    assert touch.sum() > 500  # the scatter reaches the surface
+    assert not (far & touch).any()
+    dr, half = -0.5 * PIPE_R, thickness / 2
+    s0 = -0.1 - dr / math.hypot(0.2, dr) * half  # the shell's mid generator starts off the apex
+    m = 1.01 * (R + half)
+    beyond = (pts[:, 0] < s0 - m) | (pts[:, 0] > s0 + 0.2 + m)
+    assert far[beyond].all() and not far[~beyond & (np.abs(pts[:, 0]) < 0.09)].any()
