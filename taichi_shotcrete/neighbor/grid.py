@@ -72,8 +72,11 @@ class DenseGrid:
         self.h = ti.field(real, ())
         self.dims = ti.Vector.field(3, ti.i32, ())
         self._values = (np.asarray(lo, dtype=float), float(h), dims.astype(np.int32))
-        self.count = ti.field(ti.i32, n_cells)
-        self.start = ti.field(ti.i32, n_cells)
+        # the cell arrays are allocated in powers of two: grids of different domains (spray
+        # distances) then share field shapes and compiled kernels; cells past n_cells are never read
+        n_alloc = min(1 << max(n_cells - 1, 1).bit_length(), max(n_cells, MAX_CELLS))
+        self.count = ti.field(ti.i32, n_alloc)
+        self.start = ti.field(ti.i32, n_alloc)
         self.total = ti.field(ti.i32, ())
         self.sorted = ti.field(ti.i32, capacity)
         self.cell_of = ti.field(ti.i32, capacity)

@@ -61,3 +61,22 @@ def solid_fractions(r: np.ndarray, phase: np.ndarray, batch_volume: float) -> di
     v = 4.0 / 3.0 * math.pi * r**3
     vs = v.sum()
     return {"mortar_fraction": float(v[phase == MORTAR].sum() / vs), "porosity": float(1 - vs / batch_volume)}
+
+
+#: [-] the share by which a scene's particle capacity exceeds its reference packing's count
+CAPACITY_MARGIN = 0.05
+
+
+def shared_capacity(c, batch_volume: float, n_all: int) -> int:
+    """The particle capacity of a scene: the count its settings give with the packing of seed 0
+    (every copy the feed sprays), CAPACITY_MARGIN more, in steps of 64, or more where this
+    seed's packing needs it.  The field shapes, and with them the compiled kernels in Taichi's
+    offline cache, are then shared by the seeds of a setting (their counts differ by 1-2 %); a
+    capacity per seed compiled the step kernels anew for most seeds (10-20 s a run)."""
+    r, phase = grading(c, batch_volume, np.random.default_rng(0))
+    n_ref = len(r)
+    if c.spray_mode == "continuous":
+        dens = np.where(phase == MORTAR, c.mortar_density, c.aggregate_density)
+        batch_mass = float((dens * 4.0 / 3.0 * math.pi * r**3).sum())
+        n_ref *= max(1, math.ceil(c.spray_mass_kg / batch_mass - 1e-9))
+    return -(-max(n_all, math.ceil((1.0 + CAPACITY_MARGIN) * n_ref)) // 64) * 64

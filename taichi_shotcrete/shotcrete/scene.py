@@ -42,7 +42,7 @@ from .deposit_sleep import sleep_deposit
 from .effect_settings import air_jet_on, launch_velocities, make_air_jet
 from .feed import Feed
 from .geometry import NOZZLE_WALL_M, SprayGeometry
-from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, solid_fractions
+from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, shared_capacity, solid_fractions
 from .progress import progress_bar, show_progress
 from .scene_outputs import SceneOutputs
 from .settings import SprayConfig
@@ -90,8 +90,8 @@ class SprayScene(SceneOutputs):
         self.fractions = solid_fractions(r, phase, self.batch_volume)
         order = np.argsort(phase, kind="stable")  # mortar first, then aggregate
         self.r, self.phase, x = r[order], phase[order], x[order]
-        # the domain's ends and the capacity are rounded (to 0.1 m and to 64 particles) so that
-        # runs of different settings and seeds share field shapes, and with them compiled kernels
+        # the domain's ends are rounded (to 0.1 m) and the capacity is the setting's, not the
+        # seed's (shared_capacity), so that runs share field shapes, and with them compiled kernels
         lo = (math.floor((g.x_pipe - 0.01) * 10) / 10, -SIDE_M, -SIDE_M)
         hi = (math.ceil((g.spray_distance + 0.05) * 10) / 10, SIDE_M, SIDE_M)
         rmin = min(c.mortar_radius_mm[0], c.aggregate_range_mm[0] / 2) / 1e3
@@ -108,7 +108,7 @@ class SprayScene(SceneOutputs):
         self.sim = Simulation(
             scene_contact_table(c, "relax"),
             (lo, hi),
-            capacity=-(-n_all // 64) * 64,
+            capacity=shared_capacity(c, self.batch_volume, n_all),
             radius_range=(rmin, rmax),
             max_neighbors=48,
             max_walls=4,

@@ -587,3 +587,18 @@ def test_progress_log_reports_the_run_as_it_goes():
     assert steps[-1] == out["steps"]
     assert float(rows[-1][6]) == pytest.approx(out["mass_stuck_kg"], abs=6e-4)
     assert re.search(r"; \d+ (s|min) spraying, at most \d+ (s|min) left$", lines[-1]), lines[-1]
+
+
+@pytest.mark.parametrize("mode", ["batch", "continuous"])
+def test_the_seeds_of_a_setting_share_one_capacity(mode):
+    """A setting's seeds pack different particle counts, yet get one capacity that holds each of
+    them: the field shapes, and the kernels compiled into Taichi's offline cache, are shared (a
+    capacity per seed compiled each run anew)."""
+    from taichi_shotcrete.shotcrete.scene import SprayScene
+
+    cfg = preset("quick").with_settings({"spray_mode": mode, "spray_mass_kg": 0.3})
+    scenes = [SprayScene(cfg, seed) for seed in range(1, 4)]
+    counts = {len(sc.r) for sc in scenes}
+    caps = {sc.sim.state.capacity for sc in scenes}
+    assert len(counts) > 1 and len(caps) == 1  # different packings, one capacity
+    assert caps.pop() >= max(len(sc.r) * (sc.feed.copies if sc.feed is not None else 1) for sc in scenes)

@@ -61,3 +61,19 @@ def test_without_drift_the_same_cloud_rebuilds_often_with_the_same_result():
     n = a.state.count
     np.testing.assert_allclose(a.state.x.to_numpy()[:n], b.state.x.to_numpy()[:n], rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.state.v.to_numpy()[:n], b.state.v.to_numpy()[:n], rtol=0, atol=1e-9)
+
+
+def test_grids_of_different_domains_share_one_allocation():
+    """The cell arrays are allocated in powers of two, so domains of different lengths share
+    field shapes, and compiled kernels: here the field groups' two spray distances (the scene's
+    boxes 0.9 and 1.3 m long, 1.2 m across, 10 mm cells); each allocation holds its cells and
+    less than twice as many."""
+    import taichi as ti
+
+    from taichi_shotcrete.neighbor.grid import DenseGrid
+
+    grids = [DenseGrid((-0.2, -0.6, -0.6), (x, 0.6, 0.6), 0.01, 64, ti.f64) for x in (0.7, 1.1)]
+    assert grids[0].n_cells != grids[1].n_cells
+    assert len({g.count.shape for g in grids}) == 1
+    for g in grids:
+        assert g.n_cells <= g.count.shape[0] < 2 * g.n_cells and g.start.shape == g.count.shape
