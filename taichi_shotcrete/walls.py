@@ -212,7 +212,7 @@ class WallSet:
         sd = 0.0
         nrm = ti.Vector([0.0, 0.0, 1.0])
         q = x
-        if self.kind[w] == PLANE:  # PLANE: cheap; callers may pre-test plane_distance()
+        if self.kind[w] == PLANE:  # PLANE: cheap; callers may pre-test out_of_reach()
             pn = self.n[w]
             rel = x - self.p[w]
             sd = rel.dot(pn)
@@ -292,11 +292,6 @@ class WallSet:
             m = (r + 0.5 * self.thick[w]) * (1.0 + 1e-9)
             far = s < s0 - m or s > s0 + self.length[w] + m
         return far
-
-    @ti.func
-    def plane_distance(self, w, x):
-        """Signed distance to plane w (only meaningful when kind[w] == PLANE)."""
-        return (x - self.p[w]).dot(self.n[w])
 
     @ti.func
     def translate(self, w, dt):
