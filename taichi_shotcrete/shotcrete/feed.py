@@ -33,6 +33,8 @@ import math
 
 import numpy as np
 
+from .mix import copies_needed
+
 CENTRAL_RADIUS_M = 0.05
 
 
@@ -90,7 +92,7 @@ class Feed:
         c = scene.cfg
         self.n_batch = n_batch
         self.batch_mass = float(scene.mass[:n_batch].sum())
-        self.copies = max(1, math.ceil(c.spray_mass_kg / self.batch_mass - 1e-9))
+        self.copies = copies_needed(c, self.batch_mass)
         self.period = self.batch_mass / c.feed_rate_kg_s
         self.next = 1  # the next copy to feed
         self.fed_at = [0.0]

@@ -63,6 +63,17 @@ def solid_fractions(r: np.ndarray, phase: np.ndarray, batch_volume: float) -> di
     return {"mortar_fraction": float(v[phase == MORTAR].sum() / vs), "porosity": float(1 - vs / batch_volume)}
 
 
+def particle_masses(c, r: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """Masses [kg] of balls of radii ``r`` [m]: the mortar's or the aggregate's density."""
+    return np.where(phase == MORTAR, c.mortar_density, c.aggregate_density) * 4 / 3 * math.pi * r**3
+
+
+def copies_needed(c, batch_mass: float) -> int:
+    """Copies of a batch of ``batch_mass`` [kg] that continuous spraying feeds to spray
+    ``spray_mass_kg`` (at least one)."""
+    return max(1, math.ceil(c.spray_mass_kg / batch_mass - 1e-9))
+
+
 #: [-] the share by which a scene's particle capacity exceeds its reference packing's count
 CAPACITY_MARGIN = 0.05
 
@@ -76,7 +87,5 @@ def shared_capacity(c, batch_volume: float, n_all: int) -> int:
     r, phase = grading(c, batch_volume, np.random.default_rng(0))
     n_ref = len(r)
     if c.spray_mode == "continuous":
-        dens = np.where(phase == MORTAR, c.mortar_density, c.aggregate_density)
-        batch_mass = float((dens * 4.0 / 3.0 * math.pi * r**3).sum())
-        n_ref *= max(1, math.ceil(c.spray_mass_kg / batch_mass - 1e-9))
+        n_ref *= copies_needed(c, float(particle_masses(c, r, phase).sum()))
     return -(-max(n_all, math.ceil((1.0 + CAPACITY_MARGIN) * n_ref)) // 64) * 64

@@ -42,7 +42,15 @@ from .deposit_sleep import sleep_deposit
 from .effect_settings import air_jet_on, launch_velocities, make_air_jet
 from .feed import Feed
 from .geometry import NOZZLE_WALL_M, SprayGeometry
-from .mix import AGGREGATE, MORTAR, grading, place_in_cylinder, shared_capacity, solid_fractions
+from .mix import (
+    AGGREGATE,
+    MORTAR,
+    grading,
+    particle_masses,
+    place_in_cylinder,
+    shared_capacity,
+    solid_fractions,
+)
 from .progress import progress_bar, show_progress
 from .scene_outputs import SceneOutputs
 from .settings import SprayConfig
@@ -96,13 +104,7 @@ class SprayScene(SceneOutputs):
         hi = (math.ceil((g.spray_distance + 0.05) * 10) / 10, SIDE_M, SIDE_M)
         rmin = min(c.mortar_radius_mm[0], c.aggregate_range_mm[0] / 2) / 1e3
         rmax = max(c.mortar_radius_mm[1], c.aggregate_range_mm[1] / 2) / 1e3
-        self.mass = (
-            np.where(self.phase == MORTAR, c.mortar_density, c.aggregate_density)
-            * 4
-            / 3
-            * math.pi
-            * self.r**3
-        )
+        self.mass = particle_masses(c, self.r, self.phase)
         self.feed = Feed(self, len(self.r)) if c.spray_mode == "continuous" else None
         n_all = self.feed.capacity if self.feed is not None else len(self.r)
         self.sim = Simulation(
