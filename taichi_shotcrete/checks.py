@@ -176,6 +176,7 @@ class StateChecks:
         self.ksum = ti.field(real, capacity)  # total normal stiffness of each particle's contacts [N/m]
         self.n_contacts = ti.field(ti.i32, (2,))
         self.tightest = ti.field(real, ())  # min over particles of 2 sqrt(m / ksum) [s]
+        self.tightest_at = ti.field(ti.i32, ())  # the first particle with that limit
         self.nbr = None
 
     def attach(self, nbr) -> None:
@@ -247,12 +248,19 @@ class StateChecks:
     @ti.kernel
     def tightest_limit(self):
         """``tightest`` = the smallest stability limit 2 sqrt(m_i / ksum_i) over the particles
-        with contacts (inf if none), from the last :meth:`scan`."""
+        with contacts (inf if none), from the last :meth:`scan`; ``tightest_at`` = the first
+        particle with it (-1 if none)."""
         st = self.state
         self.tightest[None] = ti.math.inf
+        self.tightest_at[None] = 2147483647
         for i in range(st.n_used[None]):
             if self.ksum[i] > 0.0:
                 ti.atomic_min(self.tightest[None], 2.0 * ti.sqrt(st.m[i] / self.ksum[i]))
+        for i in range(st.n_used[None]):
+            if self.ksum[i] > 0.0 and 2.0 * ti.sqrt(st.m[i] / self.ksum[i]) == self.tightest[None]:
+                ti.atomic_min(self.tightest_at[None], i)
+        if self.tightest_at[None] == 2147483647:
+            self.tightest_at[None] = -1
 
     def check(self, steps: int, time: float, dt: float) -> None:
         """NaN/inf and dt against the contacts' total stiffness; raises on either.
@@ -269,21 +277,13 @@ class StateChecks:
                 f"(now {dt:.4g} s) or check the contact parameters"
             )
         self.tightest_limit()
-        if dt <= float(self.tightest[None]) * (1.0 - 1e-9):  # well inside: no copies to the host
-            return
-        n = st.count
-        ks = self.ksum.to_numpy()[:n]
-        if ks.max(initial=0.0) > 0:
-            m = st.m.to_numpy()[:n]
-            with np.errstate(divide="ignore"):
-                lim = np.where(ks > 0, 2.0 * np.sqrt(m / np.where(ks > 0, ks, 1.0)), np.inf)
-            i = int(np.argmin(lim))
-            if dt > lim[i]:
-                raise SimulationError(
-                    f"step {steps} (t = {time:.6g} s): setting 'dt' = {dt:.4g} s "
-                    f"exceeds the stability limit {lim[i]:.4g} s of particle {i} against its "
-                    f"contacts (total stiffness {ks[i]:.4g} N/m); lower 'dt'"
-                )
+        lim, i = float(self.tightest[None]), int(self.tightest_at[None])
+        if dt > lim:
+            raise SimulationError(
+                f"step {steps} (t = {time:.6g} s): setting 'dt' = {dt:.4g} s "
+                f"exceeds the stability limit {lim:.4g} s of particle {i} against its "
+                f"contacts (total stiffness {float(self.ksum[i]):.4g} N/m); lower 'dt'"
+            )
 
     def contacts(self) -> tuple[int, int]:
         """(particle-particle overlaps, particle-wall overlaps) now."""

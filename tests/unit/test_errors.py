@@ -116,3 +116,19 @@ def test_runtime_reinit_refused():
         runtime.init(precision="f32")
     with pytest.raises(SettingError, match="arch"):
         runtime.init(arch="tpu")
+
+
+def test_a_time_step_past_a_particles_stability_limit_is_refused_while_running():
+    """Three balls in a row, overlapping: the middle one has two contacts, so its limit
+    2 sqrt(m / (2 kn)) is the tightest; a dt just past it raises naming that particle."""
+    sim = Simulation(table(), BOX, capacity=3, dt=1e-6)
+    r = 0.01
+    sim.add_particles([[-0.019, 0, 0], [0, 0, 0], [0.019, 0, 0]], r, "ball")
+    sim.step(1)
+    sim.checks.check(1, 0.0, 1e-9)  # fills each particle's total stiffness
+    assert float(sim.checks.ksum[0]) == pytest.approx(float(sim.checks.ksum[1]) / 2, rel=1e-12)
+    kn = float(sim.checks.ksum[0])
+    lim = 2.0 * np.sqrt(float(sim.state.m[1]) / (2 * kn))
+    sim.checks.check(1, 0.0, lim * (1 - 1e-6))  # inside: passes
+    with pytest.raises(SimulationError, match=f"'dt'.*stability limit {lim:.4g} s of particle 1 against"):
+        sim.checks.check(1, 0.0, lim * (1 + 1e-6))
